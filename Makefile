@@ -1,0 +1,48 @@
+# Two commands on a fresh machine:  make quickstart   and   make test
+# Both create .venv (pinned CPU torch + the package with its plugins) when it is missing or stale.
+
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.intermash-installed
+
+# Keep every cache inside the project (never in ../shared or the home folder).
+CACHE := $(CURDIR)/.cache
+export INTERMASH_CACHE_DIR      ?= $(CACHE)/intermash
+export MPLCONFIGDIR             ?= $(CACHE)/matplotlib
+export TORCHINDUCTOR_CACHE_DIR  ?= $(CACHE)/torchinductor
+export XDG_CACHE_HOME           ?= $(CACHE)/xdg
+export MESA_SHADER_CACHE_DIR    ?= $(CACHE)/mesa
+export PIP_DISABLE_PIP_VERSION_CHECK := 1
+
+.PHONY: install quickstart test test-all lint bench clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml requirements/cpu.txt requirements/constraints-cpu.txt
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -r requirements/cpu.txt -c requirements/constraints-cpu.txt
+	$(PY) -m pip install --no-build-isolation -e '.[dev,mjcf]' -c requirements/constraints-cpu.txt || \
+	  $(PY) -m pip install -e '.[dev,mjcf]' -c requirements/constraints-cpu.txt
+	$(PY) -m pip check
+	touch $(STAMP)
+
+quickstart: install
+	$(VENV)/bin/intermash quickstart --out runs/quickstart
+
+test: install
+	$(PY) -m pytest -q
+
+# Everything, slow tests included.
+test-all: install
+	$(PY) -m pytest -q -m "slow or not slow"
+
+lint: install
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+bench: install
+	$(PY) bench/hands.py
+
+clean:
+	rm -rf $(CACHE) runs .pytest_cache

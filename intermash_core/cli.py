@@ -1,0 +1,150 @@
+"""The ``intermash`` command line: thin parsing and dispatch; the only place that prints and exits.
+
+Exit codes: 0 ok, 2 usage or config error, 1 failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+
+from .errors import IntermashError, UsageError
+
+__all__ = ["main", "build_parser", "console", "command_group"]
+
+
+def console():
+    """The shared rich console (stdout)."""
+    from rich.console import Console
+
+    return Console(highlight=False, soft_wrap=True)
+
+
+def command_group(subparsers, name: str, help: str = ""):
+    """Return the sub-command action of command group ``name`` (``intermash NAME ...``), creating it if needed.
+
+    Several plugins can add subcommands to one group (``intermash hand add`` and ``intermash hand patches``
+    come from different plugins) whatever order their ``register_commands`` hooks run in.
+    """
+    if name in subparsers.choices:
+        parser = subparsers.choices[name]
+        if getattr(parser, "_intermash_group", None) is None:
+            raise UsageError(f"command {name!r} is not a command group")
+        if help and not getattr(parser, "_intermash_help_set", False):
+            parser.description = help
+        return parser._intermash_group
+    parser = subparsers.add_parser(name, help=help, description=help)
+    group = parser.add_subparsers(dest=f"{name}_command", metavar="SUBCOMMAND", parser_class=_Parser)
+    parser._intermash_group = group
+    parser._intermash_help_set = bool(help)
+    parser.set_defaults(func=lambda args, _p=parser: (_p.print_help(), 2)[1])
+    return group
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse exits 2 on usage errors; keep that, with our prefix
+        self.print_usage(sys.stderr)
+        self.exit(2, f"intermash: error: {message}\n")
+
+
+def _cmd_plugins(args) -> int:
+    from .registry import KINDS, get_registry
+
+    reg = get_registry()
+    data = {}
+    for kind in KINDS:
+        data[kind] = [
+            {"name": c.name, "plugin": c.plugin, "distribution": c.distribution, "description": c.description}
+            for c in sorted(reg.components(kind).values(), key=lambda c: c.name)
+        ]
+    if args.json:
+        print(json.dumps(data, indent=2))
+        return 0
+    from rich.table import Table
+
+    con = console()
+    for kind, rows in data.items():
+        t = Table(title=kind, title_justify="left", show_edge=False)
+        for col in ("name", "plugin", "distribution", "description"):
+            t.add_column(col)
+        for r in rows:
+            t.add_row(r["name"], r["plugin"], r["distribution"], r["description"])
+        if not rows:
+            t.add_row("(none)", "", "", "")
+        con.print(t)
+        con.print()
+    return 0
+
+
+def _cmd_config_show(args) -> int:
+    from .config import to_yaml
+    from .registry import get_registry
+
+    comp = get_registry().get(args.kind, args.name)
+    if comp.config is None:
+        print(f"# {args.kind} {args.name!r} takes no options")
+        return 0
+    print(f"# {args.kind} {comp.name!r} defaults ({comp.config.__name__}, from plugin {comp.plugin})")
+    print(to_yaml(comp.config), end="")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the parser, including every plugin's ``register_commands`` subcommands."""
+    from .plugins import get_plugin_manager
+
+    parser = _Parser(prog="intermash", description="Cross-embodiment dexterous grasp synthesis.")
+    parser.add_argument("--version", action="store_true", help="print the version and exit")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    p = sub.add_parser(
+        "plugins", help="list every registered component by kind, with its plugin and distribution"
+    )
+    p.add_argument("--json", action="store_true", help="print JSON keyed by kind")
+    p.set_defaults(func=_cmd_plugins)
+
+    p = sub.add_parser("config", help="inspect component configs")
+    csub = p.add_subparsers(dest="config_command", metavar="SUBCOMMAND", parser_class=_Parser)
+    ps = csub.add_parser("show", help="print a component's default config as YAML")
+    from .registry import KINDS
+
+    ps.add_argument("kind", choices=sorted(KINDS), help="component kind")
+    ps.add_argument("name", help="registered component name")
+    ps.set_defaults(func=_cmd_config_show)
+
+    get_plugin_manager().hook.register_commands(subparsers=sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``intermash`` console script; returns the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if args.version:
+            from importlib.metadata import version
+
+            print(version("intermash"))
+            return 0
+        func = getattr(args, "func", None)
+        if func is None:
+            parser.print_help()
+            return 2
+        rc = func(args)
+        return 0 if rc is None else int(rc)
+    except UsageError as exc:
+        print(f"intermash: error: {exc}", file=sys.stderr)
+        return 2
+    except IntermashError as exc:
+        print(f"intermash: failed: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("intermash: interrupted (finished work is kept; rerun to resume)", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

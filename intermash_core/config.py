@@ -1,0 +1,242 @@
+"""Typed configuration: omegaconf structured dataclasses, YAML files and ``key=value`` overrides.
+
+Every component registers one config dataclass. A run config is a dataclass too; component choices inside it
+are sections ``{name: <registered name>, <option>: <value>, ...}`` whose options are checked against the
+named component's dataclass. Configs name plugins, never import paths.
+
+Errors name the key and where it came from (file or command line) and list what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, TypeVar
+
+from .errors import ConfigError
+
+__all__ = [
+    "Choice",
+    "load_config",
+    "component_config",
+    "resolve_section",
+    "to_yaml",
+    "save_resolved",
+    "ConfigSources",
+]
+
+T = TypeVar("T")
+
+
+@dataclasses.dataclass
+class Choice:
+    """A resolved component section: the registered name and its typed config (``None``: no options)."""
+
+    name: str
+    config: Any
+
+
+class ConfigSources:
+    """Remembers which file or override set which key, to name it in errors."""
+
+    def __init__(self) -> None:
+        self._sources: list[tuple[str, Any]] = []
+
+    def add(self, name: str, cfg: Any) -> None:
+        self._sources.append((name, cfg))
+
+    def origin(self, dotted_key: str) -> str:
+        from omegaconf import OmegaConf
+
+        for name, cfg in reversed(self._sources):
+            try:
+                if OmegaConf.select(cfg, dotted_key, throw_on_missing=False, default=_MISS) is not _MISS:
+                    return name
+            except Exception:
+                continue
+        return "defaults"
+
+
+_MISS = object()
+
+
+def _omega_error(
+    exc: Exception, source: str, schema_name: str, valid: Sequence[str] | None = None
+) -> ConfigError:
+    key = getattr(exc, "full_key", None) or getattr(exc, "key", None) or "?"
+    msg = getattr(exc, "msg", None) or str(exc).splitlines()[0]
+    kind = type(exc).__name__
+    if (
+        "ConfigKeyError" in kind
+        or "not in struct" in str(exc)
+        or "Key '" in str(exc)
+        and "is not in" in str(exc)
+    ):
+        extra = f"; valid keys: {', '.join(sorted(valid))}" if valid else ""
+        return ConfigError(f"{source}: unknown key {key!r} for {schema_name}{extra}")
+    return ConfigError(f"{source}: bad value for key {key!r} in {schema_name}: {msg}")
+
+
+def _fields(schema: type) -> list[str]:
+    return [f.name for f in dataclasses.fields(schema)]
+
+
+def load_config(
+    schema: type[T],
+    files: Sequence[str | Path] = (),
+    overrides: Sequence[str] = (),
+    sections: Mapping[str, str] | None = None,
+) -> tuple[T, Any]:
+    """Build a config of type ``schema`` from defaults, YAML files (in order) and dotlist overrides.
+
+    Parameters
+    ----------
+    schema : dataclass type
+        The run config.
+    files : sequence of paths
+        YAML files merged in order; a later file wins.
+    overrides : sequence of str
+        ``key=value`` strings (omegaconf dotlist), applied last.
+    sections : mapping, optional
+        ``{field: kind}`` for fields that hold component sections (``{name: ..., <options>}``); each is
+        checked against the named component's config dataclass.
+
+    Returns
+    -------
+    (config, resolved) : (schema instance, DictConfig)
+        The typed config, and the resolved DictConfig to save next to the outputs.
+    """
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    srcs = ConfigSources()
+    base = OmegaConf.structured(schema)  # dataclass nodes reject unknown keys; dict-typed sections stay open
+    for f in files:
+        p = Path(f)
+        if not p.is_file():
+            raise ConfigError(f"config file {str(p)!r} does not exist")
+        try:
+            y = OmegaConf.load(p)
+        except Exception as exc:
+            raise ConfigError(f"{p}: not valid YAML: {exc}") from exc
+        if not isinstance(y, Mapping) and y is not None and not OmegaConf.is_dict(y):
+            raise ConfigError(f"{p}: the top level must be a mapping of keys to values")
+        srcs.add(str(p), y)
+        try:
+            base = OmegaConf.merge(base, y)
+        except OmegaConfBaseException as exc:
+            raise _omega_error(exc, str(p), schema.__name__, _fields(schema)) from exc
+    if overrides:
+        for o in overrides:
+            if "=" not in o:
+                raise ConfigError(f"command line: override {o!r} must look like key=value")
+        try:
+            dot = OmegaConf.from_dotlist(list(overrides))
+        except OmegaConfBaseException as exc:
+            raise ConfigError(f"command line: cannot parse overrides {list(overrides)}: {exc}") from exc
+        srcs.add("command line", dot)
+        try:
+            base = OmegaConf.merge(base, dot)
+        except OmegaConfBaseException as exc:
+            raise _omega_error(exc, "command line", schema.__name__, _fields(schema)) from exc
+    try:
+        obj = OmegaConf.to_object(base)
+    except OmegaConfBaseException as exc:
+        key = getattr(exc, "full_key", "?")
+        raise ConfigError(f"{srcs.origin(str(key))}: {exc}") from exc
+    for field, kind in (sections or {}).items():
+        section = getattr(obj, field)
+        resolved = resolve_section(kind, section, where=lambda k, f=field: srcs.origin(f"{f}.{k}"))
+        setattr(obj, field, resolved)
+        options = dataclasses.asdict(resolved.config) if resolved.config is not None else {}
+        from omegaconf import open_dict
+
+        with open_dict(base):
+            base[field] = {"name": resolved.name, **options}
+    return obj, base
+
+
+def resolve_section(kind: str, section: Any, where=lambda key: "config") -> dict:
+    """Check a component section ``{name: ..., <options>}`` against the named component.
+
+    Returns
+    -------
+    Choice
+        The component name and its config dataclass instance (or ``None``).
+    """
+    from .registry import get_registry
+
+    if isinstance(section, str):
+        section = {"name": section}
+    if not isinstance(section, Mapping) or "name" not in section:
+        raise ConfigError(
+            f"{where('name')}: a {kind} section needs a 'name' key naming a registered component"
+        )
+    opts = {k: v for k, v in section.items() if k != "name"}
+    try:
+        comp = get_registry().get(kind, str(section["name"]))
+    except ConfigError:
+        raise
+    except Exception as exc:
+        from .errors import UnknownComponentError
+
+        if isinstance(exc, UnknownComponentError):
+            raise ConfigError(f"{where('name')}: {exc}") from exc
+        raise
+    cfg = component_config(comp, opts, where=where)
+    return Choice(comp.name, cfg)
+
+
+def component_config(comp, options: Any = None, where=lambda key: "config") -> Any:
+    """Return the component's config dataclass instance with ``options`` (a mapping or instance) applied."""
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    if comp.config is None:
+        if options:
+            keys = list(options) if isinstance(options, Mapping) else [type(options).__name__]
+            raise ConfigError(
+                f"{where(keys[0])}: {comp.kind[:-1]} {comp.name!r} takes no options (got {keys})"
+            )
+        return None
+    if options is None:
+        return comp.config()
+    if isinstance(options, comp.config):
+        return options
+    base = OmegaConf.structured(comp.config)
+    OmegaConf.set_struct(base, True)
+    if not isinstance(options, Mapping) and not OmegaConf.is_dict(options):
+        raise ConfigError(
+            f"{where('?')}: options for {comp.name!r} must be a mapping, got {type(options).__name__}"
+        )
+    valid = _fields(comp.config)
+    for k in options:
+        if k not in valid:
+            raise ConfigError(
+                f"{where(k)}: unknown key {k!r} for {comp.kind[:-1]} {comp.name!r}; valid keys: {', '.join(valid)}"
+            )
+    try:
+        merged = OmegaConf.merge(base, options)
+        return OmegaConf.to_object(merged)
+    except OmegaConfBaseException as exc:
+        key = str(getattr(exc, "full_key", "?"))
+        raise _omega_error(exc, where(key), f"{comp.kind[:-1]} {comp.name!r}", valid) from exc
+
+
+def to_yaml(cfg: Any) -> str:
+    """Render a dataclass instance/type or DictConfig as YAML."""
+    from omegaconf import OmegaConf
+
+    if isinstance(cfg, type) and dataclasses.is_dataclass(cfg):
+        cfg = OmegaConf.structured(cfg)
+    elif dataclasses.is_dataclass(cfg):
+        cfg = OmegaConf.structured(cfg)
+    return OmegaConf.to_yaml(cfg)
+
+
+def save_resolved(cfg: Any, out_dir: str | Path, name: str = "config.yaml") -> Path:
+    """Write the resolved config next to a run's outputs (atomically)."""
+    from .files import atomic_write_text
+
+    return atomic_write_text(Path(out_dir) / name, to_yaml(cfg))

@@ -1,0 +1,1 @@
+"""Geometry shared by every plugin: rotations, sampling, distances (torch; imported on use)."""

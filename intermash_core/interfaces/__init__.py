@@ -1,0 +1,22 @@
+"""Abstract interfaces every component implements (documented with shapes; see ``docs/architecture.md``)."""
+
+from .embodiment import HandEmbodiment, SurfaceSamples
+from .evaluator import EvalReport, Evaluator
+from .generator import Generator
+from .objects import GraspFormat, ObjectSet
+from .representation import DecodedGeometry, EncodedTokens, FeatureGroup, Representation, TokenLayout
+
+__all__ = [
+    "HandEmbodiment",
+    "SurfaceSamples",
+    "Representation",
+    "TokenLayout",
+    "FeatureGroup",
+    "EncodedTokens",
+    "DecodedGeometry",
+    "Generator",
+    "Evaluator",
+    "EvalReport",
+    "ObjectSet",
+    "GraspFormat",
+]

@@ -1,0 +1,186 @@
+"""Registries of named components, filled from the ``register_*`` hooks.
+
+A component is a factory plus its typed config dataclass, attributed to the plugin (and distribution)
+that registered it. Looking up an unknown name raises
+:class:`~intermash_core.errors.UnknownComponentError` with the known names; registering a name twice raises
+:class:`~intermash_core.errors.DuplicateComponentError` with both sources.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from .errors import DuplicateComponentError, PluginError, UnknownComponentError
+
+__all__ = ["KINDS", "Component", "Registry", "get_registry", "reset_registry", "create"]
+
+#: kind (as used in configs and ``intermash plugins``) -> hook name
+KINDS: dict[str, str] = {
+    "hands": "register_hands",
+    "representations": "register_representations",
+    "generators": "register_generators",
+    "evaluators": "register_evaluators",
+    "object_sets": "register_object_sets",
+    "grasp_formats": "register_grasp_formats",
+}
+
+_SINGULAR = {
+    "hands": "hand",
+    "representations": "representation",
+    "generators": "generator",
+    "evaluators": "evaluator",
+    "object_sets": "object set",
+    "grasp_formats": "grasp format",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Component:
+    """One registered component.
+
+    Attributes
+    ----------
+    kind, name : str
+        Where it is registered (``"hands"``, ``"allegro"``).
+    factory : callable
+        ``factory(config) -> instance``.
+    config : type or None
+        The component's config dataclass (an omegaconf structured config); ``None`` means no options.
+    plugin, distribution : str
+        Who registered it.
+    description : str
+        One line for ``intermash plugins``.
+    """
+
+    kind: str
+    name: str
+    factory: Callable[[Any], Any]
+    config: type | None
+    plugin: str
+    distribution: str
+    description: str = ""
+
+    def default_config(self) -> Any:
+        """Return a fresh default config instance (or ``None``)."""
+        return self.config() if self.config is not None else None
+
+
+class Registry:
+    """All components of all kinds, plus the registered hand directories."""
+
+    def __init__(self, pm):
+        self._pm = pm
+        self._kinds: dict[str, dict[str, Component]] = {}
+        self._hand_dirs: list[tuple[Path, str]] | None = None
+
+    # -- building ------------------------------------------------------------------------------------
+    def _collect(self, kind: str) -> dict[str, Component]:
+        from .plugins import plugin_sources
+
+        hook = getattr(self._pm.hook, KINDS[kind])
+        found: dict[str, Component] = {}
+        # Call each implementation with a register callback bound to that plugin, so every component
+        # is attributed to the plugin that registered it.
+        for impl in reversed(hook.get_hookimpls()):
+            plugin_name = self._pm.get_name(impl.plugin) or repr(impl.plugin)
+            dist, _ = plugin_sources(plugin_name)
+
+            def register(name, factory, config=None, description="", _p=plugin_name, _d=dist):
+                if not isinstance(name, str) or not name:
+                    raise PluginError(
+                        f"plugin {_p!r} registered a {_SINGULAR[kind]} with an invalid name {name!r}"
+                    )
+                if config is not None and not dataclasses.is_dataclass(config):
+                    raise PluginError(
+                        f"plugin {_p!r}: config for {_SINGULAR[kind]} {name!r} must be a dataclass type"
+                    )
+                if name in found:
+                    prev = found[name]
+                    raise DuplicateComponentError(
+                        _SINGULAR[kind],
+                        name,
+                        f"plugin {prev.plugin!r} ({prev.distribution})",
+                        f"plugin {_p!r} ({_d})",
+                    )
+                found[name] = Component(kind, name, factory, config, _p, _d, description)
+
+            kwargs = {"register": register}
+            impl.function(**{a: kwargs[a] for a in impl.argnames if a in kwargs})
+        return found
+
+    def components(self, kind: str) -> dict[str, Component]:
+        """Return ``{name: Component}`` for one kind (built on first use)."""
+        if kind not in KINDS:
+            raise UnknownComponentError("component kind", kind, list(KINDS))
+        if kind not in self._kinds:
+            self._kinds[kind] = self._collect(kind)
+        return self._kinds[kind]
+
+    def get(self, kind: str, name: str) -> Component:
+        """Return one component; an unknown name raises with the list of known names."""
+        comps = self.components(kind)
+        if name not in comps:
+            raise UnknownComponentError(_SINGULAR[kind], name, list(comps))
+        return comps[name]
+
+    def names(self, kind: str) -> list[str]:
+        return sorted(self.components(kind))
+
+    def hand_dirs(self) -> list[tuple[Path, str]]:
+        """Return ``[(directory, plugin)]`` from ``register_hand_dirs`` plus ``INTERMASH_HAND_DIRS``.
+
+        ``INTERMASH_HAND_DIRS`` is a ``os.pathsep``-separated list of directories holding user hands.
+        """
+        import os
+
+        if self._hand_dirs is None:
+            dirs: list[tuple[Path, str]] = []
+            for impl in reversed(self._pm.hook.register_hand_dirs.get_hookimpls()):
+                plugin_name = self._pm.get_name(impl.plugin) or repr(impl.plugin)
+                impl.function(register=lambda p, _n=plugin_name: dirs.append((Path(p), _n)))
+            for p in os.environ.get("INTERMASH_HAND_DIRS", "").split(os.pathsep):
+                if p.strip():
+                    dirs.append((Path(p).expanduser(), "INTERMASH_HAND_DIRS"))
+            seen, unique = set(), []
+            for d, n in dirs:
+                key = d.resolve() if d.exists() else d
+                if key not in seen:
+                    seen.add(key)
+                    unique.append((d, n))
+            self._hand_dirs = unique
+        return self._hand_dirs
+
+
+_lock = threading.Lock()
+_registry: Registry | None = None
+
+
+def get_registry() -> Registry:
+    """Return the process-wide registry (loads plugins on first use)."""
+    global _registry
+    from .plugins import get_plugin_manager
+
+    with _lock:
+        if _registry is None:
+            _registry = Registry(get_plugin_manager())
+        return _registry
+
+
+def reset_registry() -> None:
+    """Forget all collected components (they are collected again on next use)."""
+    global _registry
+    with _lock:
+        _registry = None
+
+
+def create(kind: str, name: str, config: Any = None) -> Any:
+    """Build a component by name with its default config, or with ``config`` (a dataclass or mapping)."""
+    from .config import component_config
+
+    comp = get_registry().get(kind, name)
+    cfg = component_config(comp, config)
+    return comp.factory(cfg)

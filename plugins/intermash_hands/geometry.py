@@ -1,0 +1,119 @@
+"""Link geometry as triangle meshes (in link frames), and area-weighted surface sampling."""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+from intermash_core.errors import HandAssetError
+
+from .description import Geometry, RobotDescription
+
+__all__ = ["geometry_mesh", "link_meshes", "sample_surface", "merge"]
+
+_MESH_CACHE: dict[tuple, trimesh.Trimesh] = {}
+
+
+def _load_mesh_file(path, scale) -> trimesh.Trimesh:
+    key = (str(path), tuple(scale), path.stat().st_mtime_ns if path.exists() else 0)
+    if key not in _MESH_CACHE:
+        try:
+            m = trimesh.load(str(path), force="mesh", process=False)
+        except Exception as exc:
+            raise HandAssetError(f"mesh {path} could not be read: {exc}") from None
+        if not isinstance(m, trimesh.Trimesh) or len(m.faces) == 0:
+            raise HandAssetError(f"mesh {path} has no triangles")
+        v = np.asarray(m.vertices, dtype=np.float64) * np.asarray(scale, dtype=np.float64)
+        f = np.asarray(m.faces, dtype=np.int64)
+        if np.prod(np.sign(scale)) < 0:  # a reflection flips the winding
+            f = f[:, ::-1]
+        _MESH_CACHE[key] = trimesh.Trimesh(v, f, process=False)
+    return _MESH_CACHE[key].copy()
+
+
+def geometry_mesh(g: Geometry) -> trimesh.Trimesh:
+    """Triangle mesh of one geometry element, in its link's frame."""
+    if g.kind == "box":
+        m = trimesh.creation.box(extents=g.size)
+    elif g.kind == "sphere":
+        m = trimesh.creation.icosphere(subdivisions=3, radius=g.radius)
+    elif g.kind == "cylinder":
+        m = trimesh.creation.cylinder(radius=g.radius, height=g.length, sections=32)
+    elif g.kind == "capsule":
+        m = trimesh.creation.capsule(height=g.length, radius=g.radius, count=[16, 16])
+    elif g.kind == "ellipsoid":
+        m = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
+        m.vertices = m.vertices * np.asarray(g.size)
+    elif g.kind == "mesh":
+        if g.vertices is not None:
+            m = trimesh.Trimesh(g.vertices * np.asarray(g.scale), g.faces, process=False)
+        else:
+            m = _load_mesh_file(g.path, g.scale)
+    else:  # pragma: no cover - description validates kinds
+        raise HandAssetError(f"unsupported geometry kind {g.kind!r}")
+    m = trimesh.Trimesh(np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64), process=False)
+    m.apply_transform(g.origin)
+    return m
+
+
+def link_meshes(desc: RobotDescription, which: str = "surface") -> dict[str, list[trimesh.Trimesh]]:
+    """Meshes per link in link frames.
+
+    ``which='surface'`` prefers visual geometry (the true surface) and falls back to collision geometry;
+    ``which='collision'`` prefers collision geometry and falls back to visual geometry.
+    """
+    out: dict[str, list[trimesh.Trimesh]] = {}
+    for name, link in desc.links.items():
+        first, second = (link.visuals, link.collisions) if which == "surface" else (link.collisions, link.visuals)
+        geoms = first or second
+        ms = [geometry_mesh(g) for g in geoms]
+        ms = [m for m in ms if len(m.faces) and m.area > 1e-10]
+        if ms:
+            out[name] = ms
+    return out
+
+
+def merge(meshes: list[trimesh.Trimesh]) -> trimesh.Trimesh:
+    if len(meshes) == 1:
+        return meshes[0]
+    v, f, off = [], [], 0
+    for m in meshes:
+        v.append(m.vertices)
+        f.append(m.faces + off)
+        off += len(m.vertices)
+    return trimesh.Trimesh(np.concatenate(v), np.concatenate(f), process=False)
+
+
+def sample_surface(
+    meshes: list[trimesh.Trimesh], n: int, seed: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Area-weighted samples over several meshes (deterministic by ``seed``).
+
+    Returns
+    -------
+    mesh_index : (n,) int64
+    face_index : (n,) int64
+    barycentric : (n, 3) float64
+    points : (n, 3) float64
+    normals : (n, 3) float64 (face normals)
+    """
+    rng = np.random.default_rng(seed)
+    areas = np.concatenate([m.area_faces for m in meshes])
+    owners = np.concatenate([np.full(len(m.faces), i) for i, m in enumerate(meshes)])
+    local_face = np.concatenate([np.arange(len(m.faces)) for m in meshes])
+    p = areas / areas.sum()
+    pick = rng.choice(len(areas), size=n, p=p)
+    u, v = rng.random(n), rng.random(n)
+    su = np.sqrt(u)
+    bary = np.stack([1 - su, su * (1 - v), su * v], axis=1)
+    mesh_index, face_index = owners[pick], local_face[pick]
+    points = np.empty((n, 3))
+    normals = np.empty((n, 3))
+    for i, m in enumerate(meshes):
+        sel = mesh_index == i
+        if not sel.any():
+            continue
+        tri = m.triangles[face_index[sel]]  # (k, 3, 3)
+        points[sel] = np.einsum("kj,kjd->kd", bary[sel], tri)
+        normals[sel] = m.face_normals[face_index[sel]]
+    return mesh_index.astype(np.int64), face_index.astype(np.int64), bary, points, normals

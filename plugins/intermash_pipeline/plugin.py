@@ -1,0 +1,29 @@
+"""hookimpls of the ``pipeline`` plugin: ``intermash quickstart``."""
+
+from __future__ import annotations
+
+from intermash_core import hookimpl
+
+
+def _cmd_quickstart(args) -> int:
+    import json
+
+    from intermash_core.config import load_config
+
+    from .quickstart import QuickstartConfig, run_quickstart
+
+    overrides = list(args.overrides) + ([f"out={args.out}"] if args.out else [])
+    cfg, _ = load_config(QuickstartConfig, args.config or [], overrides)
+    report = run_quickstart(cfg, progress=lambda m: print(m, flush=True))
+    print(json.dumps(report, indent=2))
+    print(f"report: {cfg.out}/report.json")
+    return 0
+
+
+@hookimpl
+def register_commands(subparsers):
+    p = subparsers.add_parser("quickstart", help="run the main job on the built-in defaults (small, CPU)")
+    p.add_argument("--out", default=None, help="output folder (default runs/quickstart)")
+    p.add_argument("--config", action="append", help="YAML config file(s)")
+    p.add_argument("overrides", nargs="*", help="key=value overrides")
+    p.set_defaults(func=_cmd_quickstart)

@@ -1,0 +1,69 @@
+"""Shared fixtures. Caches and the user's intermash home go to temporary folders, never ../shared."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED_ASSETS = REPO.parent / "shared" / "assets"
+
+# Before anything imports intermash: a private home (user hands, user config) and caches for the test run.
+_TMP = Path(tempfile.mkdtemp(prefix="intermash-tests-"))
+os.environ["INTERMASH_HOME"] = str(_TMP / "home")
+os.environ.pop("INTERMASH_CONFIG", None)
+os.environ.pop("INTERMASH_HAND_DIRS", None)
+os.environ.setdefault("INTERMASH_CACHE_DIR", str(REPO / ".cache" / "intermash"))
+os.environ.setdefault("MPLCONFIGDIR", str(REPO / ".cache" / "matplotlib"))
+os.environ.setdefault("TORCHINDUCTOR_CACHE_DIR", str(REPO / ".cache" / "torchinductor"))
+os.environ.setdefault("XDG_CACHE_HOME", str(REPO / ".cache" / "xdg"))
+
+
+def pytest_configure(config):
+    import sys
+
+    sys._called_from_test = True  # noqa: SLF001 - documented marker for plugins that care
+
+
+@pytest.fixture(scope="session")
+def shared_assets() -> Path:
+    """``../shared/assets``; tests that need it skip (naming the path) when it is absent."""
+    if not SHARED_ASSETS.is_dir():
+        pytest.skip(f"reference assets not found at {SHARED_ASSETS}")
+    return SHARED_ASSETS
+
+
+@pytest.fixture
+def fresh_registry():
+    """Forget collected components before and after a test that changes plugins or hand folders."""
+    from intermash_core.plugins import reset_plugin_manager
+
+    reset_plugin_manager()
+    yield
+    reset_plugin_manager()
+
+
+@pytest.fixture(scope="session")
+def asset_hands(shared_assets, tmp_path_factory):
+    """The real hands in ../shared/assets, added with ``intermash hand add`` (no code), by name."""
+    from intermash_hands.cli import add_hand
+
+    from intermash_core.plugins import reset_plugin_manager
+
+    out = tmp_path_factory.mktemp("asset-hands")
+    specs = {
+        "ref_allegro": "hands/allegro/allegro_hand_right.urdf",
+        "ref_shadow": "hands/shadowhand/shadow_hand_right.urdf",
+        "ref_barrett": "hands/barrett/model.urdf",
+        "ref_shadow_sr_grasp": "hands/shadowhand_sr_grasp/urdf/shadowhand.urdf",
+        "ref_shadow_mjcf": "hands/shadowhand_dexgraspnet_mjcf/mjcf/shadow_hand_wrist_free.xml",
+    }
+    paths = {}
+    for name, rel in specs.items():
+        mp, _ = add_hand(shared_assets / rel, name, out=out, force=True)
+        paths[name] = mp
+    reset_plugin_manager()
+    return paths

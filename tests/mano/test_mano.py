@@ -1,0 +1,185 @@
+"""The MANO plugin on a structurally valid synthetic model file written by the test (no MANO data ships).
+
+The synthetic model is built from the built-in human hand (same 16-joint topology): its link meshes become the
+template mesh, each vertex skinned to its link's MANO joint, plus random shape and pose blend shapes. It is
+saved both as a chumpy-style pickle (read without chumpy) and as an .npz conversion.
+"""
+
+from __future__ import annotations
+
+import pickle
+import sys
+import types
+
+import numpy as np
+import pytest
+import torch
+
+from intermash_core.testing import EmbodimentContract
+
+JOINTS = ("wrist", "index1", "index2", "index3", "middle1", "middle2", "middle3", "pinky1", "pinky2", "pinky3",
+          "ring1", "ring2", "ring3", "thumb1", "thumb2", "thumb3")
+
+
+def synthetic_mano(seed=0) -> dict:
+    from intermash_core import create
+
+    h = create("hands", "human", {"dtype": "float64"})
+    q = h.template_q[None] * 0
+    T = h.link_poses(q)[0].numpy()
+    verts, faces, owner = [], [], []
+    for ln, mesh in h.surface_meshes.items():
+        j = ln if ln in JOINTS else ("wrist" if ln == "wrist" else None)
+        if j is None:
+            continue
+        v = mesh.vertices @ T[h.link_index(ln), :3, :3].T + T[h.link_index(ln), :3, 3]
+        faces.append(mesh.faces + sum(len(x) for x in verts))
+        verts.append(v)
+        owner += [JOINTS.index(j)] * len(v)
+    V0 = sum(len(v) for v in verts)
+    joints = np.stack([T[h.link_index(j), :3, 3] for j in JOINTS])
+    v_template = np.concatenate(verts + [joints])  # joint locations appended as unused vertices
+    V = len(v_template)
+    owner = np.array(owner + list(range(16)))
+    weights = np.zeros((V, 16))
+    weights[np.arange(V), owner] = 1.0
+    J_reg = np.zeros((16, V))
+    J_reg[np.arange(16), V0 + np.arange(16)] = 1.0
+    rng = np.random.default_rng(seed)
+    kintree = np.array([[2**32 - 1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 0, 10, 11, 0, 13, 14], list(range(16))], dtype=np.int64)
+    return {
+        "v_template": v_template, "f": np.concatenate(faces).astype(np.int64), "weights": weights,
+        "J_regressor": J_reg, "kintree_table": kintree,
+        "shapedirs": rng.normal(scale=1e-3, size=(V, 3, 10)), "posedirs": rng.normal(scale=1e-4, size=(V, 3, 135)),
+        "hands_components": np.eye(45), "hands_mean": np.zeros(45),
+    }
+
+
+def write_chumpy_pickle(model: dict, path):
+    """Write a pickle whose arrays are chumpy ``Ch`` objects and whose regressor is a scipy sparse matrix."""
+    import scipy.sparse
+
+    mod = types.ModuleType("chumpy")
+    ch = types.ModuleType("chumpy.ch")
+
+    class Ch:
+        def __init__(self, x):
+            self.x = x
+
+        def __reduce__(self):
+            return (Ch, (None,), {"x": self.x})
+
+    Ch.__module__ = "chumpy.ch"
+    Ch.__qualname__ = "Ch"
+    ch.Ch = Ch
+    mod.ch = ch
+    sys.modules["chumpy"], sys.modules["chumpy.ch"] = mod, ch
+    try:
+        d = dict(model)
+        for k in ("v_template", "shapedirs", "posedirs", "hands_components"):
+            d[k] = Ch(d[k])
+        d["J_regressor"] = scipy.sparse.csc_matrix(d["J_regressor"])
+        d["bs_style"], d["bs_type"] = "lbs", "lrotmin"
+        with open(path, "wb") as f:
+            pickle.dump(d, f, protocol=2)
+    finally:
+        del sys.modules["chumpy"], sys.modules["chumpy.ch"]
+
+
+@pytest.fixture(scope="module")
+def model_files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("mano")
+    m = synthetic_mano()
+    write_chumpy_pickle(m, d / "MANO_RIGHT.pkl")
+    np.savez(d / "mano_right.npz", **m)
+    return m, d / "MANO_RIGHT.pkl", d / "mano_right.npz"
+
+
+def test_pickle_and_npz_give_the_same_model(model_files):
+    from intermash_mano.model import load_mano_model
+
+    m, pkl, npz = model_files
+    a, b = load_mano_model(pkl), load_mano_model(npz)
+    for k in ("v_template", "J_regressor", "weights", "shapedirs", "posedirs"):
+        np.testing.assert_array_equal(a[k], b[k])
+        np.testing.assert_array_equal(a[k], m[k])
+
+
+def test_foreign_pickles_are_refused(tmp_path):
+    from intermash_core.errors import DataFormatError
+    from intermash_mano.model import load_mano_model
+
+    p = tmp_path / "evil.pkl"
+    with open(p, "wb") as f:
+        pickle.dump({"v_template": types.SimpleNamespace(a=1)}, f)
+    with pytest.raises(DataFormatError, match="not allowed"):
+        load_mano_model(p)
+
+
+def test_rest_pose_and_shape(model_files):
+    from intermash_mano.embodiment import ManoHand
+
+    m, pkl, _ = model_files
+    h = ManoHand(pkl, dtype="float64")
+    v = h.vertices(torch.zeros(1, 45, dtype=torch.float64))[0].numpy()
+    np.testing.assert_allclose(v, m["v_template"] - m["v_template"][-16], atol=1e-12)
+    betas = [0.5] + [0.0] * 9
+    hs = ManoHand(pkl, betas=betas, dtype="float64")
+    vs = hs.vertices(torch.zeros(1, 45, dtype=torch.float64))[0].numpy()
+    expected = m["v_template"] + 0.5 * m["shapedirs"][:, :, 0]
+    np.testing.assert_allclose(vs, expected - expected[-16], atol=1e-12)
+
+
+def test_skinning_rotates_a_finger_rigidly(model_files):
+    from intermash_mano.embodiment import ManoHand
+
+    m, pkl, _ = model_files
+    h = ManoHand(pkl, dtype="float64")
+    h._posedirs.zero_()  # pure LBS for this check
+    q = torch.zeros(1, 45, dtype=torch.float64)
+    q[0, 3 * 2 : 3 * 3] = torch.tensor([0.7, 0.0, 0.0], dtype=torch.float64)  # index3 (joint 3) about x
+    v = h.vertices(q)[0].numpy()
+    v0 = m["v_template"] - m["v_template"][-16]
+    sel = np.argmax(m["weights"], 1) == 3
+    J3 = v0[-16 + 3]
+    c, s = np.cos(0.7), np.sin(0.7)
+    R = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    np.testing.assert_allclose(v[sel], (v0[sel] - J3) @ R.T + J3, atol=1e-12)
+    others = np.argmax(m["weights"], 1) < 3
+    np.testing.assert_allclose(v[others], v0[others], atol=1e-12)
+
+
+def test_gradients_reach_pose(model_files):
+    from intermash_mano.embodiment import ManoHand
+
+    _, pkl, _ = model_files
+    h = ManoHand(pkl, dtype="float64")
+    q = (torch.rand(2, 45, dtype=torch.float64) * 0.4).requires_grad_(True)
+    s = h.surface_samples(300, seed=0)
+    h.surface_points(q, s).sum().backward()
+    assert torch.isfinite(q.grad).all() and q.grad.abs().sum() > 0
+
+
+def test_registered_factory_needs_a_model_path(monkeypatch):
+    from intermash_core import create
+    from intermash_core.errors import MissingDependencyError
+
+    monkeypatch.delenv("INTERMASH_MANO_MODEL", raising=False)
+    with pytest.raises(MissingDependencyError, match="mano.is.tue.mpg.de"):
+        create("hands", "mano")
+
+
+class TestManoContract(EmbodimentContract):
+    fk_tol32 = 5e-5
+
+    @pytest.fixture(scope="class")
+    @classmethod
+    def hand(cls, tmp_path_factory):
+        from intermash_core import create
+
+        d = tmp_path_factory.mktemp("mano-contract")
+        np.savez(d / "m.npz", **synthetic_mano(1))
+        return create("hands", "mano", {"model_path": str(d / "m.npz"), "dtype": "float64"})
+
+    def test_fk_shapes_and_rigidity(self, hand):  # link frames of MANO are rigid too
+        super().test_fk_shapes_and_rigidity(hand)
