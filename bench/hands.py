@@ -37,14 +37,14 @@ def main(argv=None) -> int:
         s = h.surface_samples(args.points, seed=0)
         q = h.random_q(args.configs, generator=torch.Generator().manual_seed(0)).to(args.device)
 
-        def run():
+        def run(h=h, q=q, s=s):
             with torch.no_grad():
                 p = h.surface_points(q, s)
             if args.device.startswith("cuda"):
                 torch.cuda.synchronize()
             return p
 
-        def fk():
+        def fk(h=h, q=q):
             with torch.no_grad():
                 T = h.link_poses(q)
             if args.device.startswith("cuda"):
@@ -53,15 +53,34 @@ def main(argv=None) -> int:
 
         t = timeit(run, repeats=5, warmup=2)
         t_fk = timeit(fk, repeats=5, warmup=2)
-        rows.append({"hand": name, "configs": args.configs, "seconds_per_config": t / args.configs,
-                     "points_per_config": args.points, "links": len(h.link_names), "seconds_total": t,
-                     "fk_only_seconds_total": t_fk})
+        rows.append(
+            {
+                "hand": name,
+                "configs": args.configs,
+                "seconds_per_config": t / args.configs,
+                "points_per_config": args.points,
+                "links": len(h.link_names),
+                "seconds_total": t,
+                "fk_only_seconds_total": t_fk,
+            }
+        )
     fastest = min(r["seconds_per_config"] for r in rows)
     for r in rows:
         r["ratio_to_fastest"] = r["seconds_per_config"] / fastest
-    print_table(rows, ["hand", "configs", "points_per_config", "links", "fk_only_seconds_total", "seconds_total",
-                       "seconds_per_config", "ratio_to_fastest"],
-                f"FK + surface points, {args.device} {args.dtype}, threads={torch.get_num_threads()}")
+    print_table(
+        rows,
+        [
+            "hand",
+            "configs",
+            "points_per_config",
+            "links",
+            "fk_only_seconds_total",
+            "seconds_total",
+            "seconds_per_config",
+            "ratio_to_fastest",
+        ],
+        f"FK + surface points, {args.device} {args.dtype}, threads={torch.get_num_threads()}",
+    )
     write_json(args.json, rows, device=args.device, dtype=args.dtype)
     return 0
 

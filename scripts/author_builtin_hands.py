@@ -82,9 +82,22 @@ class Hand:
     def link(self, name, *meshes):
         self.links.append((name, list(meshes)))
 
-    def joint(self, name, jtype, parent, child, xyz=(0, 0, 0), rpy=(0, 0, 0), axis=None, limit=None, mimic=None):
-        self.joints.append(dict(name=name, type=jtype, parent=parent, child=child, xyz=xyz, rpy=rpy, axis=axis,
-                                limit=limit, mimic=mimic))
+    def joint(
+        self, name, jtype, parent, child, xyz=(0, 0, 0), rpy=(0, 0, 0), axis=None, limit=None, mimic=None
+    ):
+        self.joints.append(
+            dict(
+                name=name,
+                type=jtype,
+                parent=parent,
+                child=child,
+                xyz=xyz,
+                rpy=rpy,
+                axis=axis,
+                limit=limit,
+                mimic=mimic,
+            )
+        )
 
     def write(self, folder: Path, header: str) -> Path:
         if folder.exists():
@@ -97,19 +110,31 @@ class Hand:
                 fn = f"meshes/{lname}{'' if len(meshes) == 1 else f'_{k}'}.obj"
                 m.export(folder / fn)
                 for tag in ("visual", "collision"):
-                    out.append(f"    <{tag}><geometry><mesh filename=\"{fn}\"/></geometry></{tag}>")
+                    out.append(f'    <{tag}><geometry><mesh filename="{fn}"/></geometry></{tag}>')
             out.append("  </link>")
         for j in self.joints:
             out.append(f'  <joint name="{j["name"]}" type="{j["type"]}">')
             out.append(f'    <parent link="{j["parent"]}"/>')
             out.append(f'    <child link="{j["child"]}"/>')
-            out.append('    <origin xyz="{} {} {}" rpy="{} {} {}"/>'.format(*[repr(float(v)) for v in (*j["xyz"], *j["rpy"])]))
+            out.append(
+                '    <origin xyz="{} {} {}" rpy="{} {} {}"/>'.format(
+                    *[repr(float(v)) for v in (*j["xyz"], *j["rpy"])]
+                )
+            )
             if j["axis"] is not None:
                 out.append('    <axis xyz="{} {} {}"/>'.format(*[repr(float(v)) for v in j["axis"]]))
             if j["limit"] is not None:
-                out.append('    <limit lower="{!r}" upper="{!r}" effort="10" velocity="3"/>'.format(*map(float, j["limit"])))
+                out.append(
+                    '    <limit lower="{!r}" upper="{!r}" effort="10" velocity="3"/>'.format(
+                        *map(float, j["limit"])
+                    )
+                )
             if j["mimic"] is not None:
-                out.append('    <mimic joint="{}" multiplier="{!r}" offset="0"/>'.format(j["mimic"][0], float(j["mimic"][1])))
+                out.append(
+                    '    <mimic joint="{}" multiplier="{!r}" offset="0"/>'.format(
+                        j["mimic"][0], float(j["mimic"][1])
+                    )
+                )
             out.append("  </joint>")
         out.append("</robot>")
         path = folder / f"{self.name}.urdf"
@@ -122,9 +147,11 @@ class Hand:
 # ------------------------------------------------------------------------------------------------
 def allegro() -> Hand:
     h = Hand("allegro", "allegro_hand_right")
-    h.link("base_link",
-           rounded_box([-0.0295, -0.0560, -0.046], [0.0113, 0.0560, 0.0015], 0.006),
-           rounded_box([-0.0295, -0.0520, -0.095], [0.0113, 0.0300, -0.040], 0.006))
+    h.link(
+        "base_link",
+        rounded_box([-0.0295, -0.0560, -0.046], [0.0113, 0.0560, 0.0015], 0.006),
+        rounded_box([-0.0295, -0.0520, -0.095], [0.0113, 0.0300, -0.040], 0.006),
+    )
     h.link("palm")
     h.link("wrist")
     h.joint("palm_joint", "fixed", "base_link", "palm", xyz=(0, 0, -0.065))
@@ -134,8 +161,11 @@ def allegro() -> Hand:
     mid = lambda: rounded_box([-0.0098, -0.0134, -0.003], [0.0098, 0.0134, 0.0420], 0.007)  # noqa: E731
     dist = lambda: rounded_box([-0.0098, -0.0134, -0.003], [0.0098, 0.0134, 0.0160], 0.006)  # noqa: E731
     tip = lambda: capsule([0, 0, -0.0160], [0, 0, -0.0118], 0.0118)  # noqa: E731
-    fingers = [(0, (0, 0.0435, -0.001542), (-0.08726646255, 0, 0)), (4, (0, 0, 0.0007), (0, 0, 0)),
-               (8, (0, -0.0435, -0.001542), (0.08726646255, 0, 0))]
+    fingers = [
+        (0, (0, 0.0435, -0.001542), (-0.08726646255, 0, 0)),
+        (4, (0, 0, 0.0007), (0, 0, 0)),
+        (8, (0, -0.0435, -0.001542), (0.08726646255, 0, 0)),
+    ]
     for base, xyz, rpy in fingers:
         n = [f"{base + k}.0" for k in range(4)]
         h.link(f"link_{n[0]}", knuckle())
@@ -144,9 +174,36 @@ def allegro() -> Hand:
         h.link(f"link_{n[3]}", dist())
         h.link(f"link_{n[3]}_tip", tip())
         h.joint(f"joint_{n[0]}", "revolute", "base_link", f"link_{n[0]}", xyz, rpy, (0, 0, 1), (-0.47, 0.47))
-        h.joint(f"joint_{n[1]}", "revolute", f"link_{n[0]}", f"link_{n[1]}", (0, 0, 0.0164), (0, 0, 0), (0, 1, 0), (-0.196, 1.61))
-        h.joint(f"joint_{n[2]}", "revolute", f"link_{n[1]}", f"link_{n[2]}", (0, 0, 0.054), (0, 0, 0), (0, 1, 0), (-0.174, 1.709))
-        h.joint(f"joint_{n[3]}", "revolute", f"link_{n[2]}", f"link_{n[3]}", (0, 0, 0.0384), (0, 0, 0), (0, 1, 0), (-0.227, 1.618))
+        h.joint(
+            f"joint_{n[1]}",
+            "revolute",
+            f"link_{n[0]}",
+            f"link_{n[1]}",
+            (0, 0, 0.0164),
+            (0, 0, 0),
+            (0, 1, 0),
+            (-0.196, 1.61),
+        )
+        h.joint(
+            f"joint_{n[2]}",
+            "revolute",
+            f"link_{n[1]}",
+            f"link_{n[2]}",
+            (0, 0, 0.054),
+            (0, 0, 0),
+            (0, 1, 0),
+            (-0.174, 1.709),
+        )
+        h.joint(
+            f"joint_{n[3]}",
+            "revolute",
+            f"link_{n[2]}",
+            f"link_{n[3]}",
+            (0, 0, 0.0384),
+            (0, 0, 0),
+            (0, 1, 0),
+            (-0.227, 1.618),
+        )
         h.joint(f"joint_{n[3]}_tip", "fixed", f"link_{n[3]}", f"link_{n[3]}_tip", (0, 0, 0.0387))
     # thumb
     h.link("link_12.0", rounded_box([-0.0392, -0.0080, -0.0080], [0.0055, 0.0260, 0.0415], 0.008))
@@ -154,11 +211,46 @@ def allegro() -> Hand:
     h.link("link_14.0", rounded_box([-0.0098, -0.0134, -0.004], [0.0098, 0.0134, 0.0540], 0.007))
     h.link("link_15.0", rounded_box([-0.0098, -0.0134, -0.004], [0.0098, 0.0134, 0.0313], 0.007))
     h.link("link_15.0_tip", tip())
-    h.joint("joint_12.0", "revolute", "base_link", "link_12.0", (-0.0182, 0.019333, -0.045987),
-            (0, -1.65806278845, -1.5707963259), (-1, 0, 0), (0.263, 1.396))
-    h.joint("joint_13.0", "revolute", "link_12.0", "link_13.0", (-0.027, 0.005, 0.0399), (0, 0, 0), (0, 0, 1), (-0.105, 1.163))
-    h.joint("joint_14.0", "revolute", "link_13.0", "link_14.0", (0, 0, 0.0177), (0, 0, 0), (0, 1, 0), (-0.189, 1.644))
-    h.joint("joint_15.0", "revolute", "link_14.0", "link_15.0", (0, 0, 0.0514), (0, 0, 0), (0, 1, 0), (-0.162, 1.719))
+    h.joint(
+        "joint_12.0",
+        "revolute",
+        "base_link",
+        "link_12.0",
+        (-0.0182, 0.019333, -0.045987),
+        (0, -1.65806278845, -1.5707963259),
+        (-1, 0, 0),
+        (0.263, 1.396),
+    )
+    h.joint(
+        "joint_13.0",
+        "revolute",
+        "link_12.0",
+        "link_13.0",
+        (-0.027, 0.005, 0.0399),
+        (0, 0, 0),
+        (0, 0, 1),
+        (-0.105, 1.163),
+    )
+    h.joint(
+        "joint_14.0",
+        "revolute",
+        "link_13.0",
+        "link_14.0",
+        (0, 0, 0.0177),
+        (0, 0, 0),
+        (0, 1, 0),
+        (-0.189, 1.644),
+    )
+    h.joint(
+        "joint_15.0",
+        "revolute",
+        "link_14.0",
+        "link_15.0",
+        (0, 0, 0.0514),
+        (0, 0, 0),
+        (0, 1, 0),
+        (-0.162, 1.719),
+    )
     h.joint("joint_15.0_tip", "fixed", "link_15.0", "link_15.0_tip", (0, 0, 0.0543))
     return h
 
@@ -169,17 +261,41 @@ def allegro() -> Hand:
 def shadow() -> Hand:
     h = Hand("shadow", "shadow_hand_right")
     h.link("world")
-    h.link("forearm", cylinder(0.045, 0.0, 0.135), rounded_box([-0.035, -0.045, 0.13], [0.035, 0.025, 0.200], 0.01))
+    h.link(
+        "forearm",
+        cylinder(0.045, 0.0, 0.135),
+        rounded_box([-0.035, -0.045, 0.13], [0.035, 0.025, 0.200], 0.01),
+    )
     h.link("wrist", rounded_box([-0.0307, -0.0154, -0.0134], [0.0359, 0.0154, 0.0450], 0.010))
-    h.link("palm",
-           rounded_box([-0.0422, -0.0120, 0.0050], [0.0421, 0.0110, 0.0950], 0.008),
-           rounded_box([-0.0300, -0.0180, -0.0150], [0.0300, 0.0120, 0.0200], 0.010))
+    h.link(
+        "palm",
+        rounded_box([-0.0422, -0.0120, 0.0050], [0.0421, 0.0110, 0.0950], 0.008),
+        rounded_box([-0.0300, -0.0180, -0.0150], [0.0300, 0.0120, 0.0200], 0.010),
+    )
     h.link("ee_link")
     h.link("imu")
     h.joint("world_joint", "fixed", "world", "forearm", rpy=(0, 0, 1.57079))
-    h.joint("WRJ2", "revolute", "forearm", "wrist", (0, -0.01, 0.21301), (0, 0, 0), (0, 1, 0), (-0.523598775598, 0.174532925199))
+    h.joint(
+        "WRJ2",
+        "revolute",
+        "forearm",
+        "wrist",
+        (0, -0.01, 0.21301),
+        (0, 0, 0),
+        (0, 1, 0),
+        (-0.523598775598, 0.174532925199),
+    )
     h.joint("ee_fixed_joint", "fixed", "palm", "ee_link", rpy=(0, 0, -1.57079))
-    h.joint("WRJ1", "revolute", "wrist", "palm", (0, 0, 0.034), (0, 0, 0), (1, 0, 0), (-0.698131700798, 0.488692190558))
+    h.joint(
+        "WRJ1",
+        "revolute",
+        "wrist",
+        "palm",
+        (0, 0, 0.034),
+        (0, 0, 0),
+        (1, 0, 0),
+        (-0.698131700798, 0.488692190558),
+    )
     h.joint("palm_to_imu", "fixed", "palm", "imu", (0.01785, 0.00765, 0.049125), (-1.5707963, 3.141592, 0.0))
     J3 = (-0.261799387799, 1.57079632679)
     J12 = (0.0, 1.57079632679)
@@ -193,16 +309,45 @@ def shadow() -> Hand:
         h.link(f"{prefix}distal", capsule([0, 0, 0.0085], [0, 0, 0.0240], 0.0085))
         h.link(f"{prefix}tip")
         h.joint(f"{P}J4", "revolute", parent, f"{prefix}knuckle", xyz, (0, 0, 0), j4_axis, J4)
-        h.joint(f"{P}J3", "revolute", f"{prefix}knuckle", f"{prefix}proximal", (0, 0, 0), (0, 0, 0), (1, 0, 0), J3)
-        h.joint(f"{P}J2", "revolute", f"{prefix}proximal", f"{prefix}middle", (0, 0, 0.045), (0, 0, 0), (1, 0, 0), J12)
-        h.joint(f"{P}J1", "revolute", f"{prefix}middle", f"{prefix}distal", (0, 0, 0.025), (0, 0, 0), (1, 0, 0), J12)
+        h.joint(
+            f"{P}J3", "revolute", f"{prefix}knuckle", f"{prefix}proximal", (0, 0, 0), (0, 0, 0), (1, 0, 0), J3
+        )
+        h.joint(
+            f"{P}J2",
+            "revolute",
+            f"{prefix}proximal",
+            f"{prefix}middle",
+            (0, 0, 0.045),
+            (0, 0, 0),
+            (1, 0, 0),
+            J12,
+        )
+        h.joint(
+            f"{P}J1",
+            "revolute",
+            f"{prefix}middle",
+            f"{prefix}distal",
+            (0, 0, 0.025),
+            (0, 0, 0),
+            (1, 0, 0),
+            J12,
+        )
         h.joint(f"{P}tip", "fixed", f"{prefix}distal", f"{prefix}tip", (0, 0, 0.026))
 
     finger("ff", "palm", (0.033, 0, 0.095), (0, -1, 0))
     finger("mf", "palm", (0.011, 0, 0.099), (0, -1, 0))
     finger("rf", "palm", (-0.011, 0, 0.095), (0, 1, 0))
     h.link("lfmetacarpal", capsule([0.006, 0, 0.004], [0.050, 0, 0.035], 0.0105))
-    h.joint("LFJ5", "revolute", "palm", "lfmetacarpal", (-0.033, 0, 0.02071), (0, -0.9599, 0), (1, 0, 0), (0.0, 0.785398163397))
+    h.joint(
+        "LFJ5",
+        "revolute",
+        "palm",
+        "lfmetacarpal",
+        (-0.033, 0, 0.02071),
+        (0, -0.9599, 0),
+        (1, 0, 0),
+        (0.0, 0.785398163397),
+    )
     # the little finger hangs off the metacarpal; reuse the finger builder with the metacarpal as parent
     P = "LF"
     h.link("lfknuckle", hull_of_spheres([[0, 0, 0]], 0.009))
@@ -210,7 +355,16 @@ def shadow() -> Hand:
     h.link("lfmiddle", capsule([0, 0, 0.0], [0, 0, 0.0240], 0.0090))
     h.link("lfdistal", capsule([0, 0, 0.0085], [0, 0, 0.0240], 0.0085))
     h.link("lftip")
-    h.joint(f"{P}J4", "revolute", "lfmetacarpal", "lfknuckle", (0.053973, 0, 0.037795), (0, 0.9599, 0), (0, 1, 0), J4)
+    h.joint(
+        f"{P}J4",
+        "revolute",
+        "lfmetacarpal",
+        "lfknuckle",
+        (0.05397275, 0, 0.03779463),
+        (0, 0.9599, 0),
+        (0, 1, 0),
+        J4,
+    )
     h.joint(f"{P}J3", "revolute", "lfknuckle", "lfproximal", (0, 0, 0), (0, 0, 0), (1, 0, 0), J3)
     h.joint(f"{P}J2", "revolute", "lfproximal", "lfmiddle", (0, 0, 0.045), (0, 0, 0), (1, 0, 0), J12)
     h.joint(f"{P}J1", "revolute", "lfmiddle", "lfdistal", (0, 0, 0.025), (0, 0, 0), (1, 0, 0), J12)
@@ -222,12 +376,47 @@ def shadow() -> Hand:
     h.link("thmiddle", capsule([0, 0, 0.0], [0, 0, 0.0300], 0.0105))
     h.link("thdistal", capsule([0, 0, 0.0095], [0, 0, 0.0255], 0.0095))
     h.link("thtip")
-    h.joint("THJ5", "revolute", "palm", "thbase", (0.034, -0.00858, 0.029), (-0.785398163397, 0, -1.57079632679), (0, 0, -1),
-            (-1.0471975512, 1.0471975512))
+    h.joint(
+        "THJ5",
+        "revolute",
+        "palm",
+        "thbase",
+        (0.034, -0.00858, 0.029),
+        (-0.785398163397, 0, -1.57079632679),
+        (0, 0, -1),
+        (-1.0471975512, 1.0471975512),
+    )
     h.joint("THJ4", "revolute", "thbase", "thproximal", (0, 0, 0), (0, 0, 0), (0, 1, 0), (0.0, 1.2217304764))
-    h.joint("THJ3", "revolute", "thproximal", "thhub", (0, 0, 0.038), (0, 0, 0), (0, 1, 0), (-0.209439510239, 0.209439510239))
-    h.joint("THJ2", "revolute", "thhub", "thmiddle", (0, 0, 0), (0, 0, 0), (1, 0, 0), (-0.698131700798, 0.698131700798))
-    h.joint("THJ1", "revolute", "thmiddle", "thdistal", (0, 0, 0.032), (0, 0, 0), (1, 0, 0), (-0.261799387799, 1.57079632679))
+    h.joint(
+        "THJ3",
+        "revolute",
+        "thproximal",
+        "thhub",
+        (0, 0, 0.038),
+        (0, 0, 0),
+        (0, 1, 0),
+        (-0.209439510239, 0.209439510239),
+    )
+    h.joint(
+        "THJ2",
+        "revolute",
+        "thhub",
+        "thmiddle",
+        (0, 0, 0),
+        (0, 0, 0),
+        (1, 0, 0),
+        (-0.698131700798, 0.698131700798),
+    )
+    h.joint(
+        "THJ1",
+        "revolute",
+        "thmiddle",
+        "thdistal",
+        (0, 0, 0.032),
+        (0, 0, 0),
+        (1, 0, 0),
+        (-0.261799387799, 1.57079632679),
+    )
     h.joint("THtip", "fixed", "thdistal", "thtip", (0, 0, 0.0275))
     return h
 
@@ -239,30 +428,118 @@ def barrett() -> Hand:
     h = Hand("barrett", "bhand")
     h.link("bh_base_link", cylinder(0.0445, 0.0, 0.0600, sections=48))
     h.link("bh_finger_31_link", rounded_box([-0.0612, -0.0120, 0.0], [-0.0352, 0.0120, 0.0430], 0.006))
-    h.joint("bh_j31_joint", "fixed", "bh_base_link", "bh_finger_31_link", (0, 0, 0.0252), (0, 0, -1.570796327))
+    h.joint(
+        "bh_j31_joint", "fixed", "bh_base_link", "bh_finger_31_link", (0, 0, 0.0252), (0, 0, -1.570796327)
+    )
     prox = lambda: capsule([-0.0700, 0.0010, 0.0], [0.0, 0.0010, 0.0], 0.0112)  # noqa: E731
-    dist = lambda: hull_of_spheres([[0, 0, 0], [-0.0330, 0.0080, 0], [-0.0385, 0.0300, 0]], [0.0095, 0.0100, 0.0090])  # noqa: E731
+    dist = lambda: hull_of_spheres(
+        [[0, 0, 0], [-0.0330, 0.0080, 0], [-0.0385, 0.0300, 0]], [0.0095, 0.0100, 0.0090]
+    )  # noqa: E731
     for f in ("1", "2"):
-        h.link(f"bh_finger_{f}1_link", rounded_box([-0.0650, -0.0123, -0.0050], [0.0123, 0.0123, 0.0489], 0.008))
+        h.link(
+            f"bh_finger_{f}1_link", rounded_box([-0.0650, -0.0123, -0.0050], [0.0123, 0.0123, 0.0489], 0.008)
+        )
     for f in ("3", "1", "2"):
         h.link(f"bh_finger_{f}2_link", prox())
         h.link(f"bh_finger_{f}3_link", dist())
     # joint order follows the reference file: j32, j33, j11, j12, j13, j21, j22, j23
-    h.joint("bh_j32_joint", "revolute", "bh_finger_31_link", "bh_finger_32_link", (-0.05, 0, 0.0339), (1.5708, 0, 0), (0, 0, -1), (0, 2.44))
-    h.joint("bh_j33_joint", "revolute", "bh_finger_32_link", "bh_finger_33_link", (-0.069936, 0.003, 0), (0, 0, 0), (0, 0, -1),
-            (0, 0.84), mimic=("bh_j32_joint", 0.344262295082))
-    h.joint("bh_j11_joint", "revolute", "bh_base_link", "bh_finger_11_link", (-0.025, 0, 0.0252), (0, 0, 1.5708), (0, 0, -1), (0, 3.1416))
-    h.joint("bh_j12_joint", "revolute", "bh_finger_11_link", "bh_finger_12_link", (-0.05, 0, 0.0339), (1.5708, 0, 0), (0, 0, -1), (0, 2.44))
-    h.joint("bh_j13_joint", "revolute", "bh_finger_12_link", "bh_finger_13_link", (-0.069936, 0.003, 0), (0, 0, 0), (0, 0, -1),
-            (0, 0.84), mimic=("bh_j12_joint", 0.344262295082))
-    h.joint("bh_j21_joint", "revolute", "bh_base_link", "bh_finger_21_link", (0.025, 0, 0.0252), (0, 0, 1.5708), (0, 0, 1), (0, 3.1416),
-            mimic=("bh_j11_joint", 1.0))
-    h.joint("bh_j22_joint", "revolute", "bh_finger_21_link", "bh_finger_22_link", (-0.05, 0, 0.0339), (1.5708, 0, 0), (0, 0, -1), (0, 2.44))
-    h.joint("bh_j23_joint", "revolute", "bh_finger_22_link", "bh_finger_23_link", (-0.069936, 0.003, 0), (0, 0, 0), (0, 0, -1),
-            (0, 0.84), mimic=("bh_j22_joint", 0.344262295082))
+    h.joint(
+        "bh_j32_joint",
+        "revolute",
+        "bh_finger_31_link",
+        "bh_finger_32_link",
+        (-0.05, 0, 0.0339),
+        (1.5708, 0, 0),
+        (0, 0, -1),
+        (0, 2.44),
+    )
+    h.joint(
+        "bh_j33_joint",
+        "revolute",
+        "bh_finger_32_link",
+        "bh_finger_33_link",
+        (-0.069936, 0.003, 0),
+        (0, 0, 0),
+        (0, 0, -1),
+        (0, 0.84),
+        mimic=("bh_j32_joint", 0.344262295082),
+    )
+    h.joint(
+        "bh_j11_joint",
+        "revolute",
+        "bh_base_link",
+        "bh_finger_11_link",
+        (-0.025, 0, 0.0252),
+        (0, 0, 1.5708),
+        (0, 0, -1),
+        (0, 3.1416),
+    )
+    h.joint(
+        "bh_j12_joint",
+        "revolute",
+        "bh_finger_11_link",
+        "bh_finger_12_link",
+        (-0.05, 0, 0.0339),
+        (1.5708, 0, 0),
+        (0, 0, -1),
+        (0, 2.44),
+    )
+    h.joint(
+        "bh_j13_joint",
+        "revolute",
+        "bh_finger_12_link",
+        "bh_finger_13_link",
+        (-0.069936, 0.003, 0),
+        (0, 0, 0),
+        (0, 0, -1),
+        (0, 0.84),
+        mimic=("bh_j12_joint", 0.344262295082),
+    )
+    h.joint(
+        "bh_j21_joint",
+        "revolute",
+        "bh_base_link",
+        "bh_finger_21_link",
+        (0.025, 0, 0.0252),
+        (0, 0, 1.5708),
+        (0, 0, 1),
+        (0, 3.1416),
+        mimic=("bh_j11_joint", 1.0),
+    )
+    h.joint(
+        "bh_j22_joint",
+        "revolute",
+        "bh_finger_21_link",
+        "bh_finger_22_link",
+        (-0.05, 0, 0.0339),
+        (1.5708, 0, 0),
+        (0, 0, -1),
+        (0, 2.44),
+    )
+    h.joint(
+        "bh_j23_joint",
+        "revolute",
+        "bh_finger_22_link",
+        "bh_finger_23_link",
+        (-0.069936, 0.003, 0),
+        (0, 0, 0),
+        (0, 0, -1),
+        (0, 0.84),
+        mimic=("bh_j22_joint", 0.344262295082),
+    )
     # file order of links: make base first for readability
-    order = ["bh_base_link", "bh_finger_31_link", "bh_finger_32_link", "bh_finger_33_link", "bh_finger_11_link",
-             "bh_finger_12_link", "bh_finger_13_link", "bh_finger_21_link", "bh_finger_22_link", "bh_finger_23_link"]
+    order = [
+        "bh_base_link",
+        "bh_finger_31_link",
+        "bh_finger_32_link",
+        "bh_finger_33_link",
+        "bh_finger_11_link",
+        "bh_finger_12_link",
+        "bh_finger_13_link",
+        "bh_finger_21_link",
+        "bh_finger_22_link",
+        "bh_finger_23_link",
+    ]
     h.links.sort(key=lambda lk: order.index(lk[0]))
     return h
 
@@ -273,15 +550,30 @@ def barrett() -> Hand:
 #: hand length (wrist crease to middle fingertip), metres
 HL = 0.185
 #: phalanx lengths as fractions of hand length (Buchholz et al. 1992): proximal, middle, distal
-PHALANX = {"index": (0.245, 0.143, 0.097), "middle": (0.266, 0.170, 0.108), "ring": (0.244, 0.165, 0.107),
-           "pinky": (0.204, 0.117, 0.093), "thumb": (0.251, 0.196, 0.158)}
+PHALANX = {
+    "index": (0.245, 0.143, 0.097),
+    "middle": (0.266, 0.170, 0.108),
+    "ring": (0.244, 0.165, 0.107),
+    "pinky": (0.204, 0.117, 0.093),
+    "thumb": (0.251, 0.196, 0.158),
+}
 #: MCP joint positions in the wrist frame (x toward the thumb, y out of the back of the hand, z along the
 #: middle finger); the palm faces -y. Thumb: CMC position.
-MCP = {"index": (0.0255, 0.0, 0.0880), "middle": (0.0045, 0.0, 0.0905), "ring": (-0.0150, 0.0, 0.0850),
-       "pinky": (-0.0320, 0.0, 0.0770), "thumb": (0.0210, -0.0110, 0.0240)}
+MCP = {
+    "index": (0.0255, 0.0, 0.0880),
+    "middle": (0.0045, 0.0, 0.0905),
+    "ring": (-0.0150, 0.0, 0.0850),
+    "pinky": (-0.0320, 0.0, 0.0770),
+    "thumb": (0.0210, -0.0110, 0.0240),
+}
 #: finger radii (proximal, middle, distal), metres
-RADIUS = {"index": (0.0095, 0.0085, 0.0078), "middle": (0.0098, 0.0088, 0.0080), "ring": (0.0092, 0.0083, 0.0076),
-          "pinky": (0.0082, 0.0075, 0.0070), "thumb": (0.0125, 0.0105, 0.0092)}
+RADIUS = {
+    "index": (0.0095, 0.0085, 0.0078),
+    "middle": (0.0098, 0.0088, 0.0080),
+    "ring": (0.0092, 0.0083, 0.0076),
+    "pinky": (0.0082, 0.0075, 0.0070),
+    "thumb": (0.0125, 0.0105, 0.0092),
+}
 #: small splay of each finger's rest direction about the palm normal (rad, + toward the thumb)
 SPLAY = {"index": 0.10, "middle": 0.0, "ring": -0.08, "pinky": -0.18}
 
@@ -290,7 +582,11 @@ def human() -> Hand:
     h = Hand("human", "human_hand_right")
     # palm: a smooth slab through the MCP row and the wrist
     palm_c = [MCP[f] for f in ("index", "middle", "ring", "pinky")]
-    centres = [[c[0], 0.0, c[2] - 0.008] for c in palm_c] + [[0.026, 0, 0.012], [-0.028, 0, 0.012], [0.0, 0, 0.002]]
+    centres = [[c[0], 0.0, c[2] - 0.008] for c in palm_c] + [
+        [0.026, 0, 0.012],
+        [-0.028, 0, 0.012],
+        [0.0, 0, 0.002],
+    ]
     radii = [0.0105, 0.011, 0.0105, 0.0095, 0.013, 0.013, 0.013]
     h.link("wrist", hull_of_spheres(centres, radii, n=160))
     limits = {"abd": (-0.35, 0.35), "mcp": (-0.30, 1.57), "pip": (0.0, 1.75), "dip": (0.0, 1.40)}
@@ -302,8 +598,12 @@ def human() -> Hand:
         h.link(f"{f}2", capsule([0, 0, 0], [0, 0, L[1]], R[1]))
         h.link(f"{f}3", capsule([0, 0, 0], [0, 0, L[2] - R[2]], R[2]))
         h.link(f"{f}_tip")
-        h.joint(f"{f}1_abd", "revolute", "wrist", f"{f}1_abd", MCP[f], (0, SPLAY[f], 0), (0, 1, 0), limits["abd"])
-        h.joint(f"{f}1_flex", "revolute", f"{f}1_abd", f"{f}1", (0, 0, 0), (0, 0, 0), (1, 0, 0), limits["mcp"])
+        h.joint(
+            f"{f}1_abd", "revolute", "wrist", f"{f}1_abd", MCP[f], (0, SPLAY[f], 0), (0, 1, 0), limits["abd"]
+        )
+        h.joint(
+            f"{f}1_flex", "revolute", f"{f}1_abd", f"{f}1", (0, 0, 0), (0, 0, 0), (1, 0, 0), limits["mcp"]
+        )
         h.joint(f"{f}2", "revolute", f"{f}1", f"{f}2", (0, 0, L[0]), (0, 0, 0), (1, 0, 0), limits["pip"])
         h.joint(f"{f}3", "revolute", f"{f}2", f"{f}3", (0, 0, L[1]), (0, 0, 0), (1, 0, 0), limits["dip"])
         h.joint(f"{f}_tip", "fixed", f"{f}3", f"{f}_tip", (0, 0, L[2]))
@@ -316,8 +616,19 @@ def human() -> Hand:
     h.link("thumb2", capsule([0, 0, 0], [0, 0, L[1]], R[1]))
     h.link("thumb3", capsule([0, 0, 0], [0, 0, L[2] - R[2]], R[2]))
     h.link("thumb_tip")
-    h.joint("thumb1_abd", "revolute", "wrist", "thumb1_abd", MCP["thumb"], (0.0, 0.80, 0.0), (0, 1, 0), (-0.35, 0.60))
-    h.joint("thumb1_flex", "revolute", "thumb1_abd", "thumb1", (0, 0, 0), (0, 0, -1.05), (1, 0, 0), (-0.30, 1.00))
+    h.joint(
+        "thumb1_abd",
+        "revolute",
+        "wrist",
+        "thumb1_abd",
+        MCP["thumb"],
+        (0.0, 0.80, 0.0),
+        (0, 1, 0),
+        (-0.35, 0.60),
+    )
+    h.joint(
+        "thumb1_flex", "revolute", "thumb1_abd", "thumb1", (0, 0, 0), (0, 0, -1.05), (1, 0, 0), (-0.30, 1.00)
+    )
     h.joint("thumb2", "revolute", "thumb1", "thumb2", (0, 0, L[0]), (0, 0, 0), (1, 0, 0), (-0.20, 1.00))
     h.joint("thumb3", "revolute", "thumb2", "thumb3", (0, 0, L[1]), (0, 0, 0), (1, 0, 0), (-0.30, 1.40))
     h.joint("thumb_tip", "fixed", "thumb3", "thumb_tip", (0, 0, L[2]))
@@ -333,7 +644,15 @@ SOURCES = {
 }
 #: explicit manifest fields (everything else is derived exactly as `intermash hand add` derives it)
 EXPLICIT = {
-    "human": {"fingers_map": {"thumb": "thumb", "index": "index", "middle": "middle", "ring": "ring", "little": "pinky"}},
+    "human": {
+        "fingers_map": {
+            "thumb": "thumb",
+            "index": "index",
+            "middle": "middle",
+            "ring": "ring",
+            "little": "pinky",
+        }
+    },
 }
 
 
@@ -349,11 +668,15 @@ def main() -> int:
         folder = HANDS / hand.name
         urdf = hand.write(folder, SOURCES[hand.name] + ". Generated by scripts/author_builtin_hands.py")
         desc = load_description(urdf)
-        m = HandManifest(name=hand.name, model=urdf.name, folder=folder, format="urdf", description=SOURCES[hand.name])
+        m = HandManifest(
+            name=hand.name, model=urdf.name, folder=folder, format="urdf", description=SOURCES[hand.name]
+        )
         fill_manifest(m, desc)
         save_manifest(m, folder)
-        print(f"wrote {folder.relative_to(ROOT)}: {len(desc.links)} links, {len(m.joint_names)} joints, "
-              f"fingers {list(m.fingers)}")
+        print(
+            f"wrote {folder.relative_to(ROOT)}: {len(desc.links)} links, {len(m.joint_names)} joints, "
+            f"fingers {list(m.fingers)}"
+        )
     left = HANDS / "allegro_left"
     left.mkdir(exist_ok=True)
     (left / "hand.yaml").write_text(

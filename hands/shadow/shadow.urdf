@@ -259,7 +259,7 @@
   <joint name="LFJ4" type="revolute">
     <parent link="lfmetacarpal"/>
     <child link="lfknuckle"/>
-    <origin xyz="0.053973 0.0 0.037795" rpy="0.0 0.9599 0.0"/>
+    <origin xyz="0.05397275 0.0 0.03779463" rpy="0.0 0.9599 0.0"/>
     <axis xyz="0.0 1.0 0.0"/>
     <limit lower="-0.349065850399" upper="0.349065850399" effort="10" velocity="3"/>
   </joint>

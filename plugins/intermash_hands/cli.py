@@ -18,15 +18,27 @@ def add_commands(subparsers) -> None:
     p = g.add_parser("add", help="add a URDF/MJCF hand: derive its manifest and register it")
     p.add_argument("path", type=Path, help="URDF (.urdf) or MJCF (.xml) file")
     p.add_argument("--name", required=True, help="name to register the hand under")
-    p.add_argument("--out", type=Path, default=None, help="folder to write NAME/hand.yaml into (default: user hands folder)")
-    p.add_argument("--mirror", choices=["x", "y", "z"], default=None, help="register the mirror image (left/right variant)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="folder to write NAME/hand.yaml into (default: user hands folder)",
+    )
+    p.add_argument(
+        "--mirror",
+        choices=["x", "y", "z"],
+        default=None,
+        help="register the mirror image (left/right variant)",
+    )
     p.add_argument("--base-link", default=None, help="link whose pose grasps describe (default: derived)")
     p.add_argument("--mjcf-root-body", default=None, help="MJCF body to use as the hand root")
     p.add_argument("--force", action="store_true", help="overwrite an existing manifest of that name")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=_cmd_add)
 
-    p = g.add_parser("check", help="validate a hand (registered name, manifest, URDF or MJCF) and print a report")
+    p = g.add_parser(
+        "check", help="validate a hand (registered name, manifest, URDF or MJCF) and print a report"
+    )
     p.add_argument("target", help="hand name or path")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_check)
@@ -41,8 +53,15 @@ def add_commands(subparsers) -> None:
     p.set_defaults(func=_cmd_list)
 
 
-def add_hand(path: Path, name: str, out: Path | None = None, mirror: str | None = None, base_link: str | None = None,
-             mjcf_root_body: str | None = None, force: bool = False):
+def add_hand(
+    path: Path,
+    name: str,
+    out: Path | None = None,
+    mirror: str | None = None,
+    base_link: str | None = None,
+    mjcf_root_body: str | None = None,
+    force: bool = False,
+):
     """Derive and write a manifest for ``path``; returns ``(manifest path, Embodiment)``.
 
     Nothing is written unless the hand loads completely; the manifest is written atomically.
@@ -62,14 +81,22 @@ def add_hand(path: Path, name: str, out: Path | None = None, mirror: str | None 
     target = out / name
     existing = get_registry().components("hands").get(name)
     if existing is not None and not force:
-        raise UsageError(f"a hand named {name!r} is already registered ({existing.description}); pick another --name or pass --force")
+        raise UsageError(
+            f"a hand named {name!r} is already registered ({existing.description}); pick another --name or pass --force"
+        )
     if (target / MANIFEST_NAME).exists() and not force:
         raise UsageError(f"{target / MANIFEST_NAME} exists; pass --force to overwrite it")
     desc = load_description(path, mjcf_root_body=mjcf_root_body)
     if mirror:
         desc = mirror_description(desc, mirror)
-    m = HandManifest(name=name, model=str(path), folder=target, format="mjcf" if desc.format == "mjcf" and not mirror else
-                     ("mjcf" if path.suffix.lower() == ".xml" else "urdf"))
+    m = HandManifest(
+        name=name,
+        model=str(path),
+        folder=target,
+        format="mjcf"
+        if desc.format == "mjcf" and not mirror
+        else ("mjcf" if path.suffix.lower() == ".xml" else "urdf"),
+    )
     m.mirror = mirror
     m.mjcf_root_body = mjcf_root_body or (desc.root if m.format == "mjcf" else None)
     m.base_link = base_link
@@ -99,7 +126,9 @@ def add_hand(path: Path, name: str, out: Path | None = None, mirror: str | None 
 def _cmd_add(args) -> int:
     from intermash_core.cli import console
 
-    mp, emb = add_hand(args.path, args.name, args.out, args.mirror, args.base_link, args.mjcf_root_body, args.force)
+    mp, emb = add_hand(
+        args.path, args.name, args.out, args.mirror, args.base_link, args.mjcf_root_body, args.force
+    )
     info = emb.info()
     if args.json:
         print(json.dumps({"manifest": str(mp), **info}, indent=2))
@@ -107,8 +136,10 @@ def _cmd_add(args) -> int:
     con = console()
     con.print(f"[bold]added hand {args.name!r}[/bold]: {mp}")
     con.print(f"  {info['dof']} DoF ({info['num_joints']} joints), base link {info['base_link']!r}")
-    con.print(f"  fingers: " + ", ".join(f"{k} -> {v['tip_link']}" for k, v in info["fingers"].items()))
-    con.print(f"  {info['contact_candidates']} contact candidates, {info['collision_proxies']} self-collision spheres")
+    con.print("  fingers: " + ", ".join(f"{k} -> {v['tip_link']}" for k, v in info["fingers"].items()))
+    con.print(
+        f"  {info['contact_candidates']} contact candidates, {info['collision_proxies']} self-collision spheres"
+    )
     for n in info["notes"]:
         con.print(f"  note: {n}")
     return 0
@@ -175,7 +206,14 @@ def check_hand(target: str) -> dict:
                 f"embodiment OK: {info['dof']} DoF, fingers {', '.join(info['fingers'])}, "
                 f"{info['contact_candidates']} contact candidates, {info['collision_proxies']} proxies"
             )
-            missing_kp = [k for k, v in zip(__import__('intermash_core.interfaces.embodiment', fromlist=['x']).KEYPOINT_NAMES, emb.keypoint_mask.tolist()) if not v]
+            missing_kp = [
+                k
+                for k, v in zip(
+                    __import__("intermash_core.interfaces.embodiment", fromlist=["x"]).KEYPOINT_NAMES,
+                    emb.keypoint_mask.tolist(),
+                )
+                if not v
+            ]
             if missing_kp:
                 rep.info.append(f"keypoints absent (fewer fingers): {', '.join(missing_kp)}")
             for n in m.notes:
@@ -195,7 +233,9 @@ def _cmd_check(args) -> int:
         from intermash_core.cli import console
 
         con = console()
-        con.print(f"[bold]hand check[/bold] {args.target}: {'[green]OK[/green]' if rep['ok'] else '[red]FAILED[/red]'}")
+        con.print(
+            f"[bold]hand check[/bold] {args.target}: {'[green]OK[/green]' if rep['ok'] else '[red]FAILED[/red]'}"
+        )
         for e in rep["errors"]:
             con.print(f"  [red]error[/red]: {e}")
         for w in rep["warnings"]:
@@ -219,8 +259,12 @@ def _cmd_show(args) -> int:
 
     con = console()
     con.print(f"[bold]{info['name']}[/bold]  {info['description']}")
-    con.print(f"  files: manifest {info['files']['manifest']}; model {info['files']['model']} ({info['files']['format']})")
-    con.print(f"  DoF {info['dof']} (independent), {info['num_joints']} joints, base link {info['base_link']!r}")
+    con.print(
+        f"  files: manifest {info['files']['manifest']}; model {info['files']['model']} ({info['files']['format']})"
+    )
+    con.print(
+        f"  DoF {info['dof']} (independent), {info['num_joints']} joints, base link {info['base_link']!r}"
+    )
     t = Table(show_edge=False)
     for c in ("joint", "lower", "upper", "mimic"):
         t.add_column(c)
@@ -230,8 +274,10 @@ def _cmd_show(args) -> int:
     con.print(t)
     con.print("  fingertips: " + ", ".join(f"{k}: {v['tip_link']}" for k, v in info["fingers"].items()))
     con.print("  keypoints: " + ", ".join(f"{k}@{v['link']}" for k, v in info["keypoints"].items()))
-    con.print(f"  representation links: {len(info['representation_links'])}; contact candidates {info['contact_candidates']};"
-              f" self-collision spheres {info['collision_proxies']}")
+    con.print(
+        f"  representation links: {len(info['representation_links'])}; contact candidates {info['contact_candidates']};"
+        f" self-collision spheres {info['collision_proxies']}"
+    )
     for n in info["notes"]:
         con.print(f"  note: {n}")
     return 0

@@ -89,7 +89,11 @@ def _finger_leaves(desc: RobotDescription, virtual: set[str]) -> tuple[str, list
     def movable_between(top: str, leaf: str) -> int:
         path = _chain_links(desc, leaf)
         below = path[path.index(top) + 1 :] if top in path else path
-        return sum(1 for ln in below if (j := desc.parent_joint(ln)) is not None and j.movable and j.name not in virtual)
+        return sum(
+            1
+            for ln in below
+            if (j := desc.parent_joint(ln)) is not None and j.movable and j.name not in virtual
+        )
 
     cands = [lf for lf in leaves if movable_between(desc.root, lf) > 0]
     if not cands:
@@ -175,14 +179,18 @@ def fill_manifest(m: HandManifest, desc: RobotDescription, seed: int = 0) -> Han
     if m.base_link is None:
         m.base_link = _base_link(desc, virtual)
     if m.base_link not in desc.links:
-        raise HandAssetError(f"{m.manifest_path}: base_link {m.base_link!r} is not a link of {desc.path.name}")
+        raise HandAssetError(
+            f"{m.manifest_path}: base_link {m.base_link!r} is not a link of {desc.path.name}"
+        )
     movable = [n for n in desc.dfs_joint_order() if n not in vset]
     if not m.joint_names:
         m.joint_names = movable
     else:
         unknown = [n for n in m.joint_names if n not in {j.name for j in desc.joints}]
         if unknown:
-            raise HandAssetError(f"{m.manifest_path}: joint_names lists {unknown}, not joints of {desc.path.name}")
+            raise HandAssetError(
+                f"{m.manifest_path}: joint_names lists {unknown}, not joints of {desc.path.name}"
+            )
         missing = [n for n in movable if n not in m.joint_names]
         if missing:
             raise HandAssetError(f"{m.manifest_path}: joint_names misses movable joints {missing}")
@@ -208,7 +216,9 @@ def fill_manifest(m: HandManifest, desc: RobotDescription, seed: int = 0) -> Han
 
     # ---- semantic fingers --------------------------------------------------------------------------------
     if not m.fingers:
-        tips = {lf: Ts[lf][:3, :3] @ np.array(_tip_point(desc, meshes, lf, Ts)) + Ts[lf][:3, 3] for lf in leaves}
+        tips = {
+            lf: Ts[lf][:3, :3] @ np.array(_tip_point(desc, meshes, lf, Ts)) + Ts[lf][:3, 3] for lf in leaves
+        }
         order = list(leaves)
         if len(order) > 5:
             raise HandAssetError(
@@ -244,7 +254,9 @@ def fill_manifest(m: HandManifest, desc: RobotDescription, seed: int = 0) -> Han
     for fname, f in m.fingers.items():
         for ln in [*f.links, f.tip_link]:
             if ln not in desc.links:
-                raise HandAssetError(f"{m.manifest_path}: fingers.{fname} names link {ln!r}, not in {desc.path.name}")
+                raise HandAssetError(
+                    f"{m.manifest_path}: fingers.{fname} names link {ln!r}, not in {desc.path.name}"
+                )
 
     def world(link, xyz):
         return Ts[link][:3, :3] @ np.asarray(xyz, dtype=float) + Ts[link][:3, 3]
@@ -264,12 +276,19 @@ def fill_manifest(m: HandManifest, desc: RobotDescription, seed: int = 0) -> Han
                     if j is None or j.name not in limits or j.type == "prismatic":
                         continue
                     a = Ts[ln][:3, :3] @ j.axis
-                    if exclude_aligned_with is not None and abs(float(a @ exclude_aligned_with)) >= SPREAD_ALIGNMENT:
+                    if (
+                        exclude_aligned_with is not None
+                        and abs(float(a @ exclude_aligned_with)) >= SPREAD_ALIGNMENT
+                    ):
                         continue  # a spread joint: it moves the finger sideways, not toward the palm side
                     s = joint_closing_sign(*limits[j.name])
                     p0 = Ts[ln][:3, 3]
                     # lever: the segment to the next joint down the finger (or to the tip)
-                    nxt = [Ts[x][:3, 3] for x in f.links[k + 1 :] if np.linalg.norm(Ts[x][:3, 3] - p0) > SAME_JOINT_M]
+                    nxt = [
+                        Ts[x][:3, 3]
+                        for x in f.links[k + 1 :]
+                        if np.linalg.norm(Ts[x][:3, 3] - p0) > SAME_JOINT_M
+                    ]
                     lever = (nxt[0] if nxt else tip_world[fn]) - p0
                     v = np.cross(a, lever)
                     if np.linalg.norm(v) > 1e-9:
@@ -278,14 +297,22 @@ def fill_manifest(m: HandManifest, desc: RobotDescription, seed: int = 0) -> Han
 
         acc = closing_sum()
         if np.linalg.norm(acc) < 1e-9:
-            raise HandAssetError(f"{desc.path}: cannot tell the palm side (no finger joint closes); set palm_normal")
+            raise HandAssetError(
+                f"{desc.path}: cannot tell the palm side (no finger joint closes); set palm_normal"
+            )
         acc2 = closing_sum(acc / np.linalg.norm(acc))  # second pass without the spread joints
         acc = acc2 if np.linalg.norm(acc2) > 1e-9 else acc
         acc = acc / np.linalg.norm(acc)
+
         # The palm plane holds the non-thumb finger joints at the zero pose; its normal, signed toward where
         # the fingers close, is the palm normal. (Fall back to the closing direction if they are collinear.)
         def flexes(j, ln):
-            return j is not None and j.movable and j.type != "prismatic" and abs(float((Ts[ln][:3, :3] @ j.axis) @ acc)) < SPREAD_ALIGNMENT
+            return (
+                j is not None
+                and j.movable
+                and j.type != "prismatic"
+                and abs(float((Ts[ln][:3, :3] @ j.axis) @ acc)) < SPREAD_ALIGNMENT
+            )
 
         pts = np.array([
             Ts[ln][:3, 3]
@@ -308,7 +335,7 @@ def fill_manifest(m: HandManifest, desc: RobotDescription, seed: int = 0) -> Han
 
     # ---- template pose: zero pose, flexion joints 15 % of the way toward closing -------------------------
     if not m.template_q:
-        for fn, f in m.fingers.items():
+        for f in m.fingers.values():
             for ln in f.links:
                 j = desc.parent_joint(ln)
                 if j is None or j.name not in limits:
@@ -339,12 +366,18 @@ def fill_manifest(m: HandManifest, desc: RobotDescription, seed: int = 0) -> Han
             elif len(kp) == 1:
                 a, t = world(kp[0][0], [0, 0, 0]), world(*tip)
                 inv = np.linalg.inv(Ts[kp[0][0]])
-                kp = [kp[0], (kp[0][0], (inv @ np.r_[a + (t - a) / 3, 1])[:3]), (kp[0][0], (inv @ np.r_[a + 2 * (t - a) / 3, 1])[:3])]
+                kp = [
+                    kp[0],
+                    (kp[0][0], (inv @ np.r_[a + (t - a) / 3, 1])[:3]),
+                    (kp[0][0], (inv @ np.r_[a + 2 * (t - a) / 3, 1])[:3]),
+                ]
             for name, (ln, xyz) in zip(("base", "knuckle", "joint"), kp):
                 m.keypoints[f"{fn}_{name}"] = {"link": ln, "xyz": [float(x) for x in xyz]}
             m.keypoints[f"{fn}_tip"] = {"link": tip[0], "xyz": [float(x) for x in tip[1]]}
         # wrist: on the palm link, at the palm geometry's end opposite the fingers
-        bases = np.array([world(m.keypoints[f"{fn}_base"]["link"], m.keypoints[f"{fn}_base"]["xyz"]) for fn in m.fingers])
+        bases = np.array(
+            [world(m.keypoints[f"{fn}_base"]["link"], m.keypoints[f"{fn}_base"]["xyz"]) for fn in m.fingers]
+        )
         tipsa = np.array([tip_world[fn] for fn in m.fingers])
         axis = tipsa.mean(0) - bases.mean(0)
         axis = axis - (axis @ n_palm) * n_palm
@@ -364,7 +397,9 @@ def fill_manifest(m: HandManifest, desc: RobotDescription, seed: int = 0) -> Han
     # ---- representation links: all links with geometry, minus the arm behind the wrist ------------------
     if not m.representation_links:
         wrist = world(m.keypoints["wrist"]["link"], m.keypoints["wrist"]["xyz"])
-        mids = np.array([world(m.keypoints[f"{fn}_base"]["link"], m.keypoints[f"{fn}_base"]["xyz"]) for fn in m.fingers])
+        mids = np.array(
+            [world(m.keypoints[f"{fn}_base"]["link"], m.keypoints[f"{fn}_base"]["xyz"]) for fn in m.fingers]
+        )
         axis = mids.mean(0) - wrist
         axis = axis / (np.linalg.norm(axis) or 1.0)
         ancestors = set(_chain_links(desc, palm)[:-1])
@@ -391,7 +426,7 @@ def fill_manifest(m: HandManifest, desc: RobotDescription, seed: int = 0) -> Han
         Tt_root = link_transforms_np(desc, q_t)
         binv = np.linalg.inv(Tt_root[m.base_link])
         Tt = {k: binv @ v for k, v in Tt_root.items()}
-        for fn, f in m.fingers.items():
+        for f in m.fingers.values():
             tipw = Tt[f.tip_link][:3, :3] @ np.asarray(f.tip_xyz) + Tt[f.tip_link][:3, 3]
             flex_ancestor = None
             for ln in [*f.links, f.tip_link]:
@@ -411,7 +446,9 @@ def fill_manifest(m: HandManifest, desc: RobotDescription, seed: int = 0) -> Han
                     v = np.cross(a, lever)
                     s = joint_closing_sign(*limits[fj.name])
                     close = s * v / (np.linalg.norm(v) or 1.0) if s != 0 else n_palm
-                mi, fi, _, pts, nrm = sample_surface(meshes[ln], 2000, seed=seed + zlib.crc32(ln.encode()) % 1000)
+                mi, fi, _, pts, nrm = sample_surface(
+                    meshes[ln], 2000, seed=seed + zlib.crc32(ln.encode()) % 1000
+                )
                 R = Tt[ln][:3, :3]
                 ok = (nrm @ (R.T @ close)) > 0.5
                 if ok.sum() < CANDIDATES_PER_LINK:
@@ -426,7 +463,9 @@ def fill_manifest(m: HandManifest, desc: RobotDescription, seed: int = 0) -> Han
     if not m.collision_proxies:
         for ln in m.representation_links:
             for c, r in _fit_spheres(merge(meshes[ln]), seed):
-                m.collision_proxies.append({"link": ln, "xyz": [round(float(x), 6) for x in c], "radius": round(float(r), 6)})
+                m.collision_proxies.append(
+                    {"link": ln, "xyz": [round(float(x), 6) for x in c], "radius": round(float(r), 6)}
+                )
     return m
 
 

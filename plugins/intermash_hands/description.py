@@ -322,7 +322,11 @@ def _geometry(el: ET.Element, what: str, file: Path, problems: list[str]) -> Geo
         fn = shape.get("filename")
         if not fn:
             raise HandAssetError(f"{file}: {what} <mesh> has no filename")
-        scale = _floats(shape.get("scale"), 3, f"{what} <mesh scale>", file) if shape.get("scale") else (1.0, 1.0, 1.0)
+        scale = (
+            _floats(shape.get("scale"), 3, f"{what} <mesh scale>", file)
+            if shape.get("scale")
+            else (1.0, 1.0, 1.0)
+        )
         path = _resolve_mesh(fn, file)
         if path is None:
             raise HandAssetError(
@@ -384,7 +388,9 @@ def _load_urdf(path: Path, text: str, root_el: ET.Element) -> RobotDescription:
         if jtype not in ("revolute", "continuous", "prismatic", "fixed", "floating", "planar"):
             raise HandAssetError(f"{path}: joint {name!r} has unknown type {jtype!r}")
         if jtype in ("floating", "planar"):
-            raise HandAssetError(f"{path}: joint {name!r} has type {jtype!r}, which hands do not support; use fixed/revolute")
+            raise HandAssetError(
+                f"{path}: joint {name!r} has type {jtype!r}, which hands do not support; use fixed/revolute"
+            )
         pe, ce = el.find("parent"), el.find("child")
         parent = pe.get("link") if pe is not None else None
         child = ce.get("link") if ce is not None else None
@@ -394,7 +400,11 @@ def _load_urdf(path: Path, text: str, root_el: ET.Element) -> RobotDescription:
             if ln not in links:
                 raise HandAssetError(f"{path}: joint {name!r} names {role} link {ln!r}, which is not defined")
         axis_el = el.find("axis")
-        axis = np.array(_floats(axis_el.get("xyz") if axis_el is not None else "1 0 0", 3, f"joint {name!r} <axis xyz>", path))
+        axis = np.array(
+            _floats(
+                axis_el.get("xyz") if axis_el is not None else "1 0 0", 3, f"joint {name!r} <axis xyz>", path
+            )
+        )
         if jtype != "fixed":
             n = np.linalg.norm(axis)
             if n < 1e-9:
@@ -415,7 +425,17 @@ def _load_urdf(path: Path, text: str, root_el: ET.Element) -> RobotDescription:
             off = _float_attr(me, "offset", f"joint {name!r} <mimic>", path, 0.0)
             mimic = (src, float(mult), float(off))
         joints.append(
-            Joint(name, jtype, parent, child, _origin(el.find("origin"), f"joint {name!r}", path), axis, lower, upper, mimic)
+            Joint(
+                name,
+                jtype,
+                parent,
+                child,
+                _origin(el.find("origin"), f"joint {name!r}", path),
+                axis,
+                lower,
+                upper,
+                mimic,
+            )
         )
     desc = _finish(path, "urdf", root_el.get("name", path.stem), links, joints, text, notes)
     return desc
@@ -437,7 +457,7 @@ def _finish(path, fmt, name, links, joints, text, notes, assets=None) -> RobotDe
         while cur in parent_link and cur not in seen:
             seen.append(cur)
             cur = parent_link[cur]
-        return seen[seen.index(cur):] if cur in seen else []
+        return seen[seen.index(cur) :] if cur in seen else []
 
     def cycle_error(start: str) -> HandAssetError:
         cyc = cycle_from(start)
@@ -471,7 +491,9 @@ def _finish(path, fmt, name, links, joints, text, notes, assets=None) -> RobotDe
     jn = {j.name for j in joints}
     for j in joints:
         if j.mimic is not None and j.mimic[0] not in jn:
-            raise HandAssetError(f"{path}: joint {j.name!r} mimics {j.mimic[0]!r}, which is not a joint of this model")
+            raise HandAssetError(
+                f"{path}: joint {j.name!r} mimics {j.mimic[0]!r}, which is not a joint of this model"
+            )
     return RobotDescription(path, fmt, name, links, joints, roots[0], text, assets or {}, notes)
 
 
@@ -496,7 +518,9 @@ def clean_mjcf(text: str, path: Path) -> tuple[str, dict[str, bytes], list[str]]
     for tag in MJCF_DROPPED:
         for el in root.findall(tag):
             root.remove(el)
-            notes.append(f"dropped <{tag}> (not used for kinematics/geometry; MuJoCo 4 rejects old-format options)")
+            notes.append(
+                f"dropped <{tag}> (not used for kinematics/geometry; MuJoCo 4 rejects old-format options)"
+            )
     if root.find(".//include") is not None:
         raise HandAssetError(f"{path}: <include> is not supported; inline the included file")
     comp = root.find("compiler")
@@ -549,12 +573,15 @@ def _load_mjcf(path: Path, text: str, root_body: str | None) -> RobotDescription
     except ImportError:
         from intermash_core.errors import MissingDependencyError
 
-        raise MissingDependencyError(f"{path}: MJCF hands need MuJoCo: pip install 'intermash[mjcf]' (or mujoco)") from None
+        raise MissingDependencyError(
+            f"{path}: MJCF hands need MuJoCo: pip install 'intermash[mjcf]' (or mujoco)"
+        ) from None
     cleaned, assets, notes = clean_mjcf(text, path)
     try:
         m = mujoco.MjModel.from_xml_string(cleaned, assets=assets)
     except Exception as exc:
         raise HandAssetError(f"{path}: MuJoCo rejects the model after cleaning: {exc}") from None
+
     # pick the root body: the given one, or the single child of the world body
     def bname(i):
         return m.body(i).name or f"body{i}"
@@ -609,8 +636,11 @@ def _load_mjcf(path: Path, text: str, root_body: str | None) -> RobotDescription
                 va, vn = m.mesh_vertadr[mid], m.mesh_vertnum[mid]
                 fa, fn = m.mesh_faceadr[mid], m.mesh_facenum[mid]
                 geom = Geometry(
-                    "mesh", T, vertices=np.array(m.mesh_vert[va : va + vn], dtype=np.float64),
-                    faces=np.array(m.mesh_face[fa : fa + fn], dtype=np.int64), source=m.mesh(mid).name,
+                    "mesh",
+                    T,
+                    vertices=np.array(m.mesh_vert[va : va + vn], dtype=np.float64),
+                    faces=np.array(m.mesh_face[fa : fa + fn], dtype=np.int64),
+                    source=m.mesh(mid).name,
                 )
             else:
                 notes.append(f"body {name!r}: geom type {int(t)} ignored")
@@ -634,13 +664,27 @@ def _load_mjcf(path: Path, text: str, root_body: str | None) -> RobotDescription
         HINGE, SLIDE = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)
         jname = m.joint(jid).name or f"{name}_joint"
         if jt not in (HINGE, SLIDE):
-            raise HandAssetError(f"{path}: joint {jname!r} is a ball/free joint; hands support hinge and slide joints")
+            raise HandAssetError(
+                f"{path}: joint {jname!r} is a ball/free joint; hands support hinge and slide joints"
+            )
         if np.linalg.norm(m.jnt_pos[jid]) > 1e-9:
-            raise HandAssetError(f"{path}: joint {jname!r} has pos != 0 inside its body; move the body origin to the joint")
-        lo, hi = (float(m.jnt_range[jid][0]), float(m.jnt_range[jid][1])) if m.jnt_limited[jid] else (None, None)
+            raise HandAssetError(
+                f"{path}: joint {jname!r} has pos != 0 inside its body; move the body origin to the joint"
+            )
+        lo, hi = (
+            (float(m.jnt_range[jid][0]), float(m.jnt_range[jid][1])) if m.jnt_limited[jid] else (None, None)
+        )
         joints.append(
-            Joint(jname, "revolute" if jt == HINGE else "prismatic", parent, name, body_T,
-                  np.array(m.jnt_axis[jid], dtype=np.float64), lo, hi)
+            Joint(
+                jname,
+                "revolute" if jt == HINGE else "prismatic",
+                parent,
+                name,
+                body_T,
+                np.array(m.jnt_axis[jid], dtype=np.float64),
+                lo,
+                hi,
+            )
         )
     tendons = re.findall(r"<fixed\s+name=\"([^\"]+)\"", text)
     if tendons:
@@ -655,7 +699,9 @@ def _load_mjcf(path: Path, text: str, root_body: str | None) -> RobotDescription
     return desc
 
 
-def load_description(path: str | Path, format: str | None = None, mjcf_root_body: str | None = None) -> RobotDescription:
+def load_description(
+    path: str | Path, format: str | None = None, mjcf_root_body: str | None = None
+) -> RobotDescription:
     """Parse a URDF or MJCF file. Raises :class:`HandAssetError` naming the file and element on any problem."""
     path = Path(path)
     text = _read_text(path)
@@ -679,13 +725,17 @@ def inspect(path: str | Path, mjcf_root_body: str | None = None) -> tuple[RobotD
     except Exception as exc:  # unexpected: still a report, not a traceback
         rep.errors.append(f"{path}: could not be read: {exc}")
         return None, rep
-    rep.info.append(f"format {desc.format}, {len(desc.links)} links, {len(desc.joints)} joints, root link {desc.root!r}")
+    rep.info.append(
+        f"format {desc.format}, {len(desc.links)} links, {len(desc.joints)} joints, root link {desc.root!r}"
+    )
     rep.info.extend(desc.notes)
     movable = desc.movable_joints()
     rep.info.append(f"{len(movable)} movable joints: {', '.join(j.name for j in movable)}")
     for j in movable:
         if j.type == "continuous":
-            rep.warnings.append(f"joint {j.name!r} is continuous (no limits); intermash treats it as [-pi, pi]")
+            rep.warnings.append(
+                f"joint {j.name!r} is continuous (no limits); intermash treats it as [-pi, pi]"
+            )
         elif j.lower is None or j.upper is None:
             rep.errors.append(f"joint {j.name!r} ({j.type}) has no <limit lower upper>; add limits")
         elif j.lower > j.upper:
@@ -706,7 +756,9 @@ def inspect(path: str | Path, mjcf_root_body: str | None = None) -> tuple[RobotD
                 rep.info.append(f"link {ln!r}: {g.source} resolved to {g.path}")
                 break
         if link.visuals and not link.collisions:
-            rep.warnings.append(f"link {ln!r} has no collision geometry; its visual geometry is used for collision")
+            rep.warnings.append(
+                f"link {ln!r} has no collision geometry; its visual geometry is used for collision"
+            )
     # unit / scale sanity: a hand is 5-40 cm
     try:
         from .geometry import link_meshes
@@ -722,12 +774,19 @@ def inspect(path: str | Path, mjcf_root_body: str | None = None) -> tuple[RobotD
 
             Ts = link_transforms_np(desc, {})
             pts = np.concatenate(
-                [trimesh.transform_points(m.vertices, Ts[ln]) for ln, ms in meshes.items() for m in ms if ln in Ts]
+                [
+                    trimesh.transform_points(m.vertices, Ts[ln])
+                    for ln, ms in meshes.items()
+                    for m in ms
+                    if ln in Ts
+                ]
             )
             ext = float(np.max(pts.max(0) - pts.min(0)))
             rep.info.append(f"extent at zero pose {ext * 100:.1f} cm")
             if ext > 2.0:
-                rep.errors.append(f"hand extent {ext:.2f} m: the meshes look like millimetres; set <mesh scale='0.001 0.001 0.001'>")
+                rep.errors.append(
+                    f"hand extent {ext:.2f} m: the meshes look like millimetres; set <mesh scale='0.001 0.001 0.001'>"
+                )
             elif ext < 0.02:
                 rep.errors.append(f"hand extent {ext:.4f} m is implausibly small; check mesh scales")
     except Exception as exc:
@@ -759,13 +818,20 @@ def mirror_description(desc: RobotDescription, axis: str = "y") -> RobotDescript
             g2.scale = tuple(-s if i == idx else s for i, s in enumerate(g.scale))
         return g2
 
-    links = {n: Link(n, [mg(g) for g in lk.visuals], [mg(g) for g in lk.collisions]) for n, lk in desc.links.items()}
+    links = {
+        n: Link(n, [mg(g) for g in lk.visuals], [mg(g) for g in lk.collisions])
+        for n, lk in desc.links.items()
+    }
     # a rotation axis is a pseudo-vector (-S a keeps the joint angle's meaning); a sliding axis is a vector (S a)
     joints = [
-        dataclasses.replace(j, origin=mt(j.origin), axis=(S3 @ j.axis) if j.type == "prismatic" else -(S3 @ j.axis))
+        dataclasses.replace(
+            j, origin=mt(j.origin), axis=(S3 @ j.axis) if j.type == "prismatic" else -(S3 @ j.axis)
+        )
         for j in desc.joints
     ]
-    out = RobotDescription(desc.path, "urdf", desc.name + "_mirrored", links, joints, desc.root, "", {}, list(desc.notes))
+    out = RobotDescription(
+        desc.path, "urdf", desc.name + "_mirrored", links, joints, desc.root, "", {}, list(desc.notes)
+    )
     out.model_text = to_urdf_text(out)
     out.notes.append(f"mirrored across the {axis}=0 plane")
     return out
@@ -786,9 +852,13 @@ def to_urdf_text(desc: RobotDescription) -> str:
             a = [float(v) for v in j.axis]
             lines.append(f'    <axis xyz="{a[0]!r} {a[1]!r} {a[2]!r}"/>')
         if j.lower is not None and j.upper is not None:
-            lines.append(f'    <limit lower="{float(j.lower)!r}" upper="{float(j.upper)!r}" effort="10" velocity="1"/>')
+            lines.append(
+                f'    <limit lower="{float(j.lower)!r}" upper="{float(j.upper)!r}" effort="10" velocity="1"/>'
+            )
         if j.mimic:
-            lines.append(f'    <mimic joint="{j.mimic[0]}" multiplier="{float(j.mimic[1])!r}" offset="{float(j.mimic[2])!r}"/>')
+            lines.append(
+                f'    <mimic joint="{j.mimic[0]}" multiplier="{float(j.mimic[1])!r}" offset="{float(j.mimic[2])!r}"/>'
+            )
         lines.append("  </joint>")
     lines.append("</robot>")
     return "\n".join(lines)

@@ -55,11 +55,19 @@ def _build_chain(desc: RobotDescription):
     def rec(parent_frame):
         kids = []
         for j in desc.children(parent_frame.name):
-            jt = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}.get(j.type, "fixed")
+            jt = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}.get(
+                j.type, "fixed"
+            )
             limits = (j.lower, j.upper) if j.lower is not None and j.upper is not None else None
             fr = pkf.Frame(j.child)
-            fr.joint = pkf.Joint(j.name, offset=tf_of(j.origin), joint_type=jt, axis=[float(a) for a in j.axis],
-                                 dtype=f64, limits=limits)
+            fr.joint = pkf.Joint(
+                j.name,
+                offset=tf_of(j.origin),
+                joint_type=jt,
+                axis=[float(a) for a in j.axis],
+                dtype=f64,
+                limits=limits,
+            )
             fr.link = pkf.Link(j.child, offset=tf_of(np.eye(4)))
             fr.children = rec(fr)
             kids.append(fr)
@@ -107,12 +115,18 @@ class Embodiment(HandEmbodiment):
         jidx = {n: i for i, n in enumerate(self.joint_names)}
         for jn, md in mimic.items():
             if md["source"] in mimic:
-                raise HandAssetError(f"{manifest.manifest_path}: mimic.{jn} mimics another mimic joint; chain them to the source")
+                raise HandAssetError(
+                    f"{manifest.manifest_path}: mimic.{jn} mimics another mimic joint; chain them to the source"
+                )
         self._dof_idx = torch.tensor([jidx[n] for n in self.dof_names], dtype=torch.long)
         self._mimic_idx = torch.tensor([jidx[n] for n in mimic], dtype=torch.long)
         self._mimic_src = torch.tensor([jidx[md["source"]] for md in mimic.values()], dtype=torch.long)
-        self._mimic_mult = torch.tensor([float(md["multiplier"]) for md in mimic.values()], dtype=torch.float64)
-        self._mimic_off = torch.tensor([float(md.get("offset", 0.0)) for md in mimic.values()], dtype=torch.float64)
+        self._mimic_mult = torch.tensor(
+            [float(md["multiplier"]) for md in mimic.values()], dtype=torch.float64
+        )
+        self._mimic_off = torch.tensor(
+            [float(md.get("offset", 0.0)) for md in mimic.values()], dtype=torch.float64
+        )
         lo, hi = [], []
         for n in self.joint_names:
             j = desc.joint(n)
@@ -122,9 +136,13 @@ class Embodiment(HandEmbodiment):
                 lo.append(float(j.lower)), hi.append(float(j.upper))
         self._lower = torch.tensor(lo, dtype=torch.float64)
         self._upper = torch.tensor(hi, dtype=torch.float64)
-        self._template = torch.tensor([manifest.template_q.get(n, 0.0) for n in self.joint_names], dtype=torch.float64)
+        self._template = torch.tensor(
+            [manifest.template_q.get(n, 0.0) for n in self.joint_names], dtype=torch.float64
+        )
         self._joint_child = tuple(desc.joint(n).child for n in self.joint_names)
-        self._joint_axis = torch.tensor(np.stack([desc.joint(n).axis for n in self.joint_names]), dtype=torch.float64)
+        self._joint_axis = torch.tensor(
+            np.stack([desc.joint(n).axis for n in self.joint_names]), dtype=torch.float64
+        )
 
         # kinematics
         self._chain = _build_chain(desc)
@@ -148,7 +166,9 @@ class Embodiment(HandEmbodiment):
         for k in KEYPOINT_NAMES:
             kp = manifest.keypoints.get(k, wrist)
             if kp["link"] not in self._link_idx:
-                raise HandAssetError(f"{manifest.manifest_path}: keypoints.{k}.link {kp['link']!r} is not a link")
+                raise HandAssetError(
+                    f"{manifest.manifest_path}: keypoints.{k}.link {kp['link']!r} is not a link"
+                )
             kl.append(self._link_idx[kp["link"]])
             kx.append([float(v) for v in kp["xyz"]])
         self._kp_link = torch.tensor(kl, dtype=torch.long)
@@ -156,7 +176,9 @@ class Embodiment(HandEmbodiment):
         cl, cx = [], []
         for ln, pts in manifest.contact_candidates.items():
             if ln not in self._link_idx:
-                raise HandAssetError(f"{manifest.manifest_path}: contact_candidates names link {ln!r}, not a link")
+                raise HandAssetError(
+                    f"{manifest.manifest_path}: contact_candidates names link {ln!r}, not a link"
+                )
             for p in pts:
                 cl.append(self._link_idx[ln])
                 cx.append([float(v) for v in p])
@@ -165,7 +187,9 @@ class Embodiment(HandEmbodiment):
         pl, px, pr = [], [], []
         for pd in manifest.collision_proxies:
             if pd["link"] not in self._link_idx:
-                raise HandAssetError(f"{manifest.manifest_path}: collision_proxies names link {pd['link']!r}, not a link")
+                raise HandAssetError(
+                    f"{manifest.manifest_path}: collision_proxies names link {pd['link']!r}, not a link"
+                )
             pl.append(self._link_idx[pd["link"]])
             px.append([float(v) for v in pd["xyz"]])
             pr.append(float(pd["radius"]))
@@ -174,7 +198,9 @@ class Embodiment(HandEmbodiment):
         self._px_radius = torch.tensor(pr, dtype=torch.float64)
         for ln in manifest.representation_links:
             if ln not in self._link_idx:
-                raise HandAssetError(f"{manifest.manifest_path}: representation_links names {ln!r}, not a link")
+                raise HandAssetError(
+                    f"{manifest.manifest_path}: representation_links names {ln!r}, not a link"
+                )
         self.representation_links = tuple(manifest.representation_links)
         self.palm_normal = torch.tensor(manifest.palm_normal, dtype=torch.float64)
         self._device = torch.device("cpu")
@@ -249,7 +275,9 @@ class Embodiment(HandEmbodiment):
         """(B, M) how far mimic joints are from their relation (0 for a consistent vector)."""
         if not len(self._mimic_idx):
             return q.new_zeros(q.shape[0], 0)
-        return q[:, self._mimic_idx] - (q[:, self._mimic_src] * self._mimic_mult.to(q) + self._mimic_off.to(q))
+        return q[:, self._mimic_idx] - (
+            q[:, self._mimic_src] * self._mimic_mult.to(q) + self._mimic_off.to(q)
+        )
 
     def clamp(self, q: torch.Tensor) -> torch.Tensor:
         """(B, J) clamped to the joint limits."""
@@ -307,7 +335,9 @@ class Embodiment(HandEmbodiment):
             names = [ln for ln in names if ln in self.surface_meshes]
             meshes = [self.surface_meshes[ln] for ln in names]
             mi, fi, bary, pts, nrm = sample_surface(meshes, n, seed)
-            link_index = torch.tensor([self._link_idx[names[i]] for i in mi], dtype=torch.long, device=self._device)
+            link_index = torch.tensor(
+                [self._link_idx[names[i]] for i in mi], dtype=torch.long, device=self._device
+            )
             self._samples_cache[key] = SurfaceSamples(
                 link_index=link_index,
                 face_index=torch.as_tensor(fi, device=self._device),
@@ -392,7 +422,10 @@ class Embodiment(HandEmbodiment):
             "dof": self.num_dof,
             "num_joints": self.num_joints,
             "joint_names": list(self.joint_names),
-            "limits": {n: [float(a), float(b)] for n, a, b in zip(self.joint_names, self._lower.tolist(), self._upper.tolist())},
+            "limits": {
+                n: [float(a), float(b)]
+                for n, a, b in zip(self.joint_names, self._lower.tolist(), self._upper.tolist())
+            },
             "mimic": m.mimic,
             "fingers": {k: {"links": v.links, "tip_link": v.tip_link} for k, v in m.fingers.items()},
             "fingertips": list(self.fingertip_links),

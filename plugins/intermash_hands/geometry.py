@@ -51,7 +51,9 @@ def geometry_mesh(g: Geometry) -> trimesh.Trimesh:
             m = _load_mesh_file(g.path, g.scale)
     else:  # pragma: no cover - description validates kinds
         raise HandAssetError(f"unsupported geometry kind {g.kind!r}")
-    m = trimesh.Trimesh(np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64), process=False)
+    m = trimesh.Trimesh(
+        np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64), process=False
+    )
     m.apply_transform(g.origin)
     return m
 
@@ -64,7 +66,9 @@ def link_meshes(desc: RobotDescription, which: str = "surface") -> dict[str, lis
     """
     out: dict[str, list[trimesh.Trimesh]] = {}
     for name, link in desc.links.items():
-        first, second = (link.visuals, link.collisions) if which == "surface" else (link.collisions, link.visuals)
+        first, second = (
+            (link.visuals, link.collisions) if which == "surface" else (link.collisions, link.visuals)
+        )
         geoms = first or second
         ms = [geometry_mesh(g) for g in geoms]
         ms = [m for m in ms if len(m.faces) and m.area > 1e-10]

@@ -16,7 +16,15 @@ import yaml
 
 from intermash_core.errors import HandAssetError, SchemaVersionError
 
-__all__ = ["MANIFEST_NAME", "MANIFEST_VERSION", "FINGERS", "Finger", "HandManifest", "load_manifest", "save_manifest"]
+__all__ = [
+    "MANIFEST_NAME",
+    "MANIFEST_VERSION",
+    "FINGERS",
+    "Finger",
+    "HandManifest",
+    "load_manifest",
+    "save_manifest",
+]
 
 MANIFEST_NAME = "hand.yaml"
 MANIFEST_VERSION = 1
@@ -66,7 +74,11 @@ class HandManifest:
         return self.folder / MANIFEST_NAME
 
     def to_yaml_dict(self) -> dict:
-        d: dict[str, Any] = {"schema_version": MANIFEST_VERSION, "name": self.name, "description": self.description}
+        d: dict[str, Any] = {
+            "schema_version": MANIFEST_VERSION,
+            "name": self.name,
+            "description": self.description,
+        }
         d["model"] = self.model
         d["format"] = self.format
         if self.mjcf_root_body:
@@ -95,7 +107,9 @@ def _req(d: dict, key: str, types, where: str):
         raise HandAssetError(f"{where}: required field {key!r} is missing")
     v = d[key]
     if not isinstance(v, types):
-        raise HandAssetError(f"{where}: field {key!r} must be {getattr(types, '__name__', types)}, got {type(v).__name__}")
+        raise HandAssetError(
+            f"{where}: field {key!r} must be {getattr(types, '__name__', types)}, got {type(v).__name__}"
+        )
     return v
 
 
@@ -104,7 +118,9 @@ def _opt(d: dict, key: str, types, where: str, default):
     if v is None:
         return default
     if not isinstance(v, types):
-        raise HandAssetError(f"{where}: field {key!r} must be {getattr(types, '__name__', types)}, got {type(v).__name__}")
+        raise HandAssetError(
+            f"{where}: field {key!r} must be {getattr(types, '__name__', types)}, got {type(v).__name__}"
+        )
     return v
 
 
@@ -134,7 +150,9 @@ def load_manifest(path: str | Path) -> HandManifest:
         raise HandAssetError(f"{where}: unknown fields {sorted(unknown)}; known fields: {sorted(_KNOWN)}")
     ver = d.get("schema_version", MANIFEST_VERSION)
     if ver != MANIFEST_VERSION:
-        raise SchemaVersionError(f"{where}: schema_version {ver!r} is not supported (this intermash reads {MANIFEST_VERSION})")
+        raise SchemaVersionError(
+            f"{where}: schema_version {ver!r} is not supported (this intermash reads {MANIFEST_VERSION})"
+        )
     name = _req(d, "name", str, where)
     model = _req(d, "model", str, where)
     fingers = {}
@@ -143,7 +161,9 @@ def load_manifest(path: str | Path) -> HandManifest:
             raise HandAssetError(f"{where}: fingers.{fname}: unknown finger; use one of {FINGERS}")
         if not isinstance(fd, dict) or "links" not in fd or "tip_link" not in fd:
             raise HandAssetError(f"{where}: fingers.{fname} needs 'links' and 'tip_link'")
-        fingers[fname] = Finger(list(fd["links"]), str(fd["tip_link"]), [float(v) for v in fd.get("tip_xyz", [0, 0, 0])])
+        fingers[fname] = Finger(
+            list(fd["links"]), str(fd["tip_link"]), [float(v) for v in fd.get("tip_xyz", [0, 0, 0])]
+        )
     tq = _opt(d, "template_q", dict, where, {})
     for k, v in tq.items():
         if not isinstance(v, (int, float)):

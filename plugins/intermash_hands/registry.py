@@ -13,7 +13,15 @@ from intermash_core.errors import ConfigError, HandAssetError
 
 from .manifest import MANIFEST_NAME
 
-__all__ = ["builtin_hands_dir", "user_hands_dir", "user_config_path", "configured_hand_dirs", "add_hand_dir", "scan", "HandConfig"]
+__all__ = [
+    "builtin_hands_dir",
+    "user_hands_dir",
+    "user_config_path",
+    "configured_hand_dirs",
+    "add_hand_dir",
+    "scan",
+    "HandConfig",
+]
 
 
 @dataclasses.dataclass
@@ -28,7 +36,9 @@ def builtin_hands_dir() -> Path:
     """The installed ``hands/`` data folder (the ``intermash_builtin_hands`` data package)."""
     spec = importlib.util.find_spec("intermash_builtin_hands")
     if spec is None or not spec.submodule_search_locations:
-        raise HandAssetError("the built-in hands data package 'intermash_builtin_hands' is not installed; reinstall intermash")
+        raise HandAssetError(
+            "the built-in hands data package 'intermash_builtin_hands' is not installed; reinstall intermash"
+        )
     for loc in spec.submodule_search_locations:
         if Path(loc).is_dir():
             return Path(loc)

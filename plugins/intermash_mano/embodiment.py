@@ -19,11 +19,33 @@ from .model import load_mano_model
 
 __all__ = ["ManoHand", "MANO_JOINTS", "MANO_TIPS"]
 
-MANO_JOINTS = ("wrist", "index1", "index2", "index3", "middle1", "middle2", "middle3", "pinky1", "pinky2", "pinky3",
-               "ring1", "ring2", "ring3", "thumb1", "thumb2", "thumb3")
+MANO_JOINTS = (
+    "wrist",
+    "index1",
+    "index2",
+    "index3",
+    "middle1",
+    "middle2",
+    "middle3",
+    "pinky1",
+    "pinky2",
+    "pinky3",
+    "ring1",
+    "ring2",
+    "ring3",
+    "thumb1",
+    "thumb2",
+    "thumb3",
+)
 #: common fingertip vertex ids of the official MANO mesh (thumb, index, middle, ring, pinky)
 MANO_TIPS = {"thumb": 745, "index": 317, "middle": 444, "ring": 556, "little": 673}
-_FINGER_JOINTS = {"thumb": (13, 14, 15), "index": (1, 2, 3), "middle": (4, 5, 6), "ring": (10, 11, 12), "little": (7, 8, 9)}
+_FINGER_JOINTS = {
+    "thumb": (13, 14, 15),
+    "index": (1, 2, 3),
+    "middle": (4, 5, 6),
+    "ring": (10, 11, 12),
+    "little": (7, 8, 9),
+}
 
 
 def _rodrigues(aa: torch.Tensor) -> torch.Tensor:
@@ -43,8 +65,16 @@ class ManoHand(HandEmbodiment):
 
     rigid_surface = False
 
-    def __init__(self, model_path, betas=None, name="mano", palm_hint=(0.0, -1.0, 0.0), device="cpu", dtype="float32",
-                 fingertip_vertices=None):
+    def __init__(
+        self,
+        model_path,
+        betas=None,
+        name="mano",
+        palm_hint=(0.0, -1.0, 0.0),
+        device="cpu",
+        dtype="float32",
+        fingertip_vertices=None,
+    ):
         arrays = load_mano_model(model_path)
         self.name = name
         self.model_path = str(model_path)
@@ -64,7 +94,9 @@ class ManoHand(HandEmbodiment):
             bb = torch.as_tensor(list(betas), dtype=f64)[:S]
             b[: len(bb)] = bb
         self.betas = b
-        v_shaped = torch.as_tensor(arrays["v_template"]) + torch.einsum("vcs,s->vc", torch.as_tensor(arrays["shapedirs"]), b)
+        v_shaped = torch.as_tensor(arrays["v_template"]) + torch.einsum(
+            "vcs,s->vc", torch.as_tensor(arrays["shapedirs"]), b
+        )
         J = torch.as_tensor(arrays["J_regressor"]) @ v_shaped  # (16, 3)
         self._v_shaped, self._J = v_shaped, J
         self._posedirs = torch.as_tensor(arrays["posedirs"]).reshape(V * 3, -1).T.contiguous()  # (135, V*3)
@@ -84,10 +116,14 @@ class ManoHand(HandEmbodiment):
         v0 = v_shaped.numpy()
         w_arg = arrays["weights"].argmax(1)
         if not tips:
-            for fn, (a, bj, c) in _FINGER_JOINTS.items():
+            for fn, (_a, bj, c) in _FINGER_JOINTS.items():
                 d = (J[c] - J[bj]).numpy()
                 cand = np.where(w_arg == c)[0]
-                tips[fn] = int(cand[np.argmax((v0[cand] - J[c].numpy()) @ d)]) if len(cand) else int(np.argmax(v0 @ d))
+                tips[fn] = (
+                    int(cand[np.argmax((v0[cand] - J[c].numpy()) @ d)])
+                    if len(cand)
+                    else int(np.argmax(v0 @ d))
+                )
         self._tip_vid = tips
         self.fingertip_links = tuple(MANO_JOINTS[_FINGER_JOINTS[f][2]] for f in _FINGER_JOINTS)
         # palm normal: plane of the non-thumb finger joints, oriented toward the hint
@@ -121,7 +157,11 @@ class ManoHand(HandEmbodiment):
         children = {p: i for i, p in enumerate(self._parents) if p >= 0}
         for k in range(1, 16):
             a = J[k].numpy()
-            bpt = J[children[k]].numpy() if k in children else v0[self._tip_vid[[f for f, js in _FINGER_JOINTS.items() if k in js][0]]]
+            bpt = (
+                J[children[k]].numpy()
+                if k in children
+                else v0[self._tip_vid[[f for f, js in _FINGER_JOINTS.items() if k in js][0]]]
+            )
             ids = np.where(w_arg == k)[0]
             seg = bpt - a
             L2 = max(float(seg @ seg), 1e-12)
@@ -137,9 +177,14 @@ class ManoHand(HandEmbodiment):
         self._px_radius = torch.as_tensor(pr, dtype=f64)
         ii, jj = torch.triu_indices(len(pl), len(pl), 1)
         rest = np.array([J[k].numpy() + x for k, x in zip(pl, px)])
-        keep = [(a, b) for a, b in zip(ii.tolist(), jj.tolist())
-                if pl[a] != pl[b] and self._parents[pl[a]] != pl[b] and self._parents[pl[b]] != pl[a]
-                and np.linalg.norm(rest[a] - rest[b]) >= pr[a] + pr[b] + 1e-3]  # overlapping at rest: structural
+        keep = [
+            (a, b)
+            for a, b in zip(ii.tolist(), jj.tolist())
+            if pl[a] != pl[b]
+            and self._parents[pl[a]] != pl[b]
+            and self._parents[pl[b]] != pl[a]
+            and np.linalg.norm(rest[a] - rest[b]) >= pr[a] + pr[b] + 1e-3
+        ]  # overlapping at rest: structural
         self._proxy_pairs = torch.tensor(keep, dtype=torch.long).reshape(-1, 2)
         kl, kx = [], []
         for name in KEYPOINT_NAMES:
@@ -157,7 +202,9 @@ class ManoHand(HandEmbodiment):
         self._kp_mask = torch.ones(len(KEYPOINT_NAMES), dtype=torch.bool)
         self._device, self._dtype = torch.device("cpu"), f64
         self._samples: dict = {}
-        self._move(torch.device(device), {"float32": torch.float32, "float64": torch.float64}.get(str(dtype), dtype))
+        self._move(
+            torch.device(device), {"float32": torch.float32, "float64": torch.float64}.get(str(dtype), dtype)
+        )
 
     def _move(self, device, dtype):
         for k, v in list(vars(self).items()):
@@ -169,7 +216,11 @@ class ManoHand(HandEmbodiment):
     def to(self, device=None, dtype=None):
         import copy
 
-        dt = {"float32": torch.float32, "float64": torch.float64}.get(str(dtype), dtype) if dtype is not None else self._dtype
+        dt = (
+            {"float32": torch.float32, "float64": torch.float64}.get(str(dtype), dtype)
+            if dtype is not None
+            else self._dtype
+        )
         dev = torch.device(device) if device is not None else self._device
         new = copy.copy(self)
         new._move(dev, dt)
@@ -240,7 +291,9 @@ class ManoHand(HandEmbodiment):
         T = torch.einsum("vk,bkij->bvij", self._weights.to(q), A)  # (B, V, 4, 4)
         out = torch.einsum("bvij,bvj->bvi", T[..., :3, :3], v) + T[..., :3, 3] - self._J[0].to(q)
         if root_pose is not None:
-            out = torch.einsum("bij,bvj->bvi", root_pose[:, :3, :3].to(out), out) + root_pose[:, None, :3, 3].to(out)
+            out = torch.einsum("bij,bvj->bvi", root_pose[:, :3, :3].to(out), out) + root_pose[
+                :, None, :3, 3
+            ].to(out)
         return out
 
     def surface_samples(self, n, seed=0, links="representation"):
@@ -301,5 +354,13 @@ class ManoHand(HandEmbodiment):
         return torch.relu(r[p[:, 0]] + r[p[:, 1]] - d).sum(-1)
 
     def info(self):
-        return {"name": self.name, "model": self.model_path, "dof": 45, "num_joints": 45, "joint_names": list(self.joint_names),
-                "base_link": self.base_link, "fingertips": list(self.fingertip_links), "betas": self.betas.tolist()}
+        return {
+            "name": self.name,
+            "model": self.model_path,
+            "dof": 45,
+            "num_joints": 45,
+            "joint_names": list(self.joint_names),
+            "base_link": self.base_link,
+            "fingertips": list(self.fingertip_links),
+            "betas": self.betas.tolist(),
+        }

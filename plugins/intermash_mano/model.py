@@ -63,9 +63,13 @@ class _RestrictedUnpickler(pickle.Unpickler):
         if (module, name) in _ALLOWED:
             import importlib
 
-            mod = importlib.import_module(module.replace("copy_reg", "copyreg").replace("__builtin__", "builtins"))
+            mod = importlib.import_module(
+                module.replace("copy_reg", "copyreg").replace("__builtin__", "builtins")
+            )
             return getattr(mod, name)
-        raise pickle.UnpicklingError(f"MANO file refers to {module}.{name}, which is not allowed (only arrays)")
+        raise pickle.UnpicklingError(
+            f"MANO file refers to {module}.{name}, which is not allowed (only arrays)"
+        )
 
 
 def _arr(v):
@@ -126,9 +130,13 @@ def load_mano_model(path: str | Path) -> dict[str, np.ndarray]:
     if out["weights"].shape[1] != nj or out["J_regressor"].shape[0] != nj:
         raise DataFormatError(f"{path}: weights/J_regressor do not match the {nj} joints of kintree_table")
     if out["shapedirs"].shape[:2] != (V, 3):
-        raise DataFormatError(f"{path}: MANO field 'shapedirs' has shape {out['shapedirs'].shape}, expected ({V}, 3, S)")
+        raise DataFormatError(
+            f"{path}: MANO field 'shapedirs' has shape {out['shapedirs'].shape}, expected ({V}, 3, S)"
+        )
     if out["posedirs"].shape != (V, 3, 9 * (nj - 1)):
-        raise DataFormatError(f"{path}: MANO field 'posedirs' has shape {out['posedirs'].shape}, expected ({V}, 3, {9 * (nj - 1)})")
+        raise DataFormatError(
+            f"{path}: MANO field 'posedirs' has shape {out['posedirs'].shape}, expected ({V}, 3, {9 * (nj - 1)})"
+        )
     out["f"] = out["f"].astype(np.int64)
     out["kintree_table"] = out["kintree_table"].astype(np.int64)
     for k in out:

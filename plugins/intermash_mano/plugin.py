@@ -34,5 +34,9 @@ def make_mano(cfg: ManoConfig):
 
 @hookimpl
 def register_hands(register):
-    register("mano", make_mano, config=ManoConfig,
-             description="MANO linear-blend-skinning hand (needs your MANO_RIGHT.pkl; set INTERMASH_MANO_MODEL)")
+    register(
+        "mano",
+        make_mano,
+        config=ManoConfig,
+        description="MANO linear-blend-skinning hand (needs your MANO_RIGHT.pkl; set INTERMASH_MANO_MODEL)",
+    )

@@ -21,9 +21,22 @@ def test_joint_counts_and_names():
         "LFJ5", "LFJ4", "LFJ3", "LFJ2", "LFJ1", "THJ5", "THJ4", "THJ3", "THJ2", "THJ1")  # fmt: skip
     assert hand("allegro").joint_names == tuple(f"joint_{i}.0" for i in range(16))
     b = hand("barrett")
-    assert b.joint_names == ("bh_j32_joint", "bh_j33_joint", "bh_j11_joint", "bh_j12_joint", "bh_j13_joint",
-                             "bh_j21_joint", "bh_j22_joint", "bh_j23_joint")
-    assert b.num_dof == 4 and set(b.dof_names) == {"bh_j32_joint", "bh_j11_joint", "bh_j12_joint", "bh_j22_joint"}
+    assert b.joint_names == (
+        "bh_j32_joint",
+        "bh_j33_joint",
+        "bh_j11_joint",
+        "bh_j12_joint",
+        "bh_j13_joint",
+        "bh_j21_joint",
+        "bh_j22_joint",
+        "bh_j23_joint",
+    )
+    assert b.num_dof == 4 and set(b.dof_names) == {
+        "bh_j32_joint",
+        "bh_j11_joint",
+        "bh_j12_joint",
+        "bh_j22_joint",
+    }
     h = hand("human")
     assert h.num_joints == 20 and int(h.keypoint_mask.sum()) == 21
 
@@ -31,11 +44,18 @@ def test_joint_counts_and_names():
 def test_barrett_mimic_round_trip():
     b = hand("barrett")
     g = torch.Generator().manual_seed(0)
-    qd = b.lower[b._dof_idx] + torch.rand(64, 4, generator=g, dtype=torch.float64) * (b.upper - b.lower)[b._dof_idx]
+    qd = (
+        b.lower[b._dof_idx]
+        + torch.rand(64, 4, generator=g, dtype=torch.float64) * (b.upper - b.lower)[b._dof_idx]
+    )
     q = b.expand(qd)
     idx = {n: i for i, n in enumerate(b.joint_names)}
-    for child, src, mult in [("bh_j33_joint", "bh_j32_joint", 0.344262295082), ("bh_j13_joint", "bh_j12_joint", 0.344262295082),
-                             ("bh_j23_joint", "bh_j22_joint", 0.344262295082), ("bh_j21_joint", "bh_j11_joint", 1.0)]:
+    for child, src, mult in [
+        ("bh_j33_joint", "bh_j32_joint", 0.344262295082),
+        ("bh_j13_joint", "bh_j12_joint", 0.344262295082),
+        ("bh_j23_joint", "bh_j22_joint", 0.344262295082),
+        ("bh_j21_joint", "bh_j11_joint", 1.0),
+    ]:
         torch.testing.assert_close(q[:, idx[child]], mult * q[:, idx[src]], rtol=0, atol=1e-15)
     torch.testing.assert_close(b.reduce(q), qd, rtol=0, atol=0)
     assert b.mimic_residual(q).abs().max() == 0
@@ -50,17 +70,32 @@ _S90, _C90 = math.sin(1.57079), math.cos(1.57079)
 _SA, _CA, _SB, _CB = math.sin(-1.570796327), math.cos(-1.570796327), math.sin(1.5708), math.cos(1.5708)
 GOLDEN = [
     ("allegro", {}, "link_3.0_tip", (0.0, 0.0435 + 0.1475 * _S5, -0.001542 + 0.1475 * _C5)),
-    ("allegro", {"joint_1.0": math.pi / 2}, "link_3.0_tip", (0.1311, 0.0435 + 0.0164 * _S5, -0.001542 + 0.0164 * _C5)),
+    (
+        "allegro",
+        {"joint_1.0": math.pi / 2},
+        "link_3.0_tip",
+        (0.1311, 0.0435 + 0.0164 * _S5, -0.001542 + 0.0164 * _C5),
+    ),
     # Shadow middle finger at q = 0: the MF tip is at palm (0.011, 0, 0.099 + 0.045 + 0.025 + 0.026); the palm sits at
     # (0, -0.01, 0.21301 + 0.034) in the forearm frame, which the world joint yaws by 1.57079 rad.
-    ("shadow", {}, "mftip", (_C90 * 0.011 + _S90 * 0.01, _S90 * 0.011 - _C90 * 0.01, 0.21301 + 0.034 + 0.195)),
+    (
+        "shadow",
+        {},
+        "mftip",
+        (_C90 * 0.011 + _S90 * 0.01, _S90 * 0.011 - _C90 * 0.01, 0.21301 + 0.034 + 0.195),
+    ),
     # Barrett finger 3 at q = 0: the fixed knuckle at (0, 0, 0.0252) is yawed by -1.570796327; in its frame the flexion
     # joint sits at (-0.05, 0, 0.0339) and, rolled by +1.5708, the distal joint 0.069936 further (0.003 offset).
-    ("barrett", {}, "bh_finger_33_link", (
-        -0.119936 * _CA - 0.003 * _CB * _SA,
-        -0.119936 * _SA + 0.003 * _CB * _CA,
-        0.0252 + 0.0339 + 0.003 * _SB,
-    )),
+    (
+        "barrett",
+        {},
+        "bh_finger_33_link",
+        (
+            -0.119936 * _CA - 0.003 * _CB * _SA,
+            -0.119936 * _SA + 0.003 * _CB * _CA,
+            0.0252 + 0.0339 + 0.003 * _SB,
+        ),
+    ),
 ]
 
 

@@ -24,12 +24,25 @@ GOOD = """<robot name="two">
 
 BAD = {
     "empty": ("", "empty"),
-    "missing_mesh": (GOOD.replace('<box size="0.05 0.05 0.02"/>', '<mesh filename="meshes/palm.stl"/>'), "palm.stl"),
+    "missing_mesh": (
+        GOOD.replace('<box size="0.05 0.05 0.02"/>', '<mesh filename="meshes/palm.stl"/>'),
+        "palm.stl",
+    ),
     "missing_link": (GOOD.replace('<child link="f2"/>', '<child link="f9"/>'), "'j2'"),
-    "cycle": (GOOD.replace("</robot>", '<joint name="jc" type="fixed"><parent link="f1"/><child link="base"/></joint></robot>'),
-              "link 'base'"),
-    "non_numeric_limit": (GOOD.replace('lower="0" upper="1.5"/></joint>\n  <joint name="j2"', 'lower="zero" upper="1.5"/></joint>\n  <joint name="j2"'),
-                          "lower='zero'"),
+    "cycle": (
+        GOOD.replace(
+            "</robot>",
+            '<joint name="jc" type="fixed"><parent link="f1"/><child link="base"/></joint></robot>',
+        ),
+        "link 'base'",
+    ),
+    "non_numeric_limit": (
+        GOOD.replace(
+            'lower="0" upper="1.5"/></joint>\n  <joint name="j2"',
+            'lower="zero" upper="1.5"/></joint>\n  <joint name="j2"',
+        ),
+        "lower='zero'",
+    ),
     "not_xml": ("<robot><link name='a'>", "not well-formed"),
 }
 
@@ -60,8 +73,9 @@ def test_hand_add_leaves_no_partial_manifest(case, tmp_path, fresh_registry):
 
 
 def test_good_minimal_hand_is_added_and_registered(tmp_path, fresh_registry):
-    from intermash_core.registry import get_registry
     from intermash_hands.cli import add_hand
+
+    from intermash_core.registry import get_registry
 
     p = tmp_path / "two.urdf"
     p.write_text(GOOD)

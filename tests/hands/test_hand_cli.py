@@ -17,9 +17,13 @@ def test_hand_show_json(capsys):
 
 def test_hand_add_check_show_real_hands(shared_assets, tmp_path, capsys, fresh_registry):
     out = tmp_path / "myhands"
-    for name, rel in [("cli_allegro", "hands/allegro/allegro_hand_right.urdf"),
-                      ("cli_mjcf", "hands/shadowhand_dexgraspnet_mjcf/mjcf/shadow_hand_wrist_free.xml")]:
-        assert main(["hand", "add", str(shared_assets / rel), "--name", name, "--out", str(out), "--json"]) == 0
+    for name, rel in [
+        ("cli_allegro", "hands/allegro/allegro_hand_right.urdf"),
+        ("cli_mjcf", "hands/shadowhand_dexgraspnet_mjcf/mjcf/shadow_hand_wrist_free.xml"),
+    ]:
+        assert (
+            main(["hand", "add", str(shared_assets / rel), "--name", name, "--out", str(out), "--json"]) == 0
+        )
         added = json.loads(capsys.readouterr().out)
         assert (out / name / "hand.yaml").is_file() and added["num_joints"] in (16, 22)
         assert main(["hand", "check", name]) == 0
@@ -27,4 +31,17 @@ def test_hand_add_check_show_real_hands(shared_assets, tmp_path, capsys, fresh_r
         assert main(["hand", "show", name]) == 0
         assert "fingertips" in capsys.readouterr().out
     # registering the same name again is refused without --force
-    assert main(["hand", "add", str(shared_assets / "hands/barrett/model.urdf"), "--name", "cli_allegro", "--out", str(out)]) == 2
+    assert (
+        main(
+            [
+                "hand",
+                "add",
+                str(shared_assets / "hands/barrett/model.urdf"),
+                "--name",
+                "cli_allegro",
+                "--out",
+                str(out),
+            ]
+        )
+        == 2
+    )

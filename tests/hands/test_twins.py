@@ -43,4 +43,6 @@ def test_fingertips_within_3mm_over_100_configs(name, ref, shared_assets):
     Tz = ours.link_poses(torch.zeros(1, ours.num_joints, dtype=torch.float64))
     Tn = link_transforms_np(desc, {})
     for ln in set(ours.link_names) & set(desc.links):
-        np.testing.assert_allclose(Tz[0, ours.link_index(ln)].numpy(), np.linalg.inv(Tn[desc.root]) @ Tn[ln], atol=1e-9)
+        np.testing.assert_allclose(
+            Tz[0, ours.link_index(ln)].numpy(), np.linalg.inv(Tn[desc.root]) @ Tn[ln], atol=1e-9
+        )

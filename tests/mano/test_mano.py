@@ -17,8 +17,24 @@ import torch
 
 from intermash_core.testing import EmbodimentContract
 
-JOINTS = ("wrist", "index1", "index2", "index3", "middle1", "middle2", "middle3", "pinky1", "pinky2", "pinky3",
-          "ring1", "ring2", "ring3", "thumb1", "thumb2", "thumb3")
+JOINTS = (
+    "wrist",
+    "index1",
+    "index2",
+    "index3",
+    "middle1",
+    "middle2",
+    "middle3",
+    "pinky1",
+    "pinky2",
+    "pinky3",
+    "ring1",
+    "ring2",
+    "ring3",
+    "thumb1",
+    "thumb2",
+    "thumb3",
+)
 
 
 def synthetic_mano(seed=0) -> dict:
@@ -46,12 +62,19 @@ def synthetic_mano(seed=0) -> dict:
     J_reg = np.zeros((16, V))
     J_reg[np.arange(16), V0 + np.arange(16)] = 1.0
     rng = np.random.default_rng(seed)
-    kintree = np.array([[2**32 - 1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 0, 10, 11, 0, 13, 14], list(range(16))], dtype=np.int64)
+    kintree = np.array(
+        [[2**32 - 1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 0, 10, 11, 0, 13, 14], list(range(16))], dtype=np.int64
+    )
     return {
-        "v_template": v_template, "f": np.concatenate(faces).astype(np.int64), "weights": weights,
-        "J_regressor": J_reg, "kintree_table": kintree,
-        "shapedirs": rng.normal(scale=1e-3, size=(V, 3, 10)), "posedirs": rng.normal(scale=1e-4, size=(V, 3, 135)),
-        "hands_components": np.eye(45), "hands_mean": np.zeros(45),
+        "v_template": v_template,
+        "f": np.concatenate(faces).astype(np.int64),
+        "weights": weights,
+        "J_regressor": J_reg,
+        "kintree_table": kintree,
+        "shapedirs": rng.normal(scale=1e-3, size=(V, 3, 10)),
+        "posedirs": rng.normal(scale=1e-4, size=(V, 3, 135)),
+        "hands_components": np.eye(45),
+        "hands_mean": np.zeros(45),
     }
 
 
@@ -106,8 +129,9 @@ def test_pickle_and_npz_give_the_same_model(model_files):
 
 
 def test_foreign_pickles_are_refused(tmp_path):
-    from intermash_core.errors import DataFormatError
     from intermash_mano.model import load_mano_model
+
+    from intermash_core.errors import DataFormatError
 
     p = tmp_path / "evil.pkl"
     with open(p, "wb") as f:
