@@ -188,6 +188,8 @@ class GraspResult:
         Why the grasp could not be evaluated (counted as an error, not a failure).
     timing_s : dict
         Seconds spent per stage (``build``, ``decompose``, ``simulate``).
+    metrics : dict
+        Further per-grasp figures of the evaluator (e.g. contact distance, self-penetration).
     """
 
     index: int
@@ -198,6 +200,7 @@ class GraspResult:
     contacts: int = 0
     error: str | None = None
     timing_s: dict[str, float] = dataclasses.field(default_factory=dict)
+    metrics: dict[str, float] = dataclasses.field(default_factory=dict)
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
@@ -225,6 +228,14 @@ class EvalSummary:
     protocol: str
     spec_hash: str
     extra: dict[str, Any] = dataclasses.field(default_factory=dict)
+    #: mean seconds per grasp by stage; not part of the results (it varies from run to run)
+    timing: dict[str, float] = dataclasses.field(default_factory=dict)
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
+
+    def results_json(self) -> dict:
+        """The summary without its timings: equal for equal inputs, spec and seed."""
+        d = self.to_json()
+        d.pop("timing")
+        return d

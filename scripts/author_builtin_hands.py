@@ -74,8 +74,10 @@ def cylinder(r, z0, z1, sections=40) -> trimesh.Trimesh:
 # URDF writing
 # ------------------------------------------------------------------------------------------------
 class Hand:
-    def __init__(self, name, robot_name):
+    def __init__(self, name, robot_name, default_effort=10.0, effort=None):
         self.name, self.robot_name = name, robot_name
+        #: joint torque limits (N m), the published values of the reference models
+        self.default_effort, self.effort = default_effort, dict(effort or {})
         self.links: list[tuple[str, list[trimesh.Trimesh]]] = []
         self.joints: list[dict] = []
 
@@ -124,11 +126,9 @@ class Hand:
             if j["axis"] is not None:
                 out.append('    <axis xyz="{} {} {}"/>'.format(*[repr(float(v)) for v in j["axis"]]))
             if j["limit"] is not None:
-                out.append(
-                    '    <limit lower="{!r}" upper="{!r}" effort="10" velocity="3"/>'.format(
-                        *map(float, j["limit"])
-                    )
-                )
+                eff = float(self.effort.get(j["name"], self.default_effort))
+                lo, hi = (float(v) for v in j["limit"])
+                out.append(f'    <limit lower="{lo!r}" upper="{hi!r}" effort="{eff!r}" velocity="3"/>')
             if j["mimic"] is not None:
                 out.append(
                     '    <mimic joint="{}" multiplier="{!r}" offset="0"/>'.format(
@@ -259,7 +259,8 @@ def allegro() -> Hand:
 # Shadow Hand E3M5 (right)
 # ------------------------------------------------------------------------------------------------
 def shadow() -> Hand:
-    h = Hand("shadow", "shadow_hand_right")
+    efforts = {"WRJ2": 10.0, "WRJ1": 30.0, "THJ5": 5.0, "THJ4": 3.0, "THJ3": 2.0, "THJ2": 2.0, "THJ1": 1.0}
+    h = Hand("shadow", "shadow_hand_right", default_effort=2.0, effort=efforts)
     h.link("world")
     h.link(
         "forearm",
@@ -425,16 +426,17 @@ def shadow() -> Hand:
 # Barrett BH8-282
 # ------------------------------------------------------------------------------------------------
 def barrett() -> Hand:
-    h = Hand("barrett", "bhand")
+    h = Hand("barrett", "bhand", default_effort=30.0)
     h.link("bh_base_link", cylinder(0.0445, 0.0, 0.0600, sections=48))
     h.link("bh_finger_31_link", rounded_box([-0.0612, -0.0120, 0.0], [-0.0352, 0.0120, 0.0430], 0.006))
     h.joint(
         "bh_j31_joint", "fixed", "bh_base_link", "bh_finger_31_link", (0, 0, 0.0252), (0, 0, -1.570796327)
     )
     prox = lambda: capsule([-0.0700, 0.0010, 0.0], [0.0, 0.0010, 0.0], 0.0112)  # noqa: E731
-    dist = lambda: hull_of_spheres(
-        [[0, 0, 0], [-0.0330, 0.0080, 0], [-0.0385, 0.0300, 0]], [0.0095, 0.0100, 0.0090]
-    )  # noqa: E731
+    def dist():
+        return hull_of_spheres(
+            [[0, 0, 0], [-0.0330, 0.0080, 0], [-0.0385, 0.0300, 0]], [0.0095, 0.0100, 0.0090]
+        )  # noqa: E731
     for f in ("1", "2"):
         h.link(
             f"bh_finger_{f}1_link", rounded_box([-0.0650, -0.0123, -0.0050], [0.0123, 0.0123, 0.0489], 0.008)
@@ -579,7 +581,7 @@ SPLAY = {"index": 0.10, "middle": 0.0, "ring": -0.08, "pinky": -0.18}
 
 
 def human() -> Hand:
-    h = Hand("human", "human_hand_right")
+    h = Hand("human", "human_hand_right", default_effort=2.0)
     # palm: a smooth slab through the MCP row and the wrist
     palm_c = [MCP[f] for f in ("index", "middle", "ring", "pinky")]
     centres = [[c[0], 0.0, c[2] - 0.008] for c in palm_c] + [

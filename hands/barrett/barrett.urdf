@@ -51,14 +51,14 @@
     <child link="bh_finger_32_link"/>
     <origin xyz="-0.05 0.0 0.0339" rpy="1.5708 0.0 0.0"/>
     <axis xyz="0.0 0.0 -1.0"/>
-    <limit lower="0.0" upper="2.44" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="2.44" effort="30.0" velocity="3"/>
   </joint>
   <joint name="bh_j33_joint" type="revolute">
     <parent link="bh_finger_32_link"/>
     <child link="bh_finger_33_link"/>
     <origin xyz="-0.069936 0.003 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="0.0 0.0 -1.0"/>
-    <limit lower="0.0" upper="0.84" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="0.84" effort="30.0" velocity="3"/>
     <mimic joint="bh_j32_joint" multiplier="0.344262295082" offset="0"/>
   </joint>
   <joint name="bh_j11_joint" type="revolute">
@@ -66,21 +66,21 @@
     <child link="bh_finger_11_link"/>
     <origin xyz="-0.025 0.0 0.0252" rpy="0.0 0.0 1.5708"/>
     <axis xyz="0.0 0.0 -1.0"/>
-    <limit lower="0.0" upper="3.1416" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="3.1416" effort="30.0" velocity="3"/>
   </joint>
   <joint name="bh_j12_joint" type="revolute">
     <parent link="bh_finger_11_link"/>
     <child link="bh_finger_12_link"/>
     <origin xyz="-0.05 0.0 0.0339" rpy="1.5708 0.0 0.0"/>
     <axis xyz="0.0 0.0 -1.0"/>
-    <limit lower="0.0" upper="2.44" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="2.44" effort="30.0" velocity="3"/>
   </joint>
   <joint name="bh_j13_joint" type="revolute">
     <parent link="bh_finger_12_link"/>
     <child link="bh_finger_13_link"/>
     <origin xyz="-0.069936 0.003 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="0.0 0.0 -1.0"/>
-    <limit lower="0.0" upper="0.84" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="0.84" effort="30.0" velocity="3"/>
     <mimic joint="bh_j12_joint" multiplier="0.344262295082" offset="0"/>
   </joint>
   <joint name="bh_j21_joint" type="revolute">
@@ -88,7 +88,7 @@
     <child link="bh_finger_21_link"/>
     <origin xyz="0.025 0.0 0.0252" rpy="0.0 0.0 1.5708"/>
     <axis xyz="0.0 0.0 1.0"/>
-    <limit lower="0.0" upper="3.1416" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="3.1416" effort="30.0" velocity="3"/>
     <mimic joint="bh_j11_joint" multiplier="1.0" offset="0"/>
   </joint>
   <joint name="bh_j22_joint" type="revolute">
@@ -96,14 +96,14 @@
     <child link="bh_finger_22_link"/>
     <origin xyz="-0.05 0.0 0.0339" rpy="1.5708 0.0 0.0"/>
     <axis xyz="0.0 0.0 -1.0"/>
-    <limit lower="0.0" upper="2.44" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="2.44" effort="30.0" velocity="3"/>
   </joint>
   <joint name="bh_j23_joint" type="revolute">
     <parent link="bh_finger_22_link"/>
     <child link="bh_finger_23_link"/>
     <origin xyz="-0.069936 0.003 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="0.0 0.0 -1.0"/>
-    <limit lower="0.0" upper="0.84" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="0.84" effort="30.0" velocity="3"/>
     <mimic joint="bh_j22_joint" multiplier="0.344262295082" offset="0"/>
   </joint>
 </robot>

@@ -90,28 +90,28 @@
     <child link="index1_abd"/>
     <origin xyz="0.0255 0.0 0.088" rpy="0.0 0.1 0.0"/>
     <axis xyz="0.0 1.0 0.0"/>
-    <limit lower="-0.35" upper="0.35" effort="10" velocity="3"/>
+    <limit lower="-0.35" upper="0.35" effort="2.0" velocity="3"/>
   </joint>
   <joint name="index1_flex" type="revolute">
     <parent link="index1_abd"/>
     <child link="index1"/>
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="-0.3" upper="1.57" effort="10" velocity="3"/>
+    <limit lower="-0.3" upper="1.57" effort="2.0" velocity="3"/>
   </joint>
   <joint name="index2" type="revolute">
     <parent link="index1"/>
     <child link="index2"/>
     <origin xyz="0.0 0.0 0.045325" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="0.0" upper="1.75" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="1.75" effort="2.0" velocity="3"/>
   </joint>
   <joint name="index3" type="revolute">
     <parent link="index2"/>
     <child link="index3"/>
     <origin xyz="0.0 0.0 0.026454999999999996" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="0.0" upper="1.4" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="1.4" effort="2.0" velocity="3"/>
   </joint>
   <joint name="index_tip" type="fixed">
     <parent link="index3"/>
@@ -123,28 +123,28 @@
     <child link="middle1_abd"/>
     <origin xyz="0.0045 0.0 0.0905" rpy="0.0 0.0 0.0"/>
     <axis xyz="0.0 1.0 0.0"/>
-    <limit lower="-0.35" upper="0.35" effort="10" velocity="3"/>
+    <limit lower="-0.35" upper="0.35" effort="2.0" velocity="3"/>
   </joint>
   <joint name="middle1_flex" type="revolute">
     <parent link="middle1_abd"/>
     <child link="middle1"/>
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="-0.3" upper="1.57" effort="10" velocity="3"/>
+    <limit lower="-0.3" upper="1.57" effort="2.0" velocity="3"/>
   </joint>
   <joint name="middle2" type="revolute">
     <parent link="middle1"/>
     <child link="middle2"/>
     <origin xyz="0.0 0.0 0.049210000000000004" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="0.0" upper="1.75" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="1.75" effort="2.0" velocity="3"/>
   </joint>
   <joint name="middle3" type="revolute">
     <parent link="middle2"/>
     <child link="middle3"/>
     <origin xyz="0.0 0.0 0.03145" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="0.0" upper="1.4" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="1.4" effort="2.0" velocity="3"/>
   </joint>
   <joint name="middle_tip" type="fixed">
     <parent link="middle3"/>
@@ -156,28 +156,28 @@
     <child link="pinky1_abd"/>
     <origin xyz="-0.032 0.0 0.077" rpy="0.0 -0.18 0.0"/>
     <axis xyz="0.0 1.0 0.0"/>
-    <limit lower="-0.35" upper="0.35" effort="10" velocity="3"/>
+    <limit lower="-0.35" upper="0.35" effort="2.0" velocity="3"/>
   </joint>
   <joint name="pinky1_flex" type="revolute">
     <parent link="pinky1_abd"/>
     <child link="pinky1"/>
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="-0.3" upper="1.57" effort="10" velocity="3"/>
+    <limit lower="-0.3" upper="1.57" effort="2.0" velocity="3"/>
   </joint>
   <joint name="pinky2" type="revolute">
     <parent link="pinky1"/>
     <child link="pinky2"/>
     <origin xyz="0.0 0.0 0.037739999999999996" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="0.0" upper="1.75" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="1.75" effort="2.0" velocity="3"/>
   </joint>
   <joint name="pinky3" type="revolute">
     <parent link="pinky2"/>
     <child link="pinky3"/>
     <origin xyz="0.0 0.0 0.021645" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="0.0" upper="1.4" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="1.4" effort="2.0" velocity="3"/>
   </joint>
   <joint name="pinky_tip" type="fixed">
     <parent link="pinky3"/>
@@ -189,28 +189,28 @@
     <child link="ring1_abd"/>
     <origin xyz="-0.015 0.0 0.085" rpy="0.0 -0.08 0.0"/>
     <axis xyz="0.0 1.0 0.0"/>
-    <limit lower="-0.35" upper="0.35" effort="10" velocity="3"/>
+    <limit lower="-0.35" upper="0.35" effort="2.0" velocity="3"/>
   </joint>
   <joint name="ring1_flex" type="revolute">
     <parent link="ring1_abd"/>
     <child link="ring1"/>
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="-0.3" upper="1.57" effort="10" velocity="3"/>
+    <limit lower="-0.3" upper="1.57" effort="2.0" velocity="3"/>
   </joint>
   <joint name="ring2" type="revolute">
     <parent link="ring1"/>
     <child link="ring2"/>
     <origin xyz="0.0 0.0 0.04514" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="0.0" upper="1.75" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="1.75" effort="2.0" velocity="3"/>
   </joint>
   <joint name="ring3" type="revolute">
     <parent link="ring2"/>
     <child link="ring3"/>
     <origin xyz="0.0 0.0 0.030525" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="0.0" upper="1.4" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="1.4" effort="2.0" velocity="3"/>
   </joint>
   <joint name="ring_tip" type="fixed">
     <parent link="ring3"/>
@@ -222,28 +222,28 @@
     <child link="thumb1_abd"/>
     <origin xyz="0.021 -0.011 0.024" rpy="0.0 0.8 0.0"/>
     <axis xyz="0.0 1.0 0.0"/>
-    <limit lower="-0.35" upper="0.6" effort="10" velocity="3"/>
+    <limit lower="-0.35" upper="0.6" effort="2.0" velocity="3"/>
   </joint>
   <joint name="thumb1_flex" type="revolute">
     <parent link="thumb1_abd"/>
     <child link="thumb1"/>
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 -1.05"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="-0.3" upper="1.0" effort="10" velocity="3"/>
+    <limit lower="-0.3" upper="1.0" effort="2.0" velocity="3"/>
   </joint>
   <joint name="thumb2" type="revolute">
     <parent link="thumb1"/>
     <child link="thumb2"/>
     <origin xyz="0.0 0.0 0.046435" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="-0.2" upper="1.0" effort="10" velocity="3"/>
+    <limit lower="-0.2" upper="1.0" effort="2.0" velocity="3"/>
   </joint>
   <joint name="thumb3" type="revolute">
     <parent link="thumb2"/>
     <child link="thumb3"/>
     <origin xyz="0.0 0.0 0.03626" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="-0.3" upper="1.4" effort="10" velocity="3"/>
+    <limit lower="-0.3" upper="1.4" effort="2.0" velocity="3"/>
   </joint>
   <joint name="thumb_tip" type="fixed">
     <parent link="thumb3"/>

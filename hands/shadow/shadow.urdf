@@ -131,7 +131,7 @@
     <child link="wrist"/>
     <origin xyz="0.0 -0.01 0.21301" rpy="0.0 0.0 0.0"/>
     <axis xyz="0.0 1.0 0.0"/>
-    <limit lower="-0.523598775598" upper="0.174532925199" effort="10" velocity="3"/>
+    <limit lower="-0.523598775598" upper="0.174532925199" effort="10.0" velocity="3"/>
   </joint>
   <joint name="ee_fixed_joint" type="fixed">
     <parent link="palm"/>
@@ -143,7 +143,7 @@
     <child link="palm"/>
     <origin xyz="0.0 0.0 0.034" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="-0.698131700798" upper="0.488692190558" effort="10" velocity="3"/>
+    <limit lower="-0.698131700798" upper="0.488692190558" effort="30.0" velocity="3"/>
   </joint>
   <joint name="palm_to_imu" type="fixed">
     <parent link="palm"/>
@@ -155,28 +155,28 @@
     <child link="ffknuckle"/>
     <origin xyz="0.033 0.0 0.095" rpy="0.0 0.0 0.0"/>
     <axis xyz="0.0 -1.0 0.0"/>
-    <limit lower="-0.349065850399" upper="0.349065850399" effort="10" velocity="3"/>
+    <limit lower="-0.349065850399" upper="0.349065850399" effort="2.0" velocity="3"/>
   </joint>
   <joint name="FFJ3" type="revolute">
     <parent link="ffknuckle"/>
     <child link="ffproximal"/>
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="-0.261799387799" upper="1.57079632679" effort="10" velocity="3"/>
+    <limit lower="-0.261799387799" upper="1.57079632679" effort="2.0" velocity="3"/>
   </joint>
   <joint name="FFJ2" type="revolute">
     <parent link="ffproximal"/>
     <child link="ffmiddle"/>
     <origin xyz="0.0 0.0 0.045" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="0.0" upper="1.57079632679" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="1.57079632679" effort="2.0" velocity="3"/>
   </joint>
   <joint name="FFJ1" type="revolute">
     <parent link="ffmiddle"/>
     <child link="ffdistal"/>
     <origin xyz="0.0 0.0 0.025" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="0.0" upper="1.57079632679" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="1.57079632679" effort="2.0" velocity="3"/>
   </joint>
   <joint name="FFtip" type="fixed">
     <parent link="ffdistal"/>
@@ -188,28 +188,28 @@
     <child link="mfknuckle"/>
     <origin xyz="0.011 0.0 0.099" rpy="0.0 0.0 0.0"/>
     <axis xyz="0.0 -1.0 0.0"/>
-    <limit lower="-0.349065850399" upper="0.349065850399" effort="10" velocity="3"/>
+    <limit lower="-0.349065850399" upper="0.349065850399" effort="2.0" velocity="3"/>
   </joint>
   <joint name="MFJ3" type="revolute">
     <parent link="mfknuckle"/>
     <child link="mfproximal"/>
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="-0.261799387799" upper="1.57079632679" effort="10" velocity="3"/>
+    <limit lower="-0.261799387799" upper="1.57079632679" effort="2.0" velocity="3"/>
   </joint>
   <joint name="MFJ2" type="revolute">
     <parent link="mfproximal"/>
     <child link="mfmiddle"/>
     <origin xyz="0.0 0.0 0.045" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="0.0" upper="1.57079632679" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="1.57079632679" effort="2.0" velocity="3"/>
   </joint>
   <joint name="MFJ1" type="revolute">
     <parent link="mfmiddle"/>
     <child link="mfdistal"/>
     <origin xyz="0.0 0.0 0.025" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="0.0" upper="1.57079632679" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="1.57079632679" effort="2.0" velocity="3"/>
   </joint>
   <joint name="MFtip" type="fixed">
     <parent link="mfdistal"/>
@@ -221,28 +221,28 @@
     <child link="rfknuckle"/>
     <origin xyz="-0.011 0.0 0.095" rpy="0.0 0.0 0.0"/>
     <axis xyz="0.0 1.0 0.0"/>
-    <limit lower="-0.349065850399" upper="0.349065850399" effort="10" velocity="3"/>
+    <limit lower="-0.349065850399" upper="0.349065850399" effort="2.0" velocity="3"/>
   </joint>
   <joint name="RFJ3" type="revolute">
     <parent link="rfknuckle"/>
     <child link="rfproximal"/>
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="-0.261799387799" upper="1.57079632679" effort="10" velocity="3"/>
+    <limit lower="-0.261799387799" upper="1.57079632679" effort="2.0" velocity="3"/>
   </joint>
   <joint name="RFJ2" type="revolute">
     <parent link="rfproximal"/>
     <child link="rfmiddle"/>
     <origin xyz="0.0 0.0 0.045" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="0.0" upper="1.57079632679" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="1.57079632679" effort="2.0" velocity="3"/>
   </joint>
   <joint name="RFJ1" type="revolute">
     <parent link="rfmiddle"/>
     <child link="rfdistal"/>
     <origin xyz="0.0 0.0 0.025" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="0.0" upper="1.57079632679" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="1.57079632679" effort="2.0" velocity="3"/>
   </joint>
   <joint name="RFtip" type="fixed">
     <parent link="rfdistal"/>
@@ -254,35 +254,35 @@
     <child link="lfmetacarpal"/>
     <origin xyz="-0.033 0.0 0.02071" rpy="0.0 -0.9599 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="0.0" upper="0.785398163397" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="0.785398163397" effort="2.0" velocity="3"/>
   </joint>
   <joint name="LFJ4" type="revolute">
     <parent link="lfmetacarpal"/>
     <child link="lfknuckle"/>
     <origin xyz="0.05397275 0.0 0.03779463" rpy="0.0 0.9599 0.0"/>
     <axis xyz="0.0 1.0 0.0"/>
-    <limit lower="-0.349065850399" upper="0.349065850399" effort="10" velocity="3"/>
+    <limit lower="-0.349065850399" upper="0.349065850399" effort="2.0" velocity="3"/>
   </joint>
   <joint name="LFJ3" type="revolute">
     <parent link="lfknuckle"/>
     <child link="lfproximal"/>
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="-0.261799387799" upper="1.57079632679" effort="10" velocity="3"/>
+    <limit lower="-0.261799387799" upper="1.57079632679" effort="2.0" velocity="3"/>
   </joint>
   <joint name="LFJ2" type="revolute">
     <parent link="lfproximal"/>
     <child link="lfmiddle"/>
     <origin xyz="0.0 0.0 0.045" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="0.0" upper="1.57079632679" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="1.57079632679" effort="2.0" velocity="3"/>
   </joint>
   <joint name="LFJ1" type="revolute">
     <parent link="lfmiddle"/>
     <child link="lfdistal"/>
     <origin xyz="0.0 0.0 0.025" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="0.0" upper="1.57079632679" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="1.57079632679" effort="2.0" velocity="3"/>
   </joint>
   <joint name="LFtip" type="fixed">
     <parent link="lfdistal"/>
@@ -294,35 +294,35 @@
     <child link="thbase"/>
     <origin xyz="0.034 -0.00858 0.029" rpy="-0.785398163397 0.0 -1.57079632679"/>
     <axis xyz="0.0 0.0 -1.0"/>
-    <limit lower="-1.0471975512" upper="1.0471975512" effort="10" velocity="3"/>
+    <limit lower="-1.0471975512" upper="1.0471975512" effort="5.0" velocity="3"/>
   </joint>
   <joint name="THJ4" type="revolute">
     <parent link="thbase"/>
     <child link="thproximal"/>
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="0.0 1.0 0.0"/>
-    <limit lower="0.0" upper="1.2217304764" effort="10" velocity="3"/>
+    <limit lower="0.0" upper="1.2217304764" effort="3.0" velocity="3"/>
   </joint>
   <joint name="THJ3" type="revolute">
     <parent link="thproximal"/>
     <child link="thhub"/>
     <origin xyz="0.0 0.0 0.038" rpy="0.0 0.0 0.0"/>
     <axis xyz="0.0 1.0 0.0"/>
-    <limit lower="-0.209439510239" upper="0.209439510239" effort="10" velocity="3"/>
+    <limit lower="-0.209439510239" upper="0.209439510239" effort="2.0" velocity="3"/>
   </joint>
   <joint name="THJ2" type="revolute">
     <parent link="thhub"/>
     <child link="thmiddle"/>
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="-0.698131700798" upper="0.698131700798" effort="10" velocity="3"/>
+    <limit lower="-0.698131700798" upper="0.698131700798" effort="2.0" velocity="3"/>
   </joint>
   <joint name="THJ1" type="revolute">
     <parent link="thmiddle"/>
     <child link="thdistal"/>
     <origin xyz="0.0 0.0 0.032" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="-0.261799387799" upper="1.57079632679" effort="10" velocity="3"/>
+    <limit lower="-0.261799387799" upper="1.57079632679" effort="1.0" velocity="3"/>
   </joint>
   <joint name="THtip" type="fixed">
     <parent link="thdistal"/>

@@ -301,7 +301,9 @@ class EvaluatorContract:
         hand, grasps, objects = self.make_inputs()
         a = ev.evaluate(hand, grasps, objects, out_dir=str(tmp_path / "a")).summary
         b = ev.evaluate(hand, grasps, objects, out_dir=str(tmp_path / "b")).summary
-        assert a.to_json() == b.to_json()
+        import json
+
+        assert json.dumps(a.results_json(), sort_keys=True) == json.dumps(b.results_json(), sort_keys=True)
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -69,6 +69,7 @@ class Joint:
     lower: float | None = None
     upper: float | None = None
     mimic: tuple[str, float, float] | None = None  # (source joint, multiplier, offset)
+    effort: float | None = None  # force/torque limit (URDF <limit effort>, MJCF actuator forcerange)
 
     @property
     def movable(self) -> bool:
@@ -410,11 +411,12 @@ def _load_urdf(path: Path, text: str, root_el: ET.Element) -> RobotDescription:
             if n < 1e-9:
                 raise HandAssetError(f"{path}: joint {name!r} has a zero <axis>")
             axis = axis / n
-        lower = upper = None
+        lower = upper = effort = None
         lim = el.find("limit")
         if lim is not None:
             lower = _float_attr(lim, "lower", f"joint {name!r} <limit>", path, 0.0)
             upper = _float_attr(lim, "upper", f"joint {name!r} <limit>", path, 0.0)
+            effort = _float_attr(lim, "effort", f"joint {name!r} <limit>", path, None)
         mimic = None
         me = el.find("mimic")
         if me is not None:
@@ -435,6 +437,7 @@ def _load_urdf(path: Path, text: str, root_el: ET.Element) -> RobotDescription:
                 lower,
                 upper,
                 mimic,
+                effort if effort and effort > 0 else None,
             )
         )
     desc = _finish(path, "urdf", root_el.get("name", path.stem), links, joints, text, notes)
@@ -503,6 +506,26 @@ def _finish(path, fmt, name, links, joints, text, notes, assets=None) -> RobotDe
 #: MJCF elements dropped at load time: old MuJoCo 2.x options MuJoCo 3/4 reject, and elements that do not
 #: affect kinematics or geometry (actuators, tendons, sensors, contact pairs, keyframes).
 MJCF_DROPPED = ("option", "size", "tendon", "actuator", "sensor", "contact", "equality", "keyframe")
+
+
+def mjcf_actuator_efforts(text: str, path: Path) -> dict[str, float]:
+    """joint -> force limit from the MJCF actuators (``forcerange``; the larger magnitude of its ends)."""
+    root = _parse_xml(text, path)
+    out: dict[str, float] = {}
+    act = root.find("actuator")
+    if act is None:
+        return out
+    for a in act:
+        j, fr = a.get("joint"), a.get("forcerange")
+        if j and fr:
+            try:
+                lo, hi = (float(x) for x in fr.split())
+            except ValueError:
+                raise HandAssetError(
+                    f"{path}: actuator for joint {j!r} has forcerange={fr!r}; expected two numbers"
+                ) from None
+            out[j] = max(abs(lo), abs(hi))
+    return out
 
 
 def clean_mjcf(text: str, path: Path) -> tuple[str, dict[str, bytes], list[str]]:
@@ -576,6 +599,7 @@ def _load_mjcf(path: Path, text: str, root_body: str | None) -> RobotDescription
         raise MissingDependencyError(
             f"{path}: MJCF hands need MuJoCo: pip install 'intermash[mjcf]' (or mujoco)"
         ) from None
+    efforts = mjcf_actuator_efforts(text, path)
     cleaned, assets, notes = clean_mjcf(text, path)
     try:
         m = mujoco.MjModel.from_xml_string(cleaned, assets=assets)
@@ -684,6 +708,7 @@ def _load_mjcf(path: Path, text: str, root_body: str | None) -> RobotDescription
                 np.array(m.jnt_axis[jid], dtype=np.float64),
                 lo,
                 hi,
+                effort=efforts.get(jname),
             )
         )
     tendons = re.findall(r"<fixed\s+name=\"([^\"]+)\"", text)
@@ -852,8 +877,9 @@ def to_urdf_text(desc: RobotDescription) -> str:
             a = [float(v) for v in j.axis]
             lines.append(f'    <axis xyz="{a[0]!r} {a[1]!r} {a[2]!r}"/>')
         if j.lower is not None and j.upper is not None:
+            eff = f' effort="{float(j.effort)!r}"' if j.effort else ""
             lines.append(
-                f'    <limit lower="{float(j.lower)!r}" upper="{float(j.upper)!r}" effort="10" velocity="1"/>'
+                f'    <limit lower="{float(j.lower)!r}" upper="{float(j.upper)!r}"{eff} velocity="1"/>'
             )
         if j.mimic:
             lines.append(

@@ -9,12 +9,12 @@ https://mano.is.tue.mpg.de (licence required).
 
 from __future__ import annotations
 
-import pickle
 from pathlib import Path
 
 import numpy as np
 
 from intermash_core.errors import DataFormatError
+from intermash_core.safe_pickle import NUMPY_ALLOWED, restricted_load
 
 __all__ = ["REQUIRED_KEYS", "load_mano_model"]
 
@@ -37,39 +37,18 @@ class _ChumpyArray:
             self.x = arrays[0] if arrays else None
 
 
-_ALLOWED = {
-    ("numpy", "ndarray"),
-    ("numpy", "dtype"),
-    ("numpy.core.multiarray", "_reconstruct"),
-    ("numpy._core.multiarray", "_reconstruct"),
-    ("numpy.core.multiarray", "scalar"),
-    ("numpy._core.multiarray", "scalar"),
+_SPARSE = {
     ("scipy.sparse.csc", "csc_matrix"),
     ("scipy.sparse._csc", "csc_matrix"),
     ("scipy.sparse.csr", "csr_matrix"),
     ("scipy.sparse._csr", "csr_matrix"),
-    ("copy_reg", "_reconstructor"),
-    ("copyreg", "_reconstructor"),
-    ("__builtin__", "object"),
-    ("builtins", "object"),
-    ("_codecs", "encode"),  # how protocol-2 pickles store bytes
 }
 
 
-class _RestrictedUnpickler(pickle.Unpickler):
-    def find_class(self, module, name):
-        if module.startswith("chumpy"):
-            return _ChumpyArray
-        if (module, name) in _ALLOWED:
-            import importlib
-
-            mod = importlib.import_module(
-                module.replace("copy_reg", "copyreg").replace("__builtin__", "builtins")
-            )
-            return getattr(mod, name)
-        raise pickle.UnpicklingError(
-            f"MANO file refers to {module}.{name}, which is not allowed (only arrays)"
-        )
+def _substitute(module, name):
+    if module.startswith("chumpy"):
+        return _ChumpyArray
+    return None
 
 
 def _arr(v):
@@ -99,9 +78,9 @@ def load_mano_model(path: str | Path) -> dict[str, np.ndarray]:
     else:
         try:
             with open(path, "rb") as f:
-                raw = _RestrictedUnpickler(f, encoding="latin1").load()
-        except (pickle.UnpicklingError, EOFError, AttributeError, ValueError, TypeError) as exc:
-            raise DataFormatError(f"{path}: not a readable MANO pickle ({exc})") from None
+                raw = restricted_load(f, str(path), allowed=NUMPY_ALLOWED | _SPARSE, substitute=_substitute)
+        except DataFormatError as exc:
+            raise DataFormatError(f"{exc} (a MANO pickle holds only arrays)") from None
         if not isinstance(raw, dict):
             raise DataFormatError(f"{path}: a MANO pickle holds a dict, got {type(raw).__name__}")
     out: dict[str, np.ndarray] = {}

@@ -1,0 +1,124 @@
+#!/usr/bin/env python
+"""SAPIEN evaluation throughput: grasps per second per protocol with 1 and 2 workers, and the per-grasp split.
+
+    python bench/evaluation.py [--grasps 300] [--json PATH]
+
+Inputs: DexGraspNet's released grasps (every k-th of ../shared/assets/grasps/dexgraspnet_samples, on the MJCF
+Shadow they were made for, added with `hand add`) when the assets exist; otherwise built-in Allegro poses
+around built-in objects. Decompositions are cached before timing (a first pass fills the cache).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import numpy as np  # noqa: E402
+from common import print_table, write_json  # noqa: E402
+
+from intermash_core import create  # noqa: E402
+
+ASSETS = Path(__file__).resolve().parents[2] / "shared" / "assets"
+
+
+def inputs(n: int):
+    if (ASSETS / "grasps/dexgraspnet_samples").is_dir():
+        os.environ.setdefault("INTERMASH_HOME", tempfile.mkdtemp(prefix="intermash-bench-"))
+        from intermash_hands.cli import add_hand
+
+        add_hand(
+            ASSETS / "hands/shadowhand_dexgraspnet_mjcf/mjcf/shadow_hand_wrist_free.xml",
+            "bench_shadow_mjcf",
+            out=Path(os.environ["INTERMASH_HOME"]) / "hands",
+            force=True,
+        )
+        fmt = create(
+            "grasp_formats",
+            "dexgraspnet",
+            {"meshes": str(ASSETS / "objects/dexgraspnet_samples"), "hand": "bench_shadow_mjcf"},
+        )
+        [b] = fmt.read(ASSETS / "grasps/dexgraspnet_samples")
+        sel = b.select(np.linspace(0, len(b) - 1, n).astype(int))
+        return (
+            "dexgraspnet samples / MJCF shadow",
+            create("hands", "bench_shadow_mjcf", {"dtype": "float64"}),
+            sel,
+            create("object_sets", "mesh_folder", b.meta["objects"]["options"]),
+        )
+    from intermash_core import GraspBatch
+
+    hand = create("hands", "allegro", {"dtype": "float64"})
+    objs = create("object_sets", "primitives")
+    ids = objs.ids("train")[:10]
+    pose = np.tile(np.eye(4), (n, 1, 1))
+    pose[:, 0, 3] = -0.09
+    q = np.tile(hand.template_q.numpy(), (n, 1))
+    return (
+        "allegro poses / primitives",
+        hand,
+        GraspBatch("allegro", hand.joint_names, [ids[i % len(ids)] for i in range(n)], np.ones(n), pose, q),
+        objs,
+    )
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--grasps", type=int, default=300)
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+    label, hand, grasps, objects = inputs(args.grasps)
+    rows = []
+    for proto in ("dro", "dexgraspnet"):
+        create("evaluators", "sapien", {"protocol": proto, "workers": 0}).evaluate(
+            hand, grasps.select([0]), objects
+        )
+        for workers in (1, 2):
+            ev = create("evaluators", "sapien", {"protocol": proto, "workers": workers})
+            t = time.perf_counter()
+            rep = ev.evaluate(hand, grasps, objects)
+            dt = time.perf_counter() - t
+            e = rep.summary.timing
+            rows.append(
+                {
+                    "protocol": proto,
+                    "workers": workers,
+                    "grasps": len(grasps),
+                    "grasps_per_s": len(grasps) / dt,
+                    "build_s": e["build_s_mean"],
+                    "decompose_s": e["decompose_s_mean"],
+                    "simulate_s": e["simulate_s_mean"],
+                    "geometry_s": e["geometry_s_mean"],
+                    "success_rate": rep.summary.success_rate,
+                }
+            )
+    for r in rows:
+        base = next(x for x in rows if x["protocol"] == r["protocol"] and x["workers"] == 1)
+        r["speedup_vs_1_worker"] = r["grasps_per_s"] / base["grasps_per_s"]
+    print_table(
+        rows,
+        [
+            "protocol",
+            "workers",
+            "grasps",
+            "grasps_per_s",
+            "speedup_vs_1_worker",
+            "build_s",
+            "decompose_s",
+            "simulate_s",
+            "geometry_s",
+            "success_rate",
+        ],
+        f"SAPIEN evaluation ({label})",
+    )
+    write_json(args.json, rows, inputs=label)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Importers/exporters of public grasp dataset formats, into one internal grasp schema."""

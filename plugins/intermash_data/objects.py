@@ -1,0 +1,310 @@
+"""Object sets: built-in procedural objects, and any folder of mesh files.
+
+Every object is an :class:`~intermash_core.types.ObjectMesh` in metres, centred on its bounding-box centre
+(folders can keep the file frame with ``centre: false``), checked watertight (or a union of watertight parts,
+as convex decompositions are), with deterministic point clouds from :func:`sample_points`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from intermash_core.errors import ObjectAssetError, UnknownComponentError
+from intermash_core.interfaces import ObjectSet
+from intermash_core.types import ObjectMesh
+
+__all__ = [
+    "PrimitivesConfig",
+    "PrimitiveObjects",
+    "MeshFolderConfig",
+    "MeshFolder",
+    "sample_points",
+    "prepare_mesh",
+    "MESH_SUFFIXES",
+]
+
+MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
+
+
+def sample_points(
+    obj: ObjectMesh, n: int, seed: int = 0, scale: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Area-weighted surface points and their outward normals, deterministic by ``seed``: (n, 3), (n, 3)."""
+    m = obj.to_trimesh(scale)
+    rng = np.random.default_rng(seed)
+    p = m.area_faces / m.area_faces.sum()
+    f = rng.choice(len(m.faces), size=n, p=p)
+    u, v = rng.random(n), rng.random(n)
+    su = np.sqrt(u)
+    w = np.stack([1 - su, su * (1 - v), su * v], 1)
+    pts = np.einsum("nj,njd->nd", w, m.triangles[f])
+    return pts, np.asarray(m.face_normals)[f]
+
+
+def prepare_mesh(
+    mesh: trimesh.Trimesh, where: str, centre: bool = True, allow_open: bool = False
+) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Clean, check and centre a mesh; returns ``(vertices, faces, notes)`` or raises naming ``where``."""
+    notes = []
+    if mesh is None or len(mesh.faces) == 0:
+        raise ObjectAssetError(f"{where}: the mesh has no triangles")
+    m = trimesh.Trimesh(
+        np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64), process=True
+    )
+    if not np.isfinite(m.vertices).all():
+        raise ObjectAssetError(f"{where}: the mesh has non-finite vertex coordinates")
+    m.remove_unreferenced_vertices()
+    if not m.is_watertight:
+        parts = m.split(only_watertight=False)
+        if not (len(parts) > 1 and all(p.is_watertight for p in parts)):
+            trimesh.repair.fill_holes(m)
+            trimesh.repair.fix_normals(m)
+            if m.is_watertight:
+                notes.append("holes filled to make the mesh watertight")
+            elif not allow_open:
+                raise ObjectAssetError(
+                    f"{where}: the mesh is not watertight and could not be repaired (inside tests and physics need a "
+                    f"closed surface); fix it in a mesh tool or load with allow_open: true"
+                )
+            else:
+                notes.append("not watertight (allow_open)")
+        else:
+            notes.append(f"union of {len(parts)} watertight parts")
+    elif m.volume < 0:
+        m.invert()
+        notes.append("faces were inward; flipped")
+    ext = m.extents.max()
+    if ext > 2.0:
+        raise ObjectAssetError(
+            f"{where}: the object is {ext:.2f} m across; the file is probably in millimetres "
+            f"(set scale: 0.001 for the folder)"
+        )
+    if ext < 1e-3:
+        raise ObjectAssetError(f"{where}: the object is {ext * 1000:.3f} mm across; check the file's units")
+    v = np.asarray(m.vertices)
+    if centre:
+        c = (v.min(0) + v.max(0)) / 2
+        v = v - c
+        if np.linalg.norm(c) > 1e-9:
+            notes.append(f"centred (moved by {np.round(-c, 5).tolist()} m)")
+    return v, np.asarray(m.faces, dtype=np.int64), notes
+
+
+# ---------------------------------------------------------------------------------------------------
+# built-in procedural objects
+# ---------------------------------------------------------------------------------------------------
+def _revolve(profile) -> trimesh.Trimesh:
+    return trimesh.creation.revolve(np.asarray(profile, dtype=np.float64), sections=48)
+
+
+def _union(meshes) -> trimesh.Trimesh:
+    return trimesh.boolean.union(meshes, engine="manifold")
+
+
+def _make(kind: str, rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict]:
+    u = rng.uniform
+    if kind == "box":
+        e = u(0.03, 0.12, 3)
+        return trimesh.creation.box(extents=e), {"extents": e.tolist()}
+    if kind == "cylinder":
+        r, h = u(0.015, 0.045), u(0.05, 0.18)
+        return trimesh.creation.cylinder(radius=r, height=h, sections=48), {"radius": r, "height": h}
+    if kind == "sphere":
+        r = u(0.02, 0.055)
+        return trimesh.creation.icosphere(subdivisions=3, radius=r), {"radius": r}
+    if kind == "capsule":
+        r, h = u(0.015, 0.035), u(0.03, 0.12)
+        return trimesh.creation.capsule(height=h, radius=r, count=[24, 24]), {"radius": r, "height": h}
+    if kind == "cone":
+        r, h = u(0.025, 0.06), u(0.05, 0.12)
+        return trimesh.creation.cone(radius=r, height=h, sections=48), {"radius": r, "height": h}
+    if kind == "torus":
+        R, r = u(0.03, 0.055), u(0.009, 0.018)
+        return trimesh.creation.torus(major_radius=R, minor_radius=r, major_sections=48, minor_sections=16), {
+            "R": R,
+            "r": r,
+        }
+    if kind == "ellipsoid":
+        a = u(0.018, 0.06, 3)
+        m = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
+        m.vertices = m.vertices * a
+        return m, {"semi_axes": a.tolist()}
+    if kind == "bottle":
+        rb, hb = u(0.025, 0.04), u(0.07, 0.12)
+        rn, hn = u(0.009, 0.014), u(0.025, 0.045)
+        prof = [[0, 0], [rb, 0], [rb, hb], [rn, hb + 0.03], [rn, hb + 0.03 + hn], [0, hb + 0.03 + hn]]
+        return _revolve(prof), {"body_radius": rb, "body_height": hb, "neck_radius": rn}
+    if kind == "mug":
+        r, h, t = u(0.03, 0.045), u(0.07, 0.11), u(0.004, 0.007)
+        body = _revolve([[0, 0], [r, 0], [r, h], [r - t, h], [r - t, 0.006], [0, 0.006]])
+        hr = u(0.018, 0.026)
+        handle = trimesh.creation.torus(
+            major_radius=hr, minor_radius=u(0.005, 0.008), major_sections=32, minor_sections=12
+        )
+        handle.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2, [1, 0, 0]))
+        handle.apply_translation([r + hr * 0.55, 0, h / 2])
+        return _union([body, handle]), {"radius": r, "height": h, "wall": t, "handle_radius": hr}
+    if kind == "hammer":
+        lh, rh = u(0.10, 0.16), u(0.009, 0.014)
+        handle = trimesh.creation.cylinder(radius=rh, height=lh, sections=32)
+        head = trimesh.creation.box(extents=[u(0.06, 0.10), u(0.02, 0.03), u(0.02, 0.03)])
+        head.apply_translation([0, 0, lh / 2])
+        return _union([handle, head]), {"handle_length": lh}
+    if kind == "dumbbell":
+        r, lb, rb = u(0.018, 0.03), u(0.06, 0.10), u(0.008, 0.012)
+        bar = trimesh.creation.cylinder(radius=rb, height=lb, sections=32)
+        a = trimesh.creation.icosphere(subdivisions=3, radius=r)
+        b = a.copy()
+        a.apply_translation([0, 0, lb / 2])
+        b.apply_translation([0, 0, -lb / 2])
+        return _union([bar, a, b]), {"ball_radius": r, "bar_length": lb}
+    raise KeyError(kind)
+
+
+#: kinds of built-in objects, in a fixed order
+KINDS = (
+    "box",
+    "cylinder",
+    "sphere",
+    "capsule",
+    "cone",
+    "torus",
+    "ellipsoid",
+    "bottle",
+    "mug",
+    "hammer",
+    "dumbbell",
+)
+
+
+@dataclasses.dataclass
+class PrimitivesConfig:
+    """Options of the built-in ``primitives`` object set."""
+
+    per_kind: int = 6  # objects per kind; the last ``test_per_kind`` of each kind are the test split
+    test_per_kind: int = 1
+    seed: int = 0
+
+
+class PrimitiveObjects(ObjectSet):
+    """Procedural hand-sized objects (3-20 cm): boxes, cylinders, spheres, capsules, cones, tori, ellipsoids,
+    revolved bottles, mugs with handles and composites (hammer, dumbbell); watertight, deterministic."""
+
+    name = "primitives"
+
+    def __init__(self, cfg: PrimitivesConfig | None = None):
+        self.cfg = cfg or PrimitivesConfig()
+        if not 0 <= self.cfg.test_per_kind < self.cfg.per_kind:
+            from intermash_core.errors import ConfigError
+
+            raise ConfigError(
+                f"primitives: test_per_kind must be in [0, per_kind), got {self.cfg.test_per_kind}"
+            )
+        self._cache: dict[str, ObjectMesh] = {}
+
+    @cached_property
+    def _ids(self) -> list[str]:
+        return [f"{k}_{i:02d}" for k in KINDS for i in range(self.cfg.per_kind)]
+
+    def ids(self, split=None):
+        if split is None:
+            return list(self._ids)
+        cut = self.cfg.per_kind - self.cfg.test_per_kind
+        return [i for i in self._ids if (int(i.rsplit("_", 1)[1]) >= cut) == (split == "test")]
+
+    def get_object(self, object_id):
+        if object_id not in self._cache:
+            if object_id not in self._ids:
+                raise UnknownComponentError("object", object_id, self._ids)
+            kind, k = object_id.rsplit("_", 1)
+            rng = np.random.default_rng([self.cfg.seed, KINDS.index(kind), int(k)])
+            mesh, params = _make(kind, rng)
+            v, f, _ = prepare_mesh(mesh, f"primitives:{object_id}")
+            self._cache[object_id] = ObjectMesh(object_id, v, f, source=f"primitives {kind} {params}")
+        return self._cache[object_id]
+
+
+# ---------------------------------------------------------------------------------------------------
+# mesh folders
+# ---------------------------------------------------------------------------------------------------
+@dataclasses.dataclass
+class MeshFolderConfig:
+    """Options of the ``mesh_folder`` object set (any file or folder of .obj/.stl/.ply/.glb meshes)."""
+
+    path: str = ""  # a mesh file, or a folder searched recursively
+    scale: float = 1.0  # multiply coordinates (0.001 for millimetre files)
+    centre: bool = True  # centre each object on its bounding-box centre (false: keep the file frame)
+    allow_open: bool = False  # accept meshes that are not watertight
+    test_fraction: float = 0.0  # last fraction of the sorted ids forms the test split
+    glob: str = ""  # optional filename pattern, e.g. "decomposed.obj"
+
+
+class MeshFolder(ObjectSet):
+    """Objects from mesh files. An object's id is its file stem, or the top sub-folder name when that sub-folder
+    holds exactly one mesh (``code/coacd/decomposed.obj`` -> ``code``)."""
+
+    name = "mesh_folder"
+
+    def __init__(self, cfg: MeshFolderConfig):
+        from intermash_core.errors import ConfigError
+
+        self.cfg = cfg
+        root = Path(cfg.path).expanduser()
+        if not cfg.path or not root.exists():
+            raise ConfigError(
+                f"mesh_folder: path {cfg.path!r} does not exist (set path: to a mesh file or folder)"
+            )
+        self.root = root
+        if root.is_file():
+            files = [root]
+        else:
+            pat = cfg.glob or "*"
+            files = sorted(p for p in root.rglob(pat) if p.suffix.lower() in MESH_SUFFIXES and p.is_file())
+        if not files:
+            raise ObjectAssetError(f"{root}: no mesh files ({', '.join(MESH_SUFFIXES)}) found")
+        ids: dict[str, Path] = {}
+        by_top: dict[str, list[Path]] = {}
+        for f in files:
+            rel = f.relative_to(root) if root.is_dir() else Path(f.name)
+            by_top.setdefault(rel.parts[0] if len(rel.parts) > 1 else "", []).append(f)
+        for top, fs in by_top.items():
+            if top and len(fs) == 1:
+                ids[top] = fs[0]
+            else:
+                for f in fs:
+                    key = f.stem if not top else f"{top}/{f.stem}"
+                    ids[key] = f
+        self._files = dict(sorted(ids.items()))
+        self._cache: dict[str, ObjectMesh] = {}
+        self.notes: dict[str, list[str]] = {}
+
+    def ids(self, split=None):
+        ids = list(self._files)
+        if split is None:
+            return ids
+        n_test = int(round(len(ids) * self.cfg.test_fraction))
+        test = set(ids[len(ids) - n_test :]) if n_test else set()
+        return [i for i in ids if (i in test) == (split == "test")]
+
+    def get_object(self, object_id):
+        if object_id not in self._cache:
+            if object_id not in self._files:
+                raise UnknownComponentError("object", object_id, list(self._files))
+            f = self._files[object_id]
+            try:
+                mesh = trimesh.load(str(f), force="mesh", process=False)
+            except Exception as exc:
+                raise ObjectAssetError(f"{f}: cannot be read as a mesh ({exc})") from None
+            if not isinstance(mesh, trimesh.Trimesh):
+                raise ObjectAssetError(f"{f}: holds no triangle mesh")
+            mesh.apply_scale(self.cfg.scale)
+            v, fc, notes = prepare_mesh(mesh, str(f), centre=self.cfg.centre, allow_open=self.cfg.allow_open)
+            self.notes[object_id] = notes
+            self._cache[object_id] = ObjectMesh(object_id, v, fc, source=str(f))
+        return self._cache[object_id]

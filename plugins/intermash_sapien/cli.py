@@ -1,0 +1,124 @@
+"""``intermash eval GRASPS --protocol dro|dexgraspnet|geometric [--workers N] --out DIR``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+__all__ = ["add_commands", "resolve_objects"]
+
+
+def resolve_objects(spec: str | None, meta: dict):
+    """The object set for a grasp file: ``--objects`` (a registered set name or a mesh folder), else the file's
+    ``meta['objects']`` (``{"set": name, "options": {...}}``), else the built-in ``primitives``."""
+    from intermash_core import create
+    from intermash_core.registry import get_registry
+
+    if spec:
+        if spec in get_registry().names("object_sets"):
+            return create("object_sets", spec)
+        if Path(spec).exists():
+            # keep the grasp file's mesh-folder options (e.g. centre: false) and only replace the path
+            o = meta.get("objects") or {}
+            opts = dict(o.get("options") or {}) if o.get("set") == "mesh_folder" else {}
+            return create("object_sets", "mesh_folder", {**opts, "path": str(spec)})
+        from intermash_core.errors import UnknownComponentError
+
+        raise UnknownComponentError(
+            "object set", spec, get_registry().names("object_sets") + ["<a mesh folder>"]
+        )
+    o = meta.get("objects")
+    if isinstance(o, dict) and "set" in o:
+        return create("object_sets", o["set"], o.get("options") or None)
+    return create("object_sets", "primitives")
+
+
+def add_commands(subparsers) -> None:
+    p = subparsers.add_parser("eval", help="evaluate grasps in SAPIEN (dro, dexgraspnet) or geometrically")
+    p.add_argument("grasps", type=Path, help="a .grasps.safetensors file")
+    p.add_argument("--protocol", default="dro", help="dro | dexgraspnet | geometric | path/to/spec.yaml")
+    p.add_argument("--workers", type=int, default=1, help="worker subprocesses (0: in this process)")
+    p.add_argument(
+        "--out", type=Path, required=True, help="output folder (results.jsonl, summary.json); reruns resume"
+    )
+    p.add_argument(
+        "--objects", default=None, help="object set name or mesh folder (default: from the grasp file)"
+    )
+    p.add_argument("--hand", default=None, help="hand name (default: from the grasp file)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=_cmd_eval)
+
+
+def _cmd_eval(args) -> int:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    from intermash_core import create, load_grasps
+    from intermash_core.cli import console
+    from intermash_core.files import atomic_write_json
+
+    grasps = load_grasps(args.grasps)
+    hand = create("hands", args.hand or grasps.hand, {"dtype": "float64"})
+    objects = resolve_objects(args.objects, grasps.meta)
+    if args.protocol == "geometric":
+        ev = create("evaluators", "geometric", {"seed": args.seed})
+    else:
+        ev = create(
+            "evaluators", "sapien", {"protocol": args.protocol, "workers": args.workers, "seed": args.seed}
+        )
+    args.out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(
+        args.out / "eval_config.json",
+        {
+            "grasps": str(args.grasps),
+            "protocol": args.protocol,
+            "workers": args.workers,
+            "hand": hand.name,
+            "seed": args.seed,
+            "objects": args.objects or grasps.meta.get("objects", "primitives"),
+        },
+    )
+    con = console()
+    with Progress(
+        "[progress.description]{task.description}",
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=con,
+        transient=True,
+    ) as prog:
+        task = prog.add_task(f"eval {args.protocol}", total=len(grasps))
+        rep = ev.evaluate(
+            hand,
+            grasps,
+            objects,
+            out_dir=str(args.out),
+            progress=lambda d, n: prog.update(task, completed=d, total=n),
+        )
+    s = rep.summary.to_json()
+    if args.json:
+        print(json.dumps(s, indent=2))
+        return 0
+    from rich.table import Table
+
+    t = Table(title=f"{args.grasps.name}: {args.protocol} ({hand.name})", title_justify="left")
+    t.add_column("metric")
+    t.add_column("value")
+    for k in (
+        "n",
+        "errors",
+        "success_rate",
+        "suc6",
+        "suc1",
+        "penetration_mm_mean",
+        "penetration_mm_max",
+        "diversity",
+        "diversity_with_root",
+        "contacts_mean",
+        "spec_hash",
+    ):
+        v = s[k]
+        t.add_row(k, f"{v:.4g}" if isinstance(v, float) else str(v))
+    con.print(t)
+    con.print(f"results: {args.out / 'results.jsonl'}  summary: {args.out / 'summary.json'}")
+    return 0

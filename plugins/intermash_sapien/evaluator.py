@@ -1,0 +1,325 @@
+"""The ``sapien`` evaluator: resumable, parallel (worker subprocesses), one result line per grasp."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import multiprocessing as mp
+import os
+import time
+from collections.abc import Callable, Mapping
+from multiprocessing.connection import wait
+from pathlib import Path
+
+import numpy as np
+
+from intermash_core.errors import ConfigError, EvaluationError
+from intermash_core.files import append_jsonl, atomic_write_json, read_jsonl
+from intermash_core.interfaces import EvalReport, Evaluator
+from intermash_core.types import GraspBatch, GraspResult, ObjectMesh
+
+from .metrics import summarize
+from .spec import load_spec, spec_hash
+
+__all__ = ["SapienConfig", "SapienEvaluator", "inputs_hash"]
+
+#: fault injection for tests: a worker evaluating this grasp index exits abruptly (simulates a crash)
+CRASH_ENV = "INTERMASH_EVAL_CRASH_INDEX"
+
+
+@dataclasses.dataclass
+class SapienConfig:
+    """Options of the ``sapien`` evaluator."""
+
+    protocol: str = "dro"  # "dro", "dexgraspnet", or the path of a spec YAML
+    workers: int = 1  # worker subprocesses; 0 evaluates in this process (no crash isolation)
+    seed: int = 0  # surface sampling seed for penetration / pre-squeeze
+    coacd_threshold: float = 0.05  # concavity threshold for decomposing non-convex objects
+
+
+def inputs_hash(hand_name: str, grasps: GraspBatch) -> str:
+    h = hashlib.sha256()
+    h.update(hand_name.encode())
+    for a in (grasps.joints, grasps.root_pose, grasps.object_scales):
+        h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    h.update(json.dumps(grasps.object_ids).encode())
+    return h.hexdigest()[:16]
+
+
+def _hand_ref(hand):
+    manifest = getattr(hand, "manifest", None)
+    if manifest is not None and manifest.manifest_path.is_file():
+        return ("manifest", str(manifest.manifest_path))
+    return ("object", hand)
+
+
+def _load_hand(ref):
+    if ref[0] == "manifest":
+        from intermash_hands.embodiment import load_embodiment
+
+        return load_embodiment(ref[1], dtype="float64")
+    return ref[1].to(dtype="float64")
+
+
+class _Evaluation:
+    """State shared by the in-process path and worker processes."""
+
+    def __init__(self, hand_ref, spec, seed):
+        from .scene import HandPhysics
+
+        self.hand = _load_hand(hand_ref)
+        self.hp = HandPhysics.from_embodiment(self.hand)
+        self.spec = spec
+        self.seed = seed
+        self.objects: dict[str, tuple] = {}
+        self._queries: dict = {}
+
+    def add_object(self, oid, parts, vertices, faces):
+        self.objects[oid] = (parts, vertices, faces)
+
+    def run(self, index, q, root, oid, scale) -> dict:
+        from intermash_core.geometry.mesh_query import MeshQuery
+
+        from .protocols import run_grasp
+
+        if os.environ.get(CRASH_ENV) == str(index):
+            os._exit(3)
+        try:
+            parts, v, f = self.objects[oid]
+            key = (oid, float(scale))
+            if key not in self._queries:
+                self._queries = {key: MeshQuery(v * scale, f)}  # keep one: grasps arrive grouped by object
+            res = run_grasp(
+                self.hand,
+                self.hp,
+                index,
+                q,
+                root,
+                [p * scale for p in parts],
+                self._queries[key],
+                self.spec,
+                self.seed,
+            )
+        except Exception as exc:  # an unexpected failure is this grasp's error, not the run's
+            res = GraspResult(index, None, error=f"{type(exc).__name__}: {exc}")
+        return res.to_json()
+
+
+def _worker_main(conn, hand_ref, spec, seed):
+    import torch
+
+    torch.set_num_threads(1)  # one core per worker: the workers are the parallelism
+    ev = _Evaluation(hand_ref, spec, seed)
+    conn.send(("ready",))
+    while True:
+        msg = conn.recv()
+        if msg[0] == "stop":
+            return
+        if msg[0] == "object":
+            ev.add_object(*msg[1:])
+        elif msg[0] == "grasp":
+            conn.send(("result", ev.run(*msg[1:])))
+
+
+class _Worker:
+    def __init__(self, ctx, hand_ref, spec, seed):
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_worker_main, args=(child, hand_ref, spec, seed), daemon=True)
+        self.proc.start()
+        child.close()
+        self.objects: set[str] = set()
+        self.inflight: int | None = None
+        try:
+            msg = self.conn.recv()
+        except EOFError:
+            raise EvaluationError(
+                "an evaluation worker process failed to start (exit code "
+                f"{self.proc.join(5) or self.proc.exitcode}); scripts that evaluate with workers > 0 must guard their "
+                "entry point with `if __name__ == '__main__':` (worker processes are spawned), or use workers=0"
+            ) from None
+        if msg[0] != "ready":  # pragma: no cover
+            raise EvaluationError(f"evaluation worker failed to start: {msg}")
+
+    def stop(self):
+        try:
+            self.conn.send(("stop",))
+        except (BrokenPipeError, OSError):
+            pass
+        self.proc.join(timeout=5)
+        if self.proc.is_alive():
+            self.proc.kill()
+
+
+class SapienEvaluator(Evaluator):
+    """SAPIEN (CPU PhysX) evaluation under the ``dro`` or ``dexgraspnet`` protocol."""
+
+    name = "sapien"
+
+    def __init__(self, cfg: SapienConfig | None = None):
+        self.cfg = cfg or SapienConfig()
+        self.spec = load_spec(self.cfg.protocol)
+        self.spec_hash = spec_hash(self.spec)
+        if self.cfg.workers < 0:
+            raise ConfigError(f"workers must be >= 0, got {self.cfg.workers}")
+
+    def evaluate(
+        self,
+        hand,
+        grasps: GraspBatch,
+        objects: Mapping[str, ObjectMesh],
+        out_dir=None,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> EvalReport:
+        from intermash_core.geometry.convex import convex_parts
+
+        if grasps.joint_names != tuple(hand.joint_names):
+            raise EvaluationError(
+                f"grasps are for joints {list(grasps.joint_names)[:4]}..., hand {hand.name!r} has "
+                f"{list(hand.joint_names)[:4]}...; convert them to the hand's joint order first"
+            )
+        n = len(grasps)
+        done: dict[int, GraspResult] = {}
+        results_path = None
+        if out_dir is not None:
+            out = Path(out_dir)
+            out.mkdir(parents=True, exist_ok=True)
+            results_path = out / "results.jsonl"
+            run = {
+                "protocol": self.spec["protocol"],
+                "spec_hash": self.spec_hash,
+                "hand": hand.name,
+                "inputs_hash": inputs_hash(hand.name, grasps),
+                "n": n,
+                "seed": self.cfg.seed,
+            }
+            run_path = out / "run.json"
+            if run_path.is_file():
+                old = json.loads(run_path.read_text())
+                diff = [k for k in run if old.get(k) != run[k]]
+                if diff:
+                    raise EvaluationError(
+                        f"{out} holds results of a different run ({', '.join(diff)} differ); use another --out folder"
+                    )
+            else:
+                atomic_write_json(run_path, run)
+            for row in read_jsonl(results_path):
+                r = GraspResult.from_json(row)
+                if 0 <= r.index < n:
+                    done[r.index] = r
+        missing = [oid for oid in set(grasps.object_ids) if oid not in objects]
+        if missing:
+            raise EvaluationError(f"grasps refer to objects not in the object set: {sorted(missing)[:5]}")
+        pending = [i for i in range(n) if i not in done]
+        # group by object (and scale) so worker caches stay warm
+        pending.sort(key=lambda i: (grasps.object_ids[i], grasps.object_scales[i], i))
+        parts, decompose_s = {}, {}
+        for oid in sorted({grasps.object_ids[i] for i in pending}):
+            o = objects[oid]
+            parts[oid], info = convex_parts(
+                o.vertices, o.faces, threshold=self.cfg.coacd_threshold, seed=self.cfg.seed
+            )
+            decompose_s[oid] = info["seconds"]
+        first_of_object = {}
+        for i in pending:
+            first_of_object.setdefault(grasps.object_ids[i], i)
+
+        def record(row):
+            r = GraspResult.from_json(row)
+            oid = grasps.object_ids[r.index]
+            r.timing_s["decompose"] = (
+                decompose_s.get(oid, 0.0) if first_of_object.get(oid) == r.index else 0.0
+            )
+            done[r.index] = r
+            if results_path is not None:
+                append_jsonl(results_path, [r.to_json()])
+            if progress is not None:
+                progress(len(done), n)
+
+        if progress is not None:
+            progress(len(done), n)
+        ref = _hand_ref(hand)
+        if pending and self.cfg.workers == 0:
+            import torch
+
+            threads = torch.get_num_threads()
+            torch.set_num_threads(1)  # as in the workers: results do not depend on how grasps are distributed
+            try:
+                ev = _Evaluation(ref, self.spec, self.cfg.seed)
+                for oid, p in parts.items():
+                    ev.add_object(oid, p, objects[oid].vertices, objects[oid].faces)
+                for i in pending:
+                    record(
+                        ev.run(
+                            i,
+                            grasps.joints[i],
+                            grasps.root_pose[i],
+                            grasps.object_ids[i],
+                            float(grasps.object_scales[i]),
+                        )
+                    )
+            finally:
+                torch.set_num_threads(threads)
+        elif pending:
+            self._run_workers(ref, grasps, objects, parts, pending, record)
+        results = [done[i] for i in range(n)]
+        summary = summarize(results, grasps, self.spec["protocol"], self.spec_hash)
+        if out_dir is not None:
+            atomic_write_json(Path(out_dir) / "summary.json", summary.to_json())
+        return EvalReport(results, summary)
+
+    def _run_workers(self, ref, grasps, objects, parts, pending, record):
+        ctx = mp.get_context("spawn")
+        n_workers = max(1, min(self.cfg.workers, len(pending)))
+        workers = [_Worker(ctx, ref, self.spec, self.cfg.seed) for _ in range(n_workers)]
+        queue = list(pending)
+        try:
+
+            def dispatch(w: _Worker):
+                if not queue:
+                    return
+                i = queue.pop(0)
+                oid = grasps.object_ids[i]
+                if oid not in w.objects:
+                    w.conn.send(("object", oid, parts[oid], objects[oid].vertices, objects[oid].faces))
+                    w.objects.add(oid)
+                w.conn.send(
+                    ("grasp", i, grasps.joints[i], grasps.root_pose[i], oid, float(grasps.object_scales[i]))
+                )
+                w.inflight = i
+
+            for w in workers:
+                dispatch(w)
+            while any(w.inflight is not None for w in workers):
+                ready = wait([w.conn for w in workers if w.inflight is not None])
+                for conn in ready:
+                    w = next(x for x in workers if x.conn is conn)
+                    try:
+                        msg = conn.recv()
+                    except (EOFError, ConnectionResetError, OSError):
+                        w.proc.join(timeout=5)
+                        idx = w.inflight
+                        record(
+                            GraspResult(
+                                idx,
+                                None,
+                                error=f"worker process died (exit code {w.proc.exitcode}) "
+                                f"while evaluating this grasp",
+                            ).to_json()
+                        )
+                        k = workers.index(w)
+                        workers[k] = _Worker(ctx, ref, self.spec, self.cfg.seed)
+                        dispatch(workers[k])
+                        continue
+                    w.inflight = None
+                    record(msg[1])
+                    dispatch(w)
+        finally:
+            for w in workers:
+                w.stop()
+
+
+def _timed(fn):  # pragma: no cover - convenience for benchmarks
+    t = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t

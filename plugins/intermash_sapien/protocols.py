@@ -1,0 +1,274 @@
+"""The evaluation protocols, one grasp at a time: ``dro`` (D(R,O)) and ``dexgraspnet``.
+
+Every constant comes from the spec (``specs/*.yaml``). World frame = object frame: the object starts at the
+origin with identity orientation, the hand's root link is fixed at the grasp pose.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+
+from intermash_core.interfaces.embodiment import KEYPOINT_NAMES
+from intermash_core.types import GraspResult
+
+from .scene import HandPhysics, SceneHandles, build_scene
+
+__all__ = ["run_grasp", "closing_targets", "presqueeze", "penetration_mm", "count_contact_links"]
+
+
+def _joint_fingers(hand) -> dict[str, str]:
+    """joint name -> finger whose chain it moves (joints outside the fingers are absent)."""
+    out = {}
+    desc = hand.description
+    for fname, f in hand.manifest.fingers.items():
+        for ln in [*f.links, f.tip_link]:
+            j = desc.parent_joint(ln)
+            if j is not None and j.name in hand.joint_names:
+                out[j.name] = fname
+    return out
+
+
+def closing_targets(
+    hand, q: np.ndarray, root_pose: np.ndarray, spec: dict
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """D(R,O)'s pre-grasp ("outer") and squeeze ("inner") joint vectors, with each joint's closing sign.
+
+    The closing direction of a joint is derived, for any hand, from its axis ``a`` (world, at ``q``), its
+    link direction ``l`` (joint -> its finger's tip) and the object centre (the origin): increasing the joint
+    closes when ``(a x l) . (-p_joint) >= 0``. Joints outside the fingers (wrist, virtual) and spread joints
+    (axis within ``spread_alignment`` of the palm normal) keep their value.
+
+    Returns ``(outer (J,), inner (J,), sign (J,))`` with sign 0 for kept joints.
+    """
+    g = spec["grasp"]
+    dt = hand.dtype
+    qt = torch.as_tensor(q, dtype=dt)[None]
+    root = torch.as_tensor(root_pose, dtype=dt)[None]
+    with torch.no_grad():
+        pos, axes = hand.joint_frames(qt, root)  # (1, J, 3)
+        kp = hand.keypoints(qt, root)[0]  # (K, 3)
+    palm_n = root[0, :3, :3] @ hand.palm_normal.to(dt)
+    fingers = _joint_fingers(hand)
+    lo, hi = hand.lower.double().numpy(), hand.upper.double().numpy()
+    outer, inner = q.astype(np.float64).copy(), q.astype(np.float64).copy()
+    sign = np.zeros(len(q))
+    mimic = set(getattr(hand.manifest, "mimic", {}))
+    for j, name in enumerate(hand.joint_names):
+        if name in mimic or name not in fingers:
+            continue
+        a = axes[0, j]
+        if abs(float(a @ palm_n)) > float(g["spread_alignment"]):
+            continue
+        p = pos[0, j]
+        tip = kp[KEYPOINT_NAMES.index(f"{fingers[name]}_tip")]
+        n = torch.linalg.cross(a, tip - p)
+        o = -p / p.norm().clamp_min(1e-9)
+        s = 1.0 if float(n @ o) >= 0 else -1.0
+        sign[j] = s
+        close_lim, open_lim = (hi[j], lo[j]) if s > 0 else (lo[j], hi[j])
+        outer[j] = q[j] + float(g["open_fraction"]) * (open_lim - q[j])
+        inner[j] = q[j] + float(g["squeeze_fraction"]) * (close_lim - q[j])
+    # mimic joints follow their sources
+    def to(x):
+        return hand.expand(hand.reduce(torch.as_tensor(x, dtype=torch.float64)[None].to(dt)))[0].double().numpy()
+
+    return to(outer), to(inner), sign
+
+
+def presqueeze(
+    hand, q: np.ndarray, root_pose: np.ndarray, query, spec: dict, seed: int = 0
+) -> tuple[np.ndarray, int]:
+    """DexGraspNet's pre-squeeze: one gradient step that pushes each link's deepest contact into the object.
+
+    Returns ``(q_squeezed (J,), number of contact links)``.
+    """
+    ps = spec["presqueeze"]
+    dt = torch.float64
+    h = hand.to(dtype="float64")
+    s = h.surface_samples(int(ps["links_points"]), seed=seed)
+    root = torch.as_tensor(root_pose, dtype=dt)[None]
+    qd = h.reduce(torch.as_tensor(q, dtype=dt)[None]).clone().requires_grad_(True)
+    pts = h.surface_points(h.expand(qd), s, root)[0]  # (P, 3)
+    P = pts.detach().numpy()
+    # only points near the object can be contacts: exact distances for those, +inf for the rest
+    lo, hi = query.mesh.bounds
+    margin = float(ps["contact_threshold"]) + 1e-3
+    near = np.where(np.all((P >= lo - margin) & (P <= hi + margin), axis=1))[0]
+    sd = np.full(len(P), np.inf)
+    normal = np.zeros_like(P)
+    if len(near):
+        d, _, nrm = query.closest(P[near])
+        sd[near] = np.where(query.contains(P[near]), -d, d)
+        normal[near] = nrm
+    link = s.link_index.numpy()
+    sel = []
+    for lk in np.unique(link):
+        ids = np.where(link == lk)[0]
+        i = ids[np.argmin(sd[ids])]
+        if sd[i] < float(ps["contact_threshold"]):
+            sel.append(i)
+    if not sel:
+        return q.astype(np.float64), 0
+    sel = np.array(sel)
+    target = torch.as_tensor(P[sel] + normal[sel] * float(ps["move"]), dtype=dt)
+    loss = ((target - pts[sel]) ** 2).sum()
+    (grad,) = torch.autograd.grad(loss, qd)
+    q_new = h.expand((qd + float(ps["gradient_factor"]) * grad).detach())
+    q_new = h.clamp(q_new)
+    return q_new[0].numpy(), len(sel)
+
+
+def penetration_mm(hand, q: np.ndarray, root_pose: np.ndarray, query, n_points: int, seed: int = 0) -> float:
+    """Maximum depth (mm) of hand surface points inside the object (exact inside test + distance)."""
+    h = hand.to(dtype="float64")
+    s = h.surface_samples(int(n_points), seed=seed)
+    with torch.no_grad():
+        pts = h.surface_points(
+            torch.as_tensor(q, dtype=torch.float64)[None], s, torch.as_tensor(root_pose)[None]
+        )[0]
+    return float(query.penetration_depth(pts.numpy()).max(initial=0.0) * 1000.0)
+
+
+def count_contact_links(handles: SceneHandles, max_separation: float) -> int:
+    """Number of hand links touching the object (contact points within ``max_separation``)."""
+    links = {id(c): i for i, c in enumerate(handles.link_bodies)}
+    obj = handles.object_body
+    touching = set()
+    for c in handles.scene.get_contacts():
+        b0, b1 = c.bodies
+        other = b1 if b0 is obj else (b0 if b1 is obj else None)
+        if other is None or id(other) not in links:
+            continue
+        if any(pt.separation <= max_separation for pt in c.points):
+            touching.add(links[id(other)])
+    return len(touching)
+
+
+def _set_hand(handles: SceneHandles, hp: HandPhysics, q_init: np.ndarray, q_target: np.ndarray, drive: dict):
+    art = handles.articulation
+    names = [j.name for j in art.get_active_joints()]
+    idx = {n: i for i, n in enumerate(hp.movable)}
+    qpos = np.array([q_init[idx[n]] for n in names], dtype=np.float32)
+    art.set_qpos(qpos)
+    art.set_qvel(np.zeros_like(qpos))
+    fl = drive.get("force_limit", "effort")
+    for n in names:
+        jt = handles.joint_by_name[n]
+        limit = hp.efforts[n] if fl == "effort" else (float("inf") if fl in (None, "none") else float(fl))
+        jt.set_drive_property(float(drive["stiffness"]), float(drive["damping"]), min(limit, 3.4e38))
+        jt.set_drive_target(float(q_target[idx[n]]))
+
+
+def _root_world(hand, q, root_pose) -> np.ndarray:
+    """Pose of the description's root link in the object frame (the base link sits at ``root_pose``)."""
+    with torch.no_grad():
+        T = hand.link_poses(torch.as_tensor(q, dtype=hand.dtype)[None])[0]  # base-link frame
+    root_idx = hand.link_names.index(hand.description.root)
+    return np.asarray(root_pose, dtype=np.float64) @ T[root_idx].double().numpy()
+
+
+def _pos(body) -> np.ndarray:
+    return np.asarray(body.entity_pose.p, dtype=np.float64)
+
+
+def run_grasp(
+    hand,
+    hp: HandPhysics,
+    index: int,
+    q: np.ndarray,
+    root_pose: np.ndarray,
+    parts: list[np.ndarray],
+    query,
+    spec: dict,
+    seed: int = 0,
+) -> GraspResult:
+    """Evaluate one grasp under ``spec['protocol']``; returns its :class:`GraspResult`."""
+    t0 = time.perf_counter()
+    pen = penetration_mm(hand, q, root_pose, query, spec["penetration"]["surface_points"], seed)
+    timing = {"geometry": time.perf_counter() - t0, "build": 0.0, "simulate": 0.0}
+    sep = float(spec["contacts"]["max_separation"])
+    if spec["protocol"] == "dro":
+        outer, inner, _ = closing_targets(hand, q, root_pose, spec)
+        t = time.perf_counter()
+        hs = build_scene(hp, _root_world(hand, outer, root_pose), parts, spec)
+        _set_hand(hs, hp, outer, inner, spec["drive"])
+        timing["build"] = time.perf_counter() - t
+        t = time.perf_counter()
+        dt = float(spec["physics"]["timestep"])
+        for _ in range(int(round(spec["grasp"]["duration"] / dt))):
+            hs.scene.step()
+        contacts = count_contact_links(hs, sep)
+        p0 = _pos(hs.object_body)
+        prev, disp = p0, []
+        mass = hs.object_body.mass
+        f = float(spec["push"]["acceleration"]) * mass
+        n_push = int(round(spec["push"]["duration"] / dt))
+        for d in spec["push"]["directions"]:
+            force = (f * np.asarray(d, dtype=np.float64)).astype(np.float32)
+            zero = np.zeros(3, dtype=np.float32)
+            for _ in range(n_push):
+                hs.object_body.add_force_torque(force, zero)
+                hs.scene.step()
+            cur = _pos(hs.object_body)
+            disp.append(float(np.linalg.norm(cur - prev)))
+            prev = cur
+        total = float(np.linalg.norm(prev - p0))
+        timing["simulate"] = time.perf_counter() - t
+        ok_dir = [d <= float(spec["success"]["per_direction_max_displacement"]) for d in disp]
+        valid = pen <= float(spec["success"]["max_penetration_mm"])
+        success = bool(valid and np.isfinite(total) and total <= float(spec["success"]["max_displacement"]))
+        return GraspResult(
+            index,
+            success,
+            disp + [total],
+            [bool(valid and o) for o in ok_dir],
+            pen,
+            contacts,
+            None,
+            timing,
+            {"penetration_valid": float(valid)},
+        )
+    # dexgraspnet
+    t = time.perf_counter()
+    q_sq, n_contact = presqueeze(hand, q, root_pose, query, spec, seed)
+    timing["geometry"] += time.perf_counter() - t
+    g = spec["gravity"]
+    mag = float(spec["physics"]["gravity_magnitude"])
+    dt = float(spec["physics"]["timestep"])
+    ok_env, disp, contacts0 = [], [], None
+    for d in g["directions"]:
+        t = time.perf_counter()
+        hs = build_scene(hp, _root_world(hand, q_sq, root_pose), parts, spec)
+        _set_hand(hs, hp, q_sq, q_sq, spec["drive"])
+        timing["build"] += time.perf_counter() - t
+        t = time.perf_counter()
+        force = (mag * hs.object_body.mass * np.asarray(d, dtype=np.float64)).astype(np.float32)
+        zero = np.zeros(3, dtype=np.float32)
+        p0 = _pos(hs.object_body)
+        for _ in range(int(g["steps"])):
+            hs.object_body.add_force_torque(force, zero)
+            hs.scene.step()
+        n = count_contact_links(hs, sep)
+        contacts0 = n if contacts0 is None else contacts0
+        disp.append(float(np.linalg.norm(_pos(hs.object_body) - p0)))
+        ok_env.append(n >= int(spec["success"]["min_contacts"]))
+        timing["simulate"] += time.perf_counter() - t
+    valid = pen <= float(spec["success"]["max_penetration_mm"])
+    ok_env = [bool(valid and o) for o in ok_env]
+    success = all(ok_env)
+    res = GraspResult(
+        index,
+        success,
+        disp,
+        ok_env,
+        pen,
+        int(contacts0 or 0),
+        None,
+        timing,
+        {"penetration_valid": float(valid)},
+    )
+    res.timing_s["presqueeze_contacts"] = float(n_contact)
+    return res

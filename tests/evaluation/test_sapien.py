@@ -1,0 +1,147 @@
+"""The SAPIEN evaluator on DexGraspNet's released grasps: protocols, controls, determinism, resume, crashes."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from intermash_core import create
+from intermash_core.testing import EvaluatorContract
+
+pytestmark = pytest.mark.sapien
+
+
+def test_dexgraspnet_grasps_mostly_pass_both_protocols(dgn_subset):
+    hand, grasps, objects = dgn_subset
+    for proto, floor in (("dro", 0.45), ("dexgraspnet", 0.6)):  # full set: 55 % and 70 % (docs/evaluation.md)
+        rep = create("evaluators", "sapien", {"protocol": proto, "workers": 0}).evaluate(
+            hand, grasps, objects
+        )
+        s = rep.summary
+        assert s.errors == 0 and s.n == len(grasps)
+        assert s.success_rate >= floor, f"{proto}: {s.success_rate:.2f}"
+        assert s.suc1 >= s.suc6 and 0 <= s.penetration_mm_mean <= 5.0
+        assert s.contacts_mean >= 2
+
+
+def test_controls_fail(dgn_subset):
+    from intermash_sapien.controls import moved_away, opened
+    from intermash_sapien.spec import load_spec
+
+    hand, grasps, objects = dgn_subset
+    sub = grasps.select(np.arange(0, len(grasps), 2))
+    for proto in ("dro", "dexgraspnet"):
+        ev = create("evaluators", "sapien", {"protocol": proto, "workers": 0})
+        moved = moved_away(hand, sub, 0.05, objects, spec=load_spec(proto) if proto == "dro" else None)
+        for ctrl in (moved, opened(hand, sub, load_spec("dro"))):
+            s = ev.evaluate(hand, ctrl, objects).summary
+            # full set: at most 1.8 % survive (enclosing grasps that no 5 cm move frees; docs/evaluation.md)
+            assert s.success_rate <= 0.05, (proto, ctrl.meta["control"], s.success_rate)
+
+
+def test_same_inputs_same_summary_across_worker_counts(dgn_subset, tmp_path):
+    hand, grasps, objects = dgn_subset
+    sub = grasps.select(np.arange(0, len(grasps), 4))
+    a = create("evaluators", "sapien", {"protocol": "dro", "workers": 0}).evaluate(hand, sub, objects).summary
+    b = (
+        create("evaluators", "sapien", {"protocol": "dro", "workers": 2})
+        .evaluate(hand, sub, objects, out_dir=tmp_path)
+        .summary
+    )
+    assert json.dumps(a.results_json(), sort_keys=True) == json.dumps(b.results_json(), sort_keys=True)
+
+
+def test_interrupted_run_resumes_without_resimulating(dgn_subset, tmp_path, asset_hands):
+    from intermash_core import save_grasps
+
+    hand, grasps, objects = dgn_subset
+    sub = grasps.select(np.arange(0, 24))
+    gf = save_grasps(tmp_path / "g.grasps.safetensors", sub)
+    env = {**os.environ}
+    meshes = sub.meta["objects"]["options"]["path"]
+    cmd = [
+        str(Path(sys.executable).with_name("intermash")),
+        "eval",
+        str(gf),
+        "--protocol",
+        "dro",
+        "--workers",
+        "1",
+        "--objects",
+        meshes,
+        "--out",
+        str(tmp_path / "run"),
+    ]
+    # the hand is found by name: the asset hands were added into this test session's INTERMASH_HOME config
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    results = tmp_path / "run" / "results.jsonl"
+    t0 = time.time()
+    while time.time() - t0 < 120:
+        if results.is_file() and len(results.read_text().splitlines()) >= 8:
+            break
+        time.sleep(0.2)
+    proc.kill()
+    proc.wait()
+    first = [json.loads(x) for x in results.read_text().splitlines()]
+    assert 0 < len(first) < len(sub), "the run was interrupted part way"
+    r = subprocess.run(cmd + ["--json"], env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    rows = [json.loads(x) for x in results.read_text().splitlines()]
+    assert sorted(x["index"] for x in rows) == list(range(len(sub))), "every grasp exactly once"
+    # finished grasps were kept, not simulated again
+    assert rows[: len(first)] == first
+    # and the final results equal an uninterrupted run
+    full = create("evaluators", "sapien", {"protocol": "dro", "workers": 0}).evaluate(hand, sub, objects)
+    by_index = {x["index"]: x for x in rows}
+    for res in full.results:
+        got = by_index[res.index]
+        assert got["success"] == res.success and got["displacement_m"] == res.displacement_m
+
+
+def test_a_crashing_worker_loses_only_that_grasp(dgn_subset, monkeypatch):
+    from intermash_sapien.evaluator import CRASH_ENV
+
+    hand, grasps, objects = dgn_subset
+    sub = grasps.select(np.arange(0, 6))
+    monkeypatch.setenv(CRASH_ENV, "2")
+    rep = create("evaluators", "sapien", {"protocol": "dro", "workers": 2}).evaluate(hand, sub, objects)
+    errs = [r.index for r in rep.results if r.error]
+    assert errs == [2] and "worker process died" in rep.results[2].error
+    assert rep.summary.errors == 1 and rep.summary.n == 6
+    assert all(r.success is not None for r in rep.results if r.index != 2)
+
+
+def test_spec_hash_changes_with_constants():
+    from intermash_sapien.spec import load_spec, spec_hash
+
+    s = load_spec("dro")
+    h = spec_hash(s)
+    s2 = json.loads(json.dumps({k: v for k, v in s.items() if not k.startswith("_")}))
+    s2["push"]["acceleration"] = 0.6
+    assert spec_hash(s2) != h and spec_hash(load_spec("dro")) == h
+
+
+class TestSapienContract(EvaluatorContract):
+    """Structural contract on a built-in hand and a built-in object (no reference assets needed)."""
+
+    def make_evaluator(self):
+        return create("evaluators", "sapien", {"protocol": "dro", "workers": 0})
+
+    def make_inputs(self):
+        from intermash_core import GraspBatch
+
+        hand = create("hands", "allegro", {"dtype": "float64"})
+        objects = create("object_sets", "primitives")
+        pose = np.tile(np.eye(4), (3, 1, 1))
+        # palm (+x side of the allegro base) facing the object at the origin, 8-10 cm away
+        pose[:, :3, 3] = [[-0.08, 0, -0.06], [-0.09, 0.01, -0.06], [-0.1, 0, -0.05]]
+        q = np.tile(hand.template_q.numpy(), (3, 1))
+        g = GraspBatch("allegro", hand.joint_names, ["sphere_00"] * 3, np.ones(3), pose, q)
+        return hand, g, objects
