@@ -56,6 +56,8 @@ def point_triangle_distance(points: torch.Tensor, tris: torch.Tensor, chunk: int
     """
     tris = tris.to(points)
     F = tris.shape[0]
+    if F <= BRUTE_FORCE_FACES:  # small meshes: testing every triangle is cheaper than pruning
+        return _brute_force(points, tris)
     centre = tris.mean(1)  # (F, 3)
     radius = (tris - centre[:, None]).norm(dim=-1).amax(1)  # (F,)
     k = min(k, F)
@@ -90,6 +92,29 @@ def point_triangle_distance(points: torch.Tensor, tris: torch.Tensor, chunk: int
         out_d.append(d)
         out_c.append(c)
         out_f.append(f)
+    return torch.cat(out_d), torch.cat(out_c), torch.cat(out_f)
+
+
+#: meshes with at most this many triangles are searched exhaustively
+BRUTE_FORCE_FACES = 3000
+
+
+def _brute_force(points: torch.Tensor, tris: torch.Tensor):
+    a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
+    ab, ac = b - a, c - a
+    step = max(1, 262144 // len(tris))
+    out_d, out_c, out_f = [], [], []
+    for s in range(0, len(points), step):
+        p = points[s : s + step, None]  # (n, 1, 3)
+        cp = _closest_on_triangles(p, a, b, c, ab, ac)  # (n, F, 3)
+        d2 = ((cp - p) ** 2).sum(-1)  # (n, F)
+        f = d2.argmin(1)
+        out_f.append(f)
+        out_d.append(d2.gather(1, f[:, None])[:, 0].clamp_min(0).sqrt())
+        out_c.append(cp[torch.arange(len(f)), f])
+    if not out_d:
+        z = points.new_zeros(0)
+        return z, points.new_zeros(0, 3), torch.zeros(0, dtype=torch.long)
     return torch.cat(out_d), torch.cat(out_c), torch.cat(out_f)
 
 

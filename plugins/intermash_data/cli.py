@@ -28,6 +28,15 @@ def add_commands(subparsers) -> None:
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=_cmd_export)
 
+    p = g.add_parser("synth", help="synthesise grasps for a hand on an object set, filtered in SAPIEN (resumable)")
+    p.add_argument("--hand", required=True)
+    p.add_argument("--objects", default="primitives", help="object set name or mesh folder")
+    p.add_argument("--per-object", type=int, default=None, help="candidates per object")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--config", action="append", help="YAML config file(s)")
+    p.add_argument("overrides", nargs="*", help="key=value overrides (e.g. synthesis.iterations=3000 split=test)")
+    p.set_defaults(func=_cmd_synth)
+
     p = g.add_parser("info", help="summarise a folder of grasp files")
     p.add_argument("data", type=Path)
     p.add_argument("--json", action="store_true")
@@ -101,6 +110,32 @@ def data_info(path: Path) -> dict:
             }
         )
     return {"files": rows, "grasps": sum(r["grasps"] for r in rows)}
+
+
+def _cmd_synth(args) -> int:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from intermash_core.cli import console
+    from intermash_core.config import load_config
+
+    from .synth_job import SynthJobConfig, run_synthesis
+
+    ov = list(args.overrides) + [f"hand={args.hand}", f"objects={args.objects}"]
+    if args.per_object is not None:
+        ov.append(f"per_object={args.per_object}")
+    cfg, _ = load_config(SynthJobConfig, args.config or [], ov)
+    con = console()
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=con) as prog:
+        tasks = {}
+
+        def progress(kind, done, total, label):
+            if kind not in tasks:
+                tasks[kind] = prog.add_task(kind, total=total)
+            prog.update(tasks[kind], completed=done, total=total, description=f"{kind}: {label}")
+
+        summary = run_synthesis(cfg, args.out, progress)
+    print(json.dumps(summary, indent=2))
+    return 0
 
 
 def _cmd_info(args) -> int:

@@ -1,0 +1,91 @@
+"""Signed distance grids of objects, sampled differentiably with trilinear interpolation.
+
+Exact point-triangle distances (and inside tests) near the surface, Euclidean distance transforms of the
+inside/outside voxels further away; negative inside. Built once per object mesh and cached in the cache folder.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+
+import numpy as np
+import torch
+
+__all__ = ["SdfGrid", "build_sdf_grid"]
+
+
+@dataclasses.dataclass
+class SdfGrid:
+    """A signed distance field on a regular grid.
+
+    Attributes
+    ----------
+    values : Tensor
+        (R, R, R) signed distance (m) at grid nodes, indexed [x, y, z].
+    lo, hi : Tensor
+        (3,) grid bounds (m).
+    """
+
+    values: torch.Tensor
+    lo: torch.Tensor
+    hi: torch.Tensor
+
+    def to(self, device=None, dtype=None) -> SdfGrid:
+        return SdfGrid(self.values.to(device=device, dtype=dtype), self.lo.to(device=device, dtype=dtype),
+                       self.hi.to(device=device, dtype=dtype))
+
+    def __call__(self, points: torch.Tensor) -> torch.Tensor:
+        """Signed distance at (..., 3) points -> (...); outside the grid, the distance to the grid box is added."""
+        shape = points.shape[:-1]
+        p = points.reshape(-1, 3)
+        lo, hi = self.lo.to(p), self.hi.to(p)
+        u = (p - lo) / (hi - lo) * 2 - 1  # (P, 3) in [-1, 1]
+        grid = self.values.to(p)[None, None]  # (1, 1, X, Y, Z)
+        # grid_sample takes (x, y, z) -> indexes (W, H, D) = (last, middle, first) dims
+        uv = u[:, [2, 1, 0]].reshape(1, 1, 1, -1, 3)
+        v = torch.nn.functional.grid_sample(grid, uv, mode="bilinear", padding_mode="border", align_corners=True)
+        v = v.reshape(-1)
+        outside = (torch.clamp(p - hi, min=0) + torch.clamp(lo - p, min=0)).norm(dim=-1)
+        return (v + outside).reshape(shape)
+
+
+def build_sdf_grid(vertices: np.ndarray, faces: np.ndarray, resolution: int = 64, margin: float = 0.04) -> SdfGrid:
+    """Build (or load from the cache) the SDF grid of a mesh over its bounds plus ``margin`` metres."""
+    from scipy import ndimage
+
+    from ..files import atomic_write_bytes, cache_dir
+    from .mesh_query import MeshQuery
+
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    f = np.ascontiguousarray(faces, dtype=np.int64)
+    key = hashlib.sha256(v.tobytes() + f.tobytes() + f"{resolution}:{margin}:1".encode()).hexdigest()[:32]
+    path = cache_dir("sdf") / f"{key}.npz"
+    if path.is_file():
+        with np.load(path) as z:
+            return SdfGrid(torch.as_tensor(z["values"]), torch.as_tensor(z["lo"]), torch.as_tensor(z["hi"]))
+    lo = v.min(0) - margin
+    hi = v.max(0) + margin
+    axes = [np.linspace(lo[k], hi[k], resolution) for k in range(3)]
+    X, Y, Z = np.meshgrid(*axes, indexing="ij")
+    pts = np.stack([X, Y, Z], -1).reshape(-1, 3)
+    q = MeshQuery(v, f)
+    inside = q.contains(pts).reshape(X.shape)
+    spacing = (hi - lo) / (resolution - 1)
+    d_out = ndimage.distance_transform_edt(~inside, sampling=spacing)
+    d_in = ndimage.distance_transform_edt(inside, sampling=spacing)
+    sdf = np.where(inside, -d_in, d_out)
+    # exact distances in a shell around the surface (where contacts and penetration are measured)
+    shell = np.abs(sdf) <= 3.0 * spacing.max()
+    idx = np.where(shell.reshape(-1))[0]
+    if len(idx):
+        d = q.distance(pts[idx])
+        flat = sdf.reshape(-1)
+        flat[idx] = np.where(inside.reshape(-1)[idx], -d, d)
+        sdf = flat.reshape(X.shape)
+    import io
+
+    buf = io.BytesIO()
+    np.savez(buf, values=sdf, lo=lo, hi=hi)
+    atomic_write_bytes(path, buf.getvalue())
+    return SdfGrid(torch.as_tensor(sdf), torch.as_tensor(lo), torch.as_tensor(hi))
