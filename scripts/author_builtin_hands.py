@@ -433,10 +433,12 @@ def barrett() -> Hand:
         "bh_j31_joint", "fixed", "bh_base_link", "bh_finger_31_link", (0, 0, 0.0252), (0, 0, -1.570796327)
     )
     prox = lambda: capsule([-0.0700, 0.0010, 0.0], [0.0, 0.0010, 0.0], 0.0112)  # noqa: E731
+
     def dist():
         return hull_of_spheres(
             [[0, 0, 0], [-0.0330, 0.0080, 0], [-0.0385, 0.0300, 0]], [0.0095, 0.0100, 0.0090]
         )  # noqa: E731
+
     for f in ("1", "2"):
         h.link(
             f"bh_finger_{f}1_link", rounded_box([-0.0650, -0.0123, -0.0050], [0.0123, 0.0123, 0.0489], 0.008)

@@ -49,9 +49,8 @@ def fresh_registry():
 @pytest.fixture(scope="session")
 def asset_hands(shared_assets, tmp_path_factory):
     """The real hands in ../shared/assets, added with ``intermash hand add`` (no code), by name."""
-    from intermash_hands.cli import add_hand
-
     from intermash_core.plugins import reset_plugin_manager
+    from intermash_hands.cli import add_hand
 
     out = tmp_path_factory.mktemp("asset-hands")
     specs = {

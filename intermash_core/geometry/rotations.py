@@ -40,7 +40,9 @@ def matrix_to_axis_angle(R: torch.Tensor) -> torch.Tensor:
     """(..., 3, 3) -> (..., 3) (the log map; the trace is clamped for stability)."""
     cos = ((R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1) / 2).clamp(-1 + 1e-7, 1 - 1e-7)
     theta = torch.acos(cos)
-    w = torch.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
+    w = torch.stack(
+        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1
+    )
     return w * (theta / (2 * torch.sin(theta)).clamp_min(1e-9))[..., None]
 
 

@@ -32,8 +32,11 @@ class SdfGrid:
     hi: torch.Tensor
 
     def to(self, device=None, dtype=None) -> SdfGrid:
-        return SdfGrid(self.values.to(device=device, dtype=dtype), self.lo.to(device=device, dtype=dtype),
-                       self.hi.to(device=device, dtype=dtype))
+        return SdfGrid(
+            self.values.to(device=device, dtype=dtype),
+            self.lo.to(device=device, dtype=dtype),
+            self.hi.to(device=device, dtype=dtype),
+        )
 
     def __call__(self, points: torch.Tensor) -> torch.Tensor:
         """Signed distance at (..., 3) points -> (...); outside the grid, the distance to the grid box is added."""
@@ -44,13 +47,17 @@ class SdfGrid:
         grid = self.values.to(p)[None, None]  # (1, 1, X, Y, Z)
         # grid_sample takes (x, y, z) -> indexes (W, H, D) = (last, middle, first) dims
         uv = u[:, [2, 1, 0]].reshape(1, 1, 1, -1, 3)
-        v = torch.nn.functional.grid_sample(grid, uv, mode="bilinear", padding_mode="border", align_corners=True)
+        v = torch.nn.functional.grid_sample(
+            grid, uv, mode="bilinear", padding_mode="border", align_corners=True
+        )
         v = v.reshape(-1)
         outside = (torch.clamp(p - hi, min=0) + torch.clamp(lo - p, min=0)).norm(dim=-1)
         return (v + outside).reshape(shape)
 
 
-def build_sdf_grid(vertices: np.ndarray, faces: np.ndarray, resolution: int = 64, margin: float = 0.04) -> SdfGrid:
+def build_sdf_grid(
+    vertices: np.ndarray, faces: np.ndarray, resolution: int = 64, margin: float = 0.04
+) -> SdfGrid:
     """Build (or load from the cache) the SDF grid of a mesh over its bounds plus ``margin`` metres."""
     from scipy import ndimage
 

@@ -15,4 +15,9 @@ def _make(cfg):
 def register_representations(register):
     from .representation import BPSConfig
 
-    register("bps", _make, config=BPSConfig, description="BPS baseline: nearest-point offsets from the same anchors")
+    register(
+        "bps",
+        _make,
+        config=BPSConfig,
+        description="BPS baseline: nearest-point offsets from the same anchors",
+    )

@@ -9,11 +9,16 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 
-import numpy as np
 import torch
 
 from intermash_core.geometry.sampling import fibonacci_sphere
-from intermash_core.interfaces import DecodedGeometry, EncodedTokens, FeatureGroup, Representation, TokenLayout
+from intermash_core.interfaces import (
+    DecodedGeometry,
+    EncodedTokens,
+    FeatureGroup,
+    Representation,
+    TokenLayout,
+)
 from intermash_core.types import GraspBatch, ObjectMesh
 
 __all__ = ["BPSConfig", "BPS"]
@@ -38,13 +43,21 @@ class BPS(Representation):
 
     def __init__(self, cfg: BPSConfig | None = None):
         self.cfg = cfg or BPSConfig()
-        self.anchors = torch.as_tensor(fibonacci_sphere(self.cfg.n_anchors, self.cfg.radius), dtype=torch.float64)
+        self.anchors = torch.as_tensor(
+            fibonacci_sphere(self.cfg.n_anchors, self.cfg.radius), dtype=torch.float64
+        )
         self.device = torch.device(self.cfg.device)
         self.dtype = {"float32": torch.float32, "float64": torch.float64}[self.cfg.dtype]
-        self._layout = TokenLayout(self.cfg.n_anchors, (
-            FeatureGroup("hand.offset", 0, 3, "m", "generated", "anchor -> nearest hand surface point"),
-            FeatureGroup("object.offset", 3, 6, "m", "condition", "anchor -> nearest object surface point"),
-        ), tuple(map(tuple, self.anchors.tolist())))
+        self._layout = TokenLayout(
+            self.cfg.n_anchors,
+            (
+                FeatureGroup("hand.offset", 0, 3, "m", "generated", "anchor -> nearest hand surface point"),
+                FeatureGroup(
+                    "object.offset", 3, 6, "m", "condition", "anchor -> nearest object surface point"
+                ),
+            ),
+            tuple(map(tuple, self.anchors.tolist())),
+        )
         self._objects: dict = {}
 
     @property
@@ -58,7 +71,9 @@ class BPS(Representation):
         idx = d.argmin(-1)
         return torch.gather(points, 1, idx[..., None].expand(-1, -1, 3)) - a
 
-    def encode(self, hand, grasps: GraspBatch, objects: Mapping[str, ObjectMesh], *, progress=None) -> EncodedTokens:
+    def encode(
+        self, hand, grasps: GraspBatch, objects: Mapping[str, ObjectMesh], *, progress=None
+    ) -> EncodedTokens:
         from intermash_data.objects import sample_points
 
         h = hand.to(device=self.device, dtype=self.dtype)
@@ -74,7 +89,9 @@ class BPS(Representation):
             for i in range(sl.start, sl.stop):
                 key = (grasps.object_ids[i], float(grasps.object_scales[i]))
                 if key not in self._objects:
-                    pts, _ = sample_points(objects[key[0]], self.cfg.object_points, seed=self.cfg.seed, scale=key[1])
+                    pts, _ = sample_points(
+                        objects[key[0]], self.cfg.object_points, seed=self.cfg.seed, scale=key[1]
+                    )
                     self._objects[key] = self._nearest(torch.as_tensor(pts)[None])[0]
                 tokens[i, :, 3:] = self._objects[key]
             if progress is not None:

@@ -294,9 +294,12 @@ class MeshFolder(ObjectSet):
 
     def get_object(self, object_id):
         if object_id not in self._cache:
-            if object_id not in self._files:
+            key = object_id
+            if key not in self._files and "+" in key and key.split("+", 1)[1] in self._files:
+                key = key.split("+", 1)[1]  # "contactdb+apple" (GenDexGrasp / D(R,O) naming) -> "apple"
+            if key not in self._files:
                 raise UnknownComponentError("object", object_id, list(self._files))
-            f = self._files[object_id]
+            f = self._files[key]
             try:
                 mesh = trimesh.load(str(f), force="mesh", process=False)
             except Exception as exc:

@@ -25,11 +25,17 @@ def register_object_sets(register):
 
 @hookimpl
 def register_grasp_formats(register):
+    from .formats.cmap import CmapConfig, CmapFormat, DROFormat, MultiDexFormat
     from .formats.dexgraspnet import DexGraspNetConfig, DexGraspNetFormat
+    from .formats.grab import GrabConfig, GrabFormat
 
     register(
         "dexgraspnet", DexGraspNetFormat, config=DexGraspNetConfig, description=DexGraspNetFormat.description
     )
+    register("dro", DROFormat, config=CmapConfig, description=DROFormat.description)
+    register("multidex", MultiDexFormat, config=CmapConfig, description=MultiDexFormat.description)
+    register("cmap", CmapFormat, config=CmapConfig, description=CmapFormat.description)
+    register("grab", GrabFormat, config=GrabConfig, description=GrabFormat.description)
 
 
 @hookimpl

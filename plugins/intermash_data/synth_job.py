@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from pathlib import Path
 
@@ -58,8 +57,10 @@ def run_synthesis(cfg: SynthJobConfig, out: Path, progress=None) -> dict:
     ids = objects.ids(None if cfg.split == "all" else cfg.split)
     if cfg.max_objects:
         ids = ids[: cfg.max_objects]
-    meta_objects = {"set": cfg.objects if cfg.objects in _registered_sets() else "mesh_folder",
-                    "options": None if cfg.objects in _registered_sets() else {"path": str(Path(cfg.objects).resolve())}}
+    meta_objects = {
+        "set": cfg.objects if cfg.objects in _registered_sets() else "mesh_folder",
+        "options": None if cfg.objects in _registered_sets() else {"path": str(Path(cfg.objects).resolve())},
+    }
     synth = GraspSynthesizer(hand, cfg.synthesis, device=cfg.device)
     timing = {}
     for k, oid in enumerate(ids):
@@ -77,13 +78,26 @@ def run_synthesis(cfg: SynthJobConfig, out: Path, progress=None) -> dict:
         w = rng.dirichlet([1, 1, 1], size=2000)
         pts = np.einsum("nj,njd->nd", w, hull.triangles[face])
         gen = torch.Generator().manual_seed(int(np.random.SeedSequence([cfg.seed, k]).generate_state(1)[0]))
-        res = synth.optimize(sdf, pts, hull.face_normals[face], cfg.per_object, gen,
-                             progress=(lambda d, n: progress("iterations", d, n, oid)) if progress else None)
+        res = synth.optimize(
+            sdf,
+            pts,
+            hull.face_normals[face],
+            cfg.per_object,
+            gen,
+            progress=(lambda d, n, _o=oid: progress("iterations", d, n, _o)) if progress else None,
+        )
         dt = time.perf_counter() - t0
         B = len(res.joints)
-        b = GraspBatch(hand.name, hand.joint_names, [oid] * B, np.ones(B), res.root_pose, res.joints,
-                       extras={**res.energy, "synthesis_seconds": np.full(B, dt / B)},
-                       meta={"source": "intermash data synth", "objects": meta_objects, "seed": cfg.seed})
+        b = GraspBatch(
+            hand.name,
+            hand.joint_names,
+            [oid] * B,
+            np.ones(B),
+            res.root_pose,
+            res.joints,
+            extras={**res.energy, "synthesis_seconds": np.full(B, dt / B)},
+            meta={"source": "intermash data synth", "objects": meta_objects, "seed": cfg.seed},
+        )
         save_grasps(raw_path, b)
         timing[oid] = dt
     # filter in SAPIEN (resumable per object)
@@ -114,14 +128,20 @@ def run_synthesis(cfg: SynthJobConfig, out: Path, progress=None) -> dict:
     else:
         after = float("nan")
     summary = {
-        "hand": cfg.hand, "objects": len(ids), "candidates": n_raw, "accepted": n_acc,
-        "success_before": n_acc / n_raw if n_raw else float("nan"), "success_after": after,
+        "hand": cfg.hand,
+        "objects": len(ids),
+        "candidates": n_raw,
+        "accepted": n_acc,
+        "success_before": n_acc / n_raw if n_raw else float("nan"),
+        "success_after": after,
         "penetration_mm_mean": float(np.mean(pen)) if pen else float("nan"),
         "penetration_mm_max": float(np.max(pen)) if pen else float("nan"),
         "penetration_mm_p95": float(np.percentile(pen, 95)) if pen else float("nan"),
-        "synthesis_seconds": synth_s, "seconds_per_candidate": synth_s / n_raw if n_raw else float("nan"),
+        "synthesis_seconds": synth_s,
+        "seconds_per_candidate": synth_s / n_raw if n_raw else float("nan"),
         "seconds_per_accepted_grasp": synth_s / n_acc if n_acc else float("nan"),
-        "protocol": cfg.protocol, "iterations": cfg.synthesis.iterations,
+        "protocol": cfg.protocol,
+        "iterations": cfg.synthesis.iterations,
     }
     atomic_write_json(out / "summary.json", summary)
     return summary

@@ -86,7 +86,11 @@ class GraspSynthesizer:
         self.grasp_centre = cc.mean(0)  # (3,) base frame
         self.palm_normal = h.palm_normal.to(self.device, torch.float32)
         self.n_cand = cc.shape[0]
-        self.pairs = h.proxy_pairs.to(self.device) if hasattr(h, "proxy_pairs") else torch.zeros(0, 2, dtype=torch.long)
+        self.pairs = (
+            h.proxy_pairs.to(self.device)
+            if hasattr(h, "proxy_pairs")
+            else torch.zeros(0, 2, dtype=torch.long)
+        )
 
     # -- energy ------------------------------------------------------------------------------------------
     def energy(self, t, r6, qd, contacts, sdf: SdfGrid):
@@ -106,7 +110,9 @@ class GraspSynthesizer:
         xd = x.detach().requires_grad_(True)
         with torch.enable_grad():
             (grad,) = torch.autograd.grad(sdf(xd).sum(), xd)
-        n = -grad / grad.norm(dim=-1, keepdim=True).clamp_min(1e-9)  # (B, n, 3) inward normals (force directions)
+        n = -grad / grad.norm(dim=-1, keepdim=True).clamp_min(
+            1e-9
+        )  # (B, n, 3) inward normals (force directions)
         d = sdf(x)  # (B, n) signed distance, negative inside
         e_dis = d.abs().sum(-1)
         f = n.sum(1)  # (B, 3)
@@ -129,8 +135,11 @@ class GraspSynthesizer:
     def initial(self, hull_points: np.ndarray, hull_normals: np.ndarray, B: int, gen: torch.Generator):
         """Initial poses (t, r6, qd) for B grasps around an object whose convex hull surface is sampled."""
         cfg, h, dev = self.cfg, self.hand, self.device
-        idx = torch.randperm(len(hull_points), generator=gen)[:B] if len(hull_points) >= B else \
-            torch.randint(len(hull_points), (B,), generator=gen)
+        idx = (
+            torch.randperm(len(hull_points), generator=gen)[:B]
+            if len(hull_points) >= B
+            else torch.randint(len(hull_points), (B,), generator=gen)
+        )
         p = torch.as_tensor(hull_points[idx.numpy()], dtype=torch.float32)
         nrm = torch.as_tensor(hull_normals[idx.numpy()], dtype=torch.float32)  # outward
         # jitter the approach direction (-nrm) within a cone, then roll uniformly about it
@@ -138,10 +147,18 @@ class GraspSynthesizer:
         a = -nrm
         tilt = torch.rand(B, generator=gen) * jit
         az = torch.rand(B, generator=gen) * 2 * math.pi
-        u = torch.linalg.cross(a, torch.where(a[:, :1].abs() < 0.9, torch.tensor([[1.0, 0, 0]]), torch.tensor([[0, 1.0, 0]])).expand_as(a))
+        u = torch.linalg.cross(
+            a,
+            torch.where(
+                a[:, :1].abs() < 0.9, torch.tensor([[1.0, 0, 0]]), torch.tensor([[0, 1.0, 0]])
+            ).expand_as(a),
+        )
         u = u / u.norm(dim=-1, keepdim=True)
         w = torch.linalg.cross(a, u)
-        a = a * torch.cos(tilt)[:, None] + (u * torch.cos(az)[:, None] + w * torch.sin(az)[:, None]) * torch.sin(tilt)[:, None]
+        a = (
+            a * torch.cos(tilt)[:, None]
+            + (u * torch.cos(az)[:, None] + w * torch.sin(az)[:, None]) * torch.sin(tilt)[:, None]
+        )
         roll = torch.rand(B, generator=gen) * 2 * math.pi
         R = _align(self.palm_normal.cpu(), a, roll)  # (B, 3, 3): palm normal -> approach direction
         gap = cfg.distance_min + torch.rand(B, generator=gen) * (cfg.distance_max - cfg.distance_min)
@@ -154,8 +171,15 @@ class GraspSynthesizer:
         return t.to(dev), matrix_to_rot6d(R).to(dev), qd.to(dev)
 
     # -- optimisation ------------------------------------------------------------------------------------
-    def optimize(self, sdf: SdfGrid, hull_points: np.ndarray, hull_normals: np.ndarray, B: int,
-                 generator: torch.Generator, progress=None) -> SynthesisResult:
+    def optimize(
+        self,
+        sdf: SdfGrid,
+        hull_points: np.ndarray,
+        hull_normals: np.ndarray,
+        B: int,
+        generator: torch.Generator,
+        progress=None,
+    ) -> SynthesisResult:
         cfg, dev = self.cfg, self.device
         sdf = sdf.to(device=dev, dtype=torch.float32)
         t, r6, qd = self.initial(hull_points, hull_normals, B, generator)
@@ -174,7 +198,9 @@ class GraspSynthesizer:
             v = cfg.rmsprop_mu * (g**2).mean(0, keepdim=True) + (1 - cfg.rmsprop_mu) * v
             x_new = (x - s * g / (v.sqrt() + 1e-6)).detach().requires_grad_(True)
             switch = torch.rand(B, cfg.n_contact, generator=generator).to(dev) < cfg.switch_probability
-            c_new = torch.where(switch, torch.randint(self.n_cand, (B, cfg.n_contact), generator=generator).to(dev), contacts)
+            c_new = torch.where(
+                switch, torch.randint(self.n_cand, (B, cfg.n_contact), generator=generator).to(dev), contacts
+            )
             E_new, terms_new = self.energy(*split(x_new), c_new, sdf)
             (g_new,) = torch.autograd.grad(E_new.sum(), x_new)
             with torch.no_grad():

@@ -11,7 +11,10 @@ def add_commands(subparsers) -> None:
     from intermash_core.cli import command_group
 
     g = command_group(subparsers, "hand", "add, check and inspect hands")
-    p = g.add_parser("patches", help="render a hand's template patches coloured by anchor (same colour = same anchor on every hand)")
+    p = g.add_parser(
+        "patches",
+        help="render a hand's template patches coloured by anchor (same colour = same anchor on every hand)",
+    )
     p.add_argument("names", nargs="+", help="hand name(s); several hands are drawn side by side")
     p.add_argument("--png", type=Path, required=True)
     p.add_argument("--anchors", type=int, default=128)
@@ -45,7 +48,9 @@ def render_patches(names, png: Path, n_anchors: int = 128) -> Path:
     fig = plt.figure(figsize=(4.2 * len(names), 4.6))
     for k, name in enumerate(names):
         h = create("hands", name, {"dtype": "float64"})
-        c = build_correspondence(h, rep.anchors.numpy(), n_samples=rep.cfg.template_samples, seed=rep.cfg.seed)
+        c = build_correspondence(
+            h, rep.anchors.numpy(), n_samples=rep.cfg.template_samples, seed=rep.cfg.seed
+        )
         s = h.surface_samples(c.n_samples, seed=c.sample_seed)
         with torch.no_grad():
             pts = h.surface_points(h.template_q[None], s)[0].numpy()

@@ -28,8 +28,15 @@ from intermash_core.files import atomic_write_bytes, cache_dir, sha256_file
 from intermash_core.geometry.sampling import farthest_point_sampling
 from intermash_core.interfaces.embodiment import KEYPOINT_NAMES
 
-__all__ = ["Correspondence", "canonical_frame", "skeleton_bones", "skeleton_signatures", "build_correspondence",
-           "REFERENCE_HAND", "CORRESPONDENCE_VERSION"]
+__all__ = [
+    "Correspondence",
+    "canonical_frame",
+    "skeleton_bones",
+    "skeleton_signatures",
+    "build_correspondence",
+    "REFERENCE_HAND",
+    "CORRESPONDENCE_VERSION",
+]
 
 REFERENCE_HAND = "human"
 CORRESPONDENCE_VERSION = 2
@@ -104,7 +111,9 @@ def skeleton_bones(mask: np.ndarray) -> list[tuple[int, int]]:
     return bones
 
 
-def skeleton_signatures(points: np.ndarray, kp: np.ndarray, bones: list[tuple[int, int]], keys: list[int]) -> np.ndarray:
+def skeleton_signatures(
+    points: np.ndarray, kp: np.ndarray, bones: list[tuple[int, int]], keys: list[int]
+) -> np.ndarray:
     """(P, len(keys)) geodesic-like distances along the skeleton from each point to each keypoint in ``keys``.
 
     A point attaches to its nearest bone point ``s`` (on bone ``a-b`` at fraction ``t``); its distance to keypoint
@@ -162,8 +171,15 @@ def _patches(hand, n: int, n_samples: int, seed: int, normal_weight: float = 0.0
 
 
 def _hand_key(hand, n, n_samples, seed, anchors, normal_weight) -> str:
-    parts = [hand.name, str(n), str(n_samples), str(seed), str(CORRESPONDENCE_VERSION), repr(normal_weight),
-             hashlib.sha256(np.ascontiguousarray(anchors, dtype=np.float64).tobytes()).hexdigest()]
+    parts = [
+        hand.name,
+        str(n),
+        str(n_samples),
+        str(seed),
+        str(CORRESPONDENCE_VERSION),
+        repr(normal_weight),
+        hashlib.sha256(np.ascontiguousarray(anchors, dtype=np.float64).tobytes()).hexdigest(),
+    ]
     m = getattr(hand, "manifest", None)
     if m is not None:
         parts.append(sha256_file(m.manifest_path))
@@ -176,8 +192,15 @@ def _hand_key(hand, n, n_samples, seed, anchors, normal_weight) -> str:
 def _load(path):
     with np.load(path, allow_pickle=False) as z:
         meta = json.loads(str(z["meta"]))
-        return Correspondence(meta["hand"], meta["n_samples"], meta["sample_seed"], z["labels"], z["centres"],
-                              z["canonical"], meta["key"])
+        return Correspondence(
+            meta["hand"],
+            meta["n_samples"],
+            meta["sample_seed"],
+            z["labels"],
+            z["centres"],
+            z["canonical"],
+            meta["key"],
+        )
 
 
 def _save(path, c: Correspondence):
@@ -187,8 +210,14 @@ def _save(path, c: Correspondence):
     atomic_write_bytes(path, buf.getvalue())
 
 
-def build_correspondence(hand, anchors: np.ndarray, reference=None, n_samples: int = 16384, seed: int = 0,
-                         normal_weight: float = 0.02) -> Correspondence:
+def build_correspondence(
+    hand,
+    anchors: np.ndarray,
+    reference=None,
+    n_samples: int = 16384,
+    seed: int = 0,
+    normal_weight: float = 0.02,
+) -> Correspondence:
     """The correspondence of ``hand`` (cached); ``reference`` is the reference hand's embodiment (default: built-in human)."""
     from intermash_core import create
 
@@ -211,7 +240,7 @@ def build_correspondence(hand, anchors: np.ndarray, reference=None, n_samples: i
         anchor_of_patch[ref_patch_of_anchor] = np.arange(n)
     else:
         s, pts, can, lab, centres, T = _patches(h, n, n_samples, seed, normal_weight)
-        mask = (h.keypoint_mask.numpy() & ref.keypoint_mask.numpy())
+        mask = h.keypoint_mask.numpy() & ref.keypoint_mask.numpy()
         bones = skeleton_bones(mask)
         keys = sorted({i for b in bones for i in b})
         kp_h = _kp_canonical(h, T)

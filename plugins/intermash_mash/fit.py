@@ -15,7 +15,7 @@ import math
 
 import torch
 
-from .patches import PatchSpec, Y00, boundary, decode_patches, patch_grid, rotation_to_params, sh_angle
+from .patches import Y00, PatchSpec, boundary, decode_patches, rotation_to_params, sh_angle
 from .sh import fourier, num_sh, real_sh
 
 __all__ = ["FitConfig", "fit_patches", "chamfer_l1"]
@@ -32,7 +32,9 @@ class FitConfig:
     plateau_window: int = 8
     plateau_tol: float = 0.01  # a stage ends when the loss improved less than this fraction over the window
     resolution: int = 48  # decoded points per patch during refinement
-    refine_points: int = 64  # patch points used by the refinement (the first ones; all are used for the closed form)
+    refine_points: int = (
+        64  # patch points used by the refinement (the first ones; all are used for the closed form)
+    )
     mask_bins: int = 16  # azimuth sectors for the boundary initialisation
     mask_margin: float = 1.0  # boundary initialised this much outside the outermost point per sector
     cover_quantile: float = 0.8  # then raised until this fraction of the points is inside the cone
@@ -111,7 +113,9 @@ def init_patches(points, mask, anchors, spec: PatchSpec, cfg: FitConfig, degree:
     V = _lstsq(F, logit, torch.ones_like(logit), 1e-6)
     # raise the boundary until (nearly) every point is inside the cone: the decoded patch must cover the patch
     Fp = fourier(phi, spec.mask_degree)  # (..., K, n_mask)
-    lp = torch.log(theta.clamp(1e-6, math.pi - 1e-6) / math.pi) - torch.log1p(-theta.clamp(1e-6, math.pi - 1e-6) / math.pi)
+    lp = torch.log(theta.clamp(1e-6, math.pi - 1e-6) / math.pi) - torch.log1p(
+        -theta.clamp(1e-6, math.pi - 1e-6) / math.pi
+    )
     excess = (lp - (Fp * V[..., None, :]).sum(-1)).masked_fill(M == 0, -1e9)
     V = V.clone()
     V[..., 0] = V[..., 0] + torch.quantile(excess, cfg.cover_quantile, dim=-1).clamp_min(0)
@@ -159,10 +163,13 @@ def fit_patches(points, mask, anchors, spec: PatchSpec, cfg: FitConfig, dtype=to
     from .patches import get_grid
 
     grid = get_grid(cfg.resolution, spec, dev, dtype)
-    u = phi = None
     stages = [0, 1, 2][: spec.sh_degree + 1] if cfg.schedule == "coarse_to_fine" else [spec.sh_degree]
     k = min(cfg.refine_points, points.shape[-2])
-    pts, msk, anc = points[..., :k, :].to(dtype).contiguous(), mask[..., :k].bool().contiguous(), anchors.to(dtype)
+    pts, msk, anc = (
+        points[..., :k, :].to(dtype).contiguous(),
+        mask[..., :k].bool().contiguous(),
+        anchors.to(dtype),
+    )
     params = init_patches(points, mask, anchors, spec, cfg, degree=stages[0])
     if not cfg.refine:
         with torch.no_grad():
@@ -174,14 +181,18 @@ def fit_patches(points, mask, anchors, spec: PatchSpec, cfg: FitConfig, dtype=to
     lrs[spec.n_rot : spec.n_rot + spec.n_sh] = cfg.lr_sh
     lrs[spec.n_rot + spec.n_sh :] = cfg.lr_mask
     with torch.no_grad():
-        best_loss = chamfer_l1(decode_patches(x, anc, None, None, spec, sh_degree=stages[0], grid=grid), pts, msk)
+        best_loss = chamfer_l1(
+            decode_patches(x, anc, None, None, spec, sh_degree=stages[0], grid=grid), pts, msk
+        )
     best = x.detach().clone()
     for si, deg in enumerate(stages):
         if si > 0:
             # warm start the new degree: least squares of all coefficients up to it, keeping orientation and mask
             with torch.no_grad():
                 x.data = _resolve_sh(best.double(), points, mask, anchors, spec, cfg, deg).to(dtype)
-                best_loss = chamfer_l1(decode_patches(x, anc, None, None, spec, sh_degree=deg, grid=grid), pts, msk)
+                best_loss = chamfer_l1(
+                    decode_patches(x, anc, None, None, spec, sh_degree=deg, grid=grid), pts, msk
+                )
                 best = x.detach().clone()
         keep = torch.zeros(spec.size, dtype=dtype, device=dev)
         keep[: spec.n_rot] = 1

@@ -16,12 +16,25 @@ import math
 
 import torch
 
-from intermash_core.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle, matrix_to_rot6d, rot6d_to_matrix
+from intermash_core.geometry.rotations import (
+    axis_angle_to_matrix,
+    matrix_to_axis_angle,
+    matrix_to_rot6d,
+    rot6d_to_matrix,
+)
 
 from .sh import fourier, num_fourier, num_sh, real_sh
 
-__all__ = ["PatchSpec", "PatchGrid", "get_grid", "patch_grid", "decode_patches", "rotation_from_params",
-           "rotation_to_params", "split_params"]
+__all__ = [
+    "PatchSpec",
+    "PatchGrid",
+    "get_grid",
+    "patch_grid",
+    "decode_patches",
+    "rotation_from_params",
+    "rotation_to_params",
+    "split_params",
+]
 
 Y00 = 0.5 / math.sqrt(math.pi)
 
@@ -76,7 +89,9 @@ def patch_grid(resolution: int, device=None, dtype=torch.float32) -> tuple[torch
     u[-1] = 1.0  # the boundary ring
     U, J = torch.meshgrid(u, torch.arange(n_phi, dtype=torch.float64), indexing="ij")
     phi = 2 * math.pi * (J + 0.5 * (torch.arange(n_u)[:, None] % 2)) / n_phi
-    return U.reshape(-1)[:resolution].to(device=device, dtype=dtype), phi.reshape(-1)[:resolution].to(device=device, dtype=dtype)
+    return U.reshape(-1)[:resolution].to(device=device, dtype=dtype), phi.reshape(-1)[:resolution].to(
+        device=device, dtype=dtype
+    )
 
 
 def boundary(mask: torch.Tensor, phi: torch.Tensor, spec: PatchSpec) -> torch.Tensor:
@@ -96,7 +111,9 @@ class PatchGrid:
         self.u, self.phi = patch_grid(resolution, device=device, dtype=dtype)
         self.cos_phi, self.sin_phi = torch.cos(self.phi), torch.sin(self.phi)
         self.F = fourier(self.phi, spec.mask_degree)  # (R, n_mask)
-        self.Y = real_sh(self.u * (math.pi / 2), self.phi, spec.sh_degree) if spec.stretch else None  # (R, n_sh)
+        self.Y = (
+            real_sh(self.u * (math.pi / 2), self.phi, spec.sh_degree) if spec.stretch else None
+        )  # (R, n_sh)
         self.spec = spec
 
 
@@ -110,9 +127,16 @@ def get_grid(resolution: int, spec: PatchSpec, device, dtype) -> PatchGrid:
     return _GRIDS[key]
 
 
-def decode_patches(params: torch.Tensor, anchors: torch.Tensor, u: torch.Tensor | None, phi: torch.Tensor | None,
-                   spec: PatchSpec, sh_degree: int | None = None, grid: PatchGrid | None = None,
-                   resolution: int | None = None) -> torch.Tensor:
+def decode_patches(
+    params: torch.Tensor,
+    anchors: torch.Tensor,
+    u: torch.Tensor | None,
+    phi: torch.Tensor | None,
+    spec: PatchSpec,
+    sh_degree: int | None = None,
+    grid: PatchGrid | None = None,
+    resolution: int | None = None,
+) -> torch.Tensor:
     """Points of patches.
 
     Parameters

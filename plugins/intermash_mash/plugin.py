@@ -15,8 +15,12 @@ def _make(cfg):
 def register_representations(register):
     from .representation import InterMASHConfig
 
-    register("intermash", _make, config=InterMASHConfig,
-             description="InterMASH: fixed Fibonacci anchors, SH patches of hand and object, SH contact")
+    register(
+        "intermash",
+        _make,
+        config=InterMASHConfig,
+        description="InterMASH: fixed Fibonacci anchors, SH patches of hand and object, SH contact",
+    )
 
 
 @hookimpl

@@ -28,12 +28,26 @@ from scipy.optimize import linear_sum_assignment
 from intermash_core.files import atomic_write_bytes, cache_dir
 from intermash_core.geometry.rigid import pose_link_points
 from intermash_core.geometry.sampling import farthest_point_sampling, fibonacci_sphere
-from intermash_core.interfaces import DecodedGeometry, EncodedTokens, FeatureGroup, Representation, TokenLayout
+from intermash_core.interfaces import (
+    DecodedGeometry,
+    EncodedTokens,
+    FeatureGroup,
+    Representation,
+    TokenLayout,
+)
 from intermash_core.types import GraspBatch, ObjectMesh
 
 from .correspondence import build_correspondence
 from .fit import FitConfig, _local, fit_patches
-from .patches import PatchSpec, boundary, decode_patches, patch_grid, rotation_from_params, sh_angle, split_params
+from .patches import (
+    PatchSpec,
+    boundary,
+    decode_patches,
+    patch_grid,
+    rotation_from_params,
+    sh_angle,
+    split_params,
+)
 from .sh import num_sh, real_sh
 
 __all__ = ["InterMASHConfig", "InterMASH"]
@@ -80,8 +94,13 @@ class InterMASH(Representation):
         self.device = torch.device(cfg.device)
         self.dtype = {"float32": torch.float32, "float64": torch.float64}[cfg.dtype]
         self.anchors = torch.as_tensor(fibonacci_sphere(cfg.n_anchors, cfg.radius), dtype=torch.float64)
-        self.fit_cfg = FitConfig(schedule=cfg.schedule, iterations=cfg.iterations, refine=cfg.refine,
-                                 refine_points=cfg.refine_points, resolution=cfg.fit_resolution)
+        self.fit_cfg = FitConfig(
+            schedule=cfg.schedule,
+            iterations=cfg.iterations,
+            refine=cfg.refine,
+            refine_points=cfg.refine_points,
+            resolution=cfg.fit_resolution,
+        )
         self._objects: dict = {}
         self._corr: dict = {}
         ps = self.spec.size
@@ -90,8 +109,20 @@ class InterMASH(Representation):
         for name, size, unit, role, desc in [
             ("hand.rotation", self.spec.n_rot, "1", "generated", f"patch orientation ({cfg.rotation})"),
             ("hand.sh", self.spec.n_sh, "m", "generated", "SH coefficients of the patch distance"),
-            ("hand.mask", self.spec.n_mask, "1", "generated", "Fourier coefficients of the view-cone boundary (logit)"),
-            ("contact.sh", nc, "1", "generated", "SH coefficients of the contact strength over the object patch"),
+            (
+                "hand.mask",
+                self.spec.n_mask,
+                "1",
+                "generated",
+                "Fourier coefficients of the view-cone boundary (logit)",
+            ),
+            (
+                "contact.sh",
+                nc,
+                "1",
+                "generated",
+                "SH coefficients of the contact strength over the object patch",
+            ),
             ("object.rotation", self.spec.n_rot, "1", "condition", "object patch orientation"),
             ("object.sh", self.spec.n_sh, "m", "condition", "object patch SH coefficients"),
             ("object.mask", self.spec.n_mask, "1", "condition", "object patch view-cone coefficients"),
@@ -109,8 +140,13 @@ class InterMASH(Representation):
     def correspondence(self, hand):
         key = (hand.name, id(hand))
         if key not in self._corr:
-            c = build_correspondence(hand, self.anchors.numpy(), n_samples=self.cfg.template_samples, seed=self.cfg.seed,
-                                     normal_weight=self.cfg.patch_normal_weight)
+            c = build_correspondence(
+                hand,
+                self.anchors.numpy(),
+                n_samples=self.cfg.template_samples,
+                seed=self.cfg.seed,
+                normal_weight=self.cfg.patch_normal_weight,
+            )
             s = hand.surface_samples(c.n_samples, seed=c.sample_seed)
             idx = torch.as_tensor(c.patch_indices(self.cfg.points_per_patch, seed=self.cfg.seed))  # (n, K)
             self._corr[key] = (c, s, idx)
@@ -127,7 +163,12 @@ class InterMASH(Representation):
     # -- objects ------------------------------------------------------------------------------------------
     def object_patch_points(self, obj: ObjectMesh, scale: float) -> tuple[torch.Tensor, torch.Tensor]:
         """Object patch points (n, K, 3) and validity (n, K), anchor order (cached in memory)."""
-        key = ("points", obj.id, float(scale), hashlib.sha256(np.ascontiguousarray(obj.vertices).tobytes()).hexdigest()[:16])
+        key = (
+            "points",
+            obj.id,
+            float(scale),
+            hashlib.sha256(np.ascontiguousarray(obj.vertices).tobytes()).hexdigest()[:16],
+        )
         if key in self._objects:
             return self._objects[key]
         cfg = self.cfg
@@ -156,7 +197,11 @@ class InterMASH(Representation):
 
     def object_patches(self, obj: ObjectMesh, scale: float):
         """Object patch points (n, K, 3), validity (n, K) and fitted object tokens (n, P); cached on disk."""
-        key = (obj.id, float(scale), hashlib.sha256(np.ascontiguousarray(obj.vertices).tobytes()).hexdigest()[:16])
+        key = (
+            obj.id,
+            float(scale),
+            hashlib.sha256(np.ascontiguousarray(obj.vertices).tobytes()).hexdigest()[:16],
+        )
         if key in self._objects:
             return self._objects[key]
         cfg = self.cfg
@@ -171,8 +216,14 @@ class InterMASH(Representation):
             self._objects[key] = res
             return res
         P, M = self.object_patch_points(obj, scale)
-        params, _ = fit_patches(P.to(self.device), M.to(self.device), self.anchors.to(self.device), self.spec,
-                                self.fit_cfg, dtype=self.dtype)
+        params, _ = fit_patches(
+            P.to(self.device),
+            M.to(self.device),
+            self.anchors.to(self.device),
+            self.spec,
+            self.fit_cfg,
+            dtype=self.dtype,
+        )
         res = (P, M, params.cpu())
         buf = io.BytesIO()
         np.savez(buf, points=P.numpy(), mask=M.numpy(), params=params.cpu().numpy())
@@ -202,7 +253,9 @@ class InterMASH(Representation):
         return P, M
 
     # -- encode ------------------------------------------------------------------------------------------
-    def encode(self, hand, grasps: GraspBatch, objects: Mapping[str, ObjectMesh], *, progress=None) -> EncodedTokens:
+    def encode(
+        self, hand, grasps: GraspBatch, objects: Mapping[str, ObjectMesh], *, progress=None
+    ) -> EncodedTokens:
         cfg = self.cfg
         t0 = time.perf_counter()
         h = hand.to(device=self.device, dtype=self.dtype)
@@ -222,7 +275,9 @@ class InterMASH(Representation):
             with torch.no_grad():
                 pts = self.hand_patch_points(h, q, root)  # (B, n, K, 3)
             mask = torch.ones(pts.shape[:-1], dtype=torch.bool, device=self.device)
-            hp, hl = fit_patches(pts, mask, anchors.expand(B, n, 3), self.spec, self.fit_cfg, dtype=self.dtype)
+            hp, hl = fit_patches(
+                pts, mask, anchors.expand(B, n, 3), self.spec, self.fit_cfg, dtype=self.dtype
+            )
             with torch.no_grad():
                 dense = h.surface_points(q, s_contact, root).double()  # (B, Pc, 3)
             for b in range(B):
@@ -236,8 +291,12 @@ class InterMASH(Representation):
                 progress(sl.stop, N)
         bad = ~torch.isfinite(tokens).all(-1).all(-1) | ~torch.isfinite(loss) | (loss > cfg.max_loss_m)
         failed = [(int(i), float(loss[i])) for i in torch.where(bad)[0]]
-        return EncodedTokens(tokens, loss, failed, {"seconds": time.perf_counter() - t0,
-                                                    "grasps_per_s": N / max(time.perf_counter() - t0, 1e-9)})
+        return EncodedTokens(
+            tokens,
+            loss,
+            failed,
+            {"seconds": time.perf_counter() - t0, "grasps_per_s": N / max(time.perf_counter() - t0, 1e-9)},
+        )
 
     def contact_values(self, object_points: torch.Tensor, hand_points: torch.Tensor) -> torch.Tensor:
         """K(P) for (..., K, 3) object points against (Ph, 3) hand points -> (..., K)."""
@@ -283,7 +342,9 @@ class InterMASH(Representation):
         cs = tokens[..., lay.group("contact.sh").slice]
         r, C, V = split_params(obj_params, self.spec)
         theta = u * boundary(V, phi, self.spec)
-        Y = real_sh(sh_angle(u, theta, self.spec), phi.expand_as(theta), self.cfg.contact_degree)  # (N, n, R, nc)
+        Y = real_sh(
+            sh_angle(u, theta, self.spec), phi.expand_as(theta), self.cfg.contact_degree
+        )  # (N, n, R, nc)
         contact = (Y * cs[..., None, :]).sum(-1).clamp(0, 1)
         valid = torch.ones(hp.shape[:-1], dtype=torch.bool, device=tokens.device)
         return DecodedGeometry(hp, valid, op, valid.clone(), contact)
@@ -304,4 +365,3 @@ def _cone_directions(z, half, k, rng):
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
     return c[:, None] * z + s[:, None] * (np.cos(ph)[:, None] * x + np.sin(ph)[:, None] * y)
-

@@ -71,9 +71,12 @@ def closing_targets(
         close_lim, open_lim = (hi[j], lo[j]) if s > 0 else (lo[j], hi[j])
         outer[j] = q[j] + float(g["open_fraction"]) * (open_lim - q[j])
         inner[j] = q[j] + float(g["squeeze_fraction"]) * (close_lim - q[j])
+
     # mimic joints follow their sources
     def to(x):
-        return hand.expand(hand.reduce(torch.as_tensor(x, dtype=torch.float64)[None].to(dt)))[0].double().numpy()
+        return (
+            hand.expand(hand.reduce(torch.as_tensor(x, dtype=torch.float64)[None].to(dt)))[0].double().numpy()
+        )
 
     return to(outer), to(inner), sign
 

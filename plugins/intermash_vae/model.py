@@ -17,11 +17,21 @@ class PatchVAENet(nn.Module):
     def __init__(self, points: int, latent: int, hidden: int = 128):
         super().__init__()
         self.points, self.latent, self.hidden = points, latent, hidden
-        self.point_mlp = nn.Sequential(nn.Linear(3, hidden // 2), nn.ReLU(), nn.Linear(hidden // 2, hidden), nn.ReLU(),
-                                       nn.Linear(hidden, 2 * hidden))
+        self.point_mlp = nn.Sequential(
+            nn.Linear(3, hidden // 2),
+            nn.ReLU(),
+            nn.Linear(hidden // 2, hidden),
+            nn.ReLU(),
+            nn.Linear(hidden, 2 * hidden),
+        )
         self.head = nn.Sequential(nn.Linear(2 * hidden, hidden), nn.ReLU(), nn.Linear(hidden, 2 * latent))
-        self.decoder = nn.Sequential(nn.Linear(latent, 2 * hidden), nn.ReLU(), nn.Linear(2 * hidden, 4 * hidden), nn.ReLU(),
-                                     nn.Linear(4 * hidden, points * 3))
+        self.decoder = nn.Sequential(
+            nn.Linear(latent, 2 * hidden),
+            nn.ReLU(),
+            nn.Linear(2 * hidden, 4 * hidden),
+            nn.ReLU(),
+            nn.Linear(4 * hidden, points * 3),
+        )
 
     def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         f = self.point_mlp(x).amax(dim=-2)  # (B, 2H): order-invariant pooling
@@ -33,8 +43,11 @@ class PatchVAENet(nn.Module):
 
     def forward(self, x: torch.Tensor, generator: torch.Generator | None = None):
         mu, logvar = self.encode(x)
-        eps = torch.randn(mu.shape, generator=generator, dtype=mu.dtype, device=mu.device) if generator is not None \
+        eps = (
+            torch.randn(mu.shape, generator=generator, dtype=mu.dtype, device=mu.device)
+            if generator is not None
             else torch.randn_like(mu)
+        )
         z = mu + eps * torch.exp(0.5 * logvar)
         return self.decode(z), mu, logvar
 
@@ -80,8 +93,13 @@ def save_vae(net: PatchVAENet, path: str | Path, extra: dict) -> Path:
 
     path = Path(path)
     cfg = {"points": net.points, "latent": net.latent, "hidden": net.hidden, **extra}
-    atomic_write_bytes(path, save({k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()},
-                                  metadata={"config": json.dumps(cfg)}))
+    atomic_write_bytes(
+        path,
+        save(
+            {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()},
+            metadata={"config": json.dumps(cfg)},
+        ),
+    )
     atomic_write_json(path.with_suffix(".json"), cfg)
     return path
 
@@ -93,11 +111,12 @@ def load_vae(path: str | Path) -> tuple[PatchVAENet, dict]:
 
     path = Path(path)
     if not path.is_file():
-        raise DataFormatError(f"VAE weights {str(path)!r} do not exist; train them with `intermash vae train`")
+        raise DataFormatError(
+            f"VAE weights {str(path)!r} do not exist; train them with `intermash vae train`"
+        )
     with safe_open(str(path), framework="pt") as f:
         cfg = json.loads((f.metadata() or {}).get("config", "{}"))
         state = {k: f.get_tensor(k) for k in f.keys()}
     net = PatchVAENet(cfg["points"], cfg["latent"], cfg.get("hidden", 128))
     net.load_state_dict(state)
     return net.eval(), cfg
-

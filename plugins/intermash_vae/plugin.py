@@ -17,7 +17,12 @@ def _make(cfg):
 def register_representations(register):
     from .representation import VAEConfig
 
-    register("vae", _make, config=VAEConfig, description="VAE patch embeddings (PointNet VAE per anchor patch; ablation)")
+    register(
+        "vae",
+        _make,
+        config=VAEConfig,
+        description="VAE patch embeddings (PointNet VAE per anchor patch; ablation)",
+    )
 
 
 def _cmd_train(args) -> int:
@@ -51,7 +56,9 @@ def register_commands(subparsers):
     g = command_group(subparsers, "vae", "the VAE patch-embedding baseline")
     p = g.add_parser("train", help="train the patch VAE with Lightning on the patches of grasp files")
     p.add_argument("data", nargs="+", type=Path, help="grasp files or folders")
-    p.add_argument("--objects", default=None, help="object set or mesh folder (default: from the grasp files)")
+    p.add_argument(
+        "--objects", default=None, help="object set or mesh folder (default: from the grasp files)"
+    )
     p.add_argument("--out", type=Path, required=True, help="weights file (.safetensors)")
     p.add_argument("--steps", type=int, default=2000)
     p.add_argument("--max-grasps", type=int, default=0, help="use at most this many grasps per file")

@@ -12,11 +12,16 @@ import dataclasses
 from collections.abc import Mapping
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from intermash_core.errors import ConfigError
-from intermash_core.interfaces import DecodedGeometry, EncodedTokens, FeatureGroup, Representation, TokenLayout
+from intermash_core.interfaces import (
+    DecodedGeometry,
+    EncodedTokens,
+    FeatureGroup,
+    Representation,
+    TokenLayout,
+)
 from intermash_core.types import GraspBatch, ObjectMesh
 
 from .model import load_vae
@@ -58,22 +63,36 @@ class VAERepresentation(Representation):
         from intermash_mash.representation import InterMASH, InterMASHConfig
 
         self.cfg = cfg = cfg or VAEConfig()
-        self.patches = InterMASH(InterMASHConfig(n_anchors=cfg.n_anchors, radius=cfg.radius,
-                                                 points_per_patch=cfg.points_per_patch, seed=cfg.seed))
+        self.patches = InterMASH(
+            InterMASHConfig(
+                n_anchors=cfg.n_anchors,
+                radius=cfg.radius,
+                points_per_patch=cfg.points_per_patch,
+                seed=cfg.seed,
+            )
+        )
         self.anchors = self.patches.anchors
         self.frames = anchor_frames(self.anchors)
         self.net = None
         if cfg.weights:
             self.net, wcfg = load_vae(cfg.weights)
             if wcfg["latent"] != cfg.latent or wcfg["points"] != cfg.points_per_patch:
-                raise ConfigError(f"{cfg.weights}: weights are for latent {wcfg['latent']} / {wcfg['points']} points, "
-                                  f"the config asks for {cfg.latent} / {cfg.points_per_patch}")
+                raise ConfigError(
+                    f"{cfg.weights}: weights are for latent {wcfg['latent']} / {wcfg['points']} points, "
+                    f"the config asks for {cfg.latent} / {cfg.points_per_patch}"
+                )
             self.net.to(cfg.device)
         z = cfg.latent
-        self._layout = TokenLayout(cfg.n_anchors, (
-            FeatureGroup("hand.latent", 0, z, "1", "generated", "VAE latent mean of the hand patch"),
-            FeatureGroup("object.latent", z, 2 * z, "1", "condition", "VAE latent mean of the object patch"),
-        ), tuple(map(tuple, self.anchors.tolist())))
+        self._layout = TokenLayout(
+            cfg.n_anchors,
+            (
+                FeatureGroup("hand.latent", 0, z, "1", "generated", "VAE latent mean of the hand patch"),
+                FeatureGroup(
+                    "object.latent", z, 2 * z, "1", "condition", "VAE latent mean of the object patch"
+                ),
+            ),
+            tuple(map(tuple, self.anchors.tolist())),
+        )
 
     @property
     def layout(self) -> TokenLayout:
@@ -81,7 +100,9 @@ class VAERepresentation(Representation):
 
     def _require(self):
         if self.net is None:
-            raise ConfigError("representation 'vae' needs trained weights: set weights=PATH (train with `intermash vae train`)")
+            raise ConfigError(
+                "representation 'vae' needs trained weights: set weights=PATH (train with `intermash vae train`)"
+            )
 
     def to_local(self, pts: torch.Tensor) -> torch.Tensor:
         """(..., n, K, 3) world points -> anchor-frame coordinates in units."""
@@ -100,7 +121,9 @@ class VAERepresentation(Representation):
             mu = torch.cat([self.net.encode(c)[0] for c in flat.split(self.cfg.batch_size * 16)])
         return mu.reshape(*loc.shape[:-2], -1).double().cpu()
 
-    def encode(self, hand, grasps: GraspBatch, objects: Mapping[str, ObjectMesh], *, progress=None) -> EncodedTokens:
+    def encode(
+        self, hand, grasps: GraspBatch, objects: Mapping[str, ObjectMesh], *, progress=None
+    ) -> EncodedTokens:
         self._require()
         h = hand.to(dtype="float32")
         N = len(grasps)
@@ -136,8 +159,11 @@ def collect_patches(rep: VAERepresentation, datasets, objects) -> torch.Tensor:
     for hand, grasps in datasets:
         h = hand.to(dtype="float32")
         with torch.no_grad():
-            hp = rep.patches.hand_patch_points(h, torch.as_tensor(grasps.joints, dtype=torch.float32),
-                                               torch.as_tensor(grasps.root_pose, dtype=torch.float32))
+            hp = rep.patches.hand_patch_points(
+                h,
+                torch.as_tensor(grasps.joints, dtype=torch.float32),
+                torch.as_tensor(grasps.root_pose, dtype=torch.float32),
+            )
         out.append(rep.to_local(hp.double()).reshape(-1, rep.cfg.points_per_patch, 3))
         for key in sorted({(o, float(s)) for o, s in zip(grasps.object_ids, grasps.object_scales)}):
             P, _ = rep.patches.object_patch_points(objects[key[0]], key[1])
@@ -145,8 +171,15 @@ def collect_patches(rep: VAERepresentation, datasets, objects) -> torch.Tensor:
     return torch.cat(out).float()
 
 
-def train_vae(patches: torch.Tensor, out: str | Path, cfg: VAEConfig, max_steps: int = 2000, lr: float = 1e-3,
-              beta: float = 1e-3, accelerator: str = "auto") -> Path:
+def train_vae(
+    patches: torch.Tensor,
+    out: str | Path,
+    cfg: VAEConfig,
+    max_steps: int = 2000,
+    lr: float = 1e-3,
+    beta: float = 1e-3,
+    accelerator: str = "auto",
+) -> Path:
     """Train the patch VAE with Lightning on (M, K, 3) anchor-frame patches; saves weights + config to ``out``."""
     import lightning as L
 
@@ -154,12 +187,36 @@ def train_vae(patches: torch.Tensor, out: str | Path, cfg: VAEConfig, max_steps:
 
     L.seed_everything(cfg.seed, workers=True, verbose=False)
     ds = torch.utils.data.TensorDataset(patches)
-    dl = torch.utils.data.DataLoader(ds, batch_size=cfg.batch_size, shuffle=True,
-                                     generator=torch.Generator().manual_seed(cfg.seed), num_workers=0)
+    dl = torch.utils.data.DataLoader(
+        ds,
+        batch_size=cfg.batch_size,
+        shuffle=True,
+        generator=torch.Generator().manual_seed(cfg.seed),
+        num_workers=0,
+    )
     module = PatchVAEModule(cfg.points_per_patch, cfg.latent, cfg.hidden, lr, beta)
-    trainer = L.Trainer(max_steps=max_steps, accelerator=accelerator, devices=1, logger=False, enable_checkpointing=False,
-                        enable_progress_bar=False, enable_model_summary=False, deterministic=True)
+    trainer = L.Trainer(
+        max_steps=max_steps,
+        accelerator=accelerator,
+        devices=1,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        deterministic=True,
+    )
     trainer.fit(module, dl)
-    return save_vae(module.net, out, {"unit": cfg.unit, "n_anchors": cfg.n_anchors, "radius": cfg.radius,
-                                      "train_patches": int(len(patches)), "max_steps": max_steps, "lr": lr, "beta": beta,
-                                      "seed": cfg.seed})
+    return save_vae(
+        module.net,
+        out,
+        {
+            "unit": cfg.unit,
+            "n_anchors": cfg.n_anchors,
+            "radius": cfg.radius,
+            "train_patches": int(len(patches)),
+            "max_steps": max_steps,
+            "lr": lr,
+            "beta": beta,
+            "seed": cfg.seed,
+        },
+    )

@@ -73,9 +73,8 @@ def test_hand_add_leaves_no_partial_manifest(case, tmp_path, fresh_registry):
 
 
 def test_good_minimal_hand_is_added_and_registered(tmp_path, fresh_registry):
-    from intermash_hands.cli import add_hand
-
     from intermash_core.registry import get_registry
+    from intermash_hands.cli import add_hand
 
     p = tmp_path / "two.urdf"
     p.write_text(GOOD)

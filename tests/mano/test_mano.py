@@ -129,9 +129,8 @@ def test_pickle_and_npz_give_the_same_model(model_files):
 
 
 def test_foreign_pickles_are_refused(tmp_path):
-    from intermash_mano.model import load_mano_model
-
     from intermash_core.errors import DataFormatError
+    from intermash_mano.model import load_mano_model
 
     p = tmp_path / "evil.pkl"
     with open(p, "wb") as f:

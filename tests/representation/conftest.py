@@ -19,17 +19,26 @@ def grasp_like(hand_name: str, n: int = 4, seed: int = 0):
     with torch.no_grad():
         centre = hand.contact_candidates(hand.template_q[None])[0].mean(0)
     poses = []
-    for i, oid in enumerate(ids):
+    for _i, oid in enumerate(ids):
         d = rng.normal(size=3)
         d /= np.linalg.norm(d)
         ext = float(np.linalg.norm(objects[oid].to_trimesh().extents)) / 2
-        R = _align(hand.palm_normal.float(), torch.tensor(-d[None], dtype=torch.float32), torch.tensor([rng.uniform(0, 6.28)],
-                                                                                                       dtype=torch.float32))[0].double()
+        R = _align(
+            hand.palm_normal.float(),
+            torch.tensor(-d[None], dtype=torch.float32),
+            torch.tensor([rng.uniform(0, 6.28)], dtype=torch.float32),
+        )[0].double()
         T = np.eye(4)
         T[:3, :3] = R.numpy()
         T[:3, 3] = d * (ext + 0.03) - R.numpy() @ centre.numpy()
         poses.append(T)
-    return hand, GraspBatch(hand_name, hand.joint_names, ids, np.ones(len(ids)), np.stack(poses), np.tile(q, (len(ids), 1))), objects
+    return (
+        hand,
+        GraspBatch(
+            hand_name, hand.joint_names, ids, np.ones(len(ids)), np.stack(poses), np.tile(q, (len(ids), 1))
+        ),
+        objects,
+    )
 
 
 @pytest.fixture(scope="session")
@@ -43,5 +52,6 @@ def trained_vae(tmp_path_factory):
         hand, g, objects = grasp_like(name, 4)
         data.append((hand, g))
     patches = collect_patches(rep, data, objects)
-    return train_vae(patches, tmp_path_factory.mktemp("vae") / "vae.safetensors", rep.cfg, max_steps=300,
-                     accelerator="cpu")
+    return train_vae(
+        patches, tmp_path_factory.mktemp("vae") / "vae.safetensors", rep.cfg, max_steps=300, accelerator="cpu"
+    )

@@ -22,7 +22,9 @@ def test_fibonacci_anchors_are_fixed_and_on_the_sphere():
     d = np.linalg.norm(a[:, None] - a[None], axis=-1) + np.eye(128)
     assert d.min(1).std() / d.min(1).mean() < 0.1  # evenly spread
     rep = create("representations", "intermash", {"n_anchors": 64, "radius": 0.25})
-    assert rep.anchors.shape == (64, 3) and torch.allclose(rep.anchors.norm(dim=-1), torch.full((64,), 0.25, dtype=torch.float64))
+    assert rep.anchors.shape == (64, 3) and torch.allclose(
+        rep.anchors.norm(dim=-1), torch.full((64,), 0.25, dtype=torch.float64)
+    )
 
 
 def test_real_sh_is_orthonormal():
@@ -69,10 +71,14 @@ def test_fitting_recovers_a_known_patch():
     true[:, 16:] = 0.3 * torch.randn(8, 6, generator=g, dtype=torch.float64)
     anchors = torch.zeros(8, 3, dtype=torch.float64)
     u, phi = patch_grid(256, dtype=torch.float64)
-    pts = decode_patches(true, anchors, u, phi, spec)[:, torch.randperm(256, generator=g)]  # (8, 256, 3), unordered
+    pts = decode_patches(true, anchors, u, phi, spec)[
+        :, torch.randperm(256, generator=g)
+    ]  # (8, 256, 3), unordered
     mask = torch.ones(pts.shape[:-1], dtype=torch.bool)
     params, loss = fit_patches(pts, mask, anchors, spec, FitConfig(), dtype=torch.float64)
-    closed, _ = fit_patches(pts, mask, anchors, spec, FitConfig(refine=False, schedule="direct"), dtype=torch.float64)
+    closed, _ = fit_patches(
+        pts, mask, anchors, spec, FitConfig(refine=False, schedule="direct"), dtype=torch.float64
+    )
     cd = chamfer_l1(decode_patches(params, anchors, u, phi, spec), pts)
     cd_closed = chamfer_l1(decode_patches(closed, anchors, u, phi, spec), pts)
     # ~4.5 cm wide patches with wavy boundaries: recovered to a few per cent of their size; refining helps
@@ -130,7 +136,12 @@ def test_layout_names_slices_and_roles():
     rep = create("representations", "intermash")
     lay = rep.layout
     assert lay.dim == 48 and lay.n_tokens == 128
-    assert [g.name for g in lay.by_role("generated")] == ["hand.rotation", "hand.sh", "hand.mask", "contact.sh"]
+    assert [g.name for g in lay.by_role("generated")] == [
+        "hand.rotation",
+        "hand.sh",
+        "hand.mask",
+        "contact.sh",
+    ]
     assert lay.group("hand.sh").slice == slice(6, 15) and lay.group("hand.sh").unit == "m"
     assert rep.floats_per_grasp() == 128 * 48
     import json

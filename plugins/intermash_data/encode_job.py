@@ -1,0 +1,134 @@
+"""``intermash encode``: fit tokens for every grasp of a dataset, sharded, resumable, written atomically.
+
+Work is split by shard; with several processes (``--devices``) or machines (``--num-nodes``) each rank takes every
+``world_size``-th shard, launched through Lightning Fabric's DDP machinery (see docs/data.md for a multi-machine
+run). A finished shard is never redone; a crashed run resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from intermash_core.files import atomic_write_json
+
+from .token_files import SUFFIX, TokenShard, load_tokens, save_tokens
+
+__all__ = ["EncodeJob", "run_encode", "shard_plan"]
+
+
+@dataclasses.dataclass
+class EncodeJob:
+    representation: str = "intermash"
+    representation_options: dict = dataclasses.field(default_factory=dict)
+    shard_size: int = 256
+    objects: str = ""  # object set / mesh folder (default: from each grasp file)
+
+
+def shard_plan(files: list[Path], shard_size: int) -> list[tuple[Path, int, int]]:
+    """``[(grasp file, start, stop)]`` shards, in a fixed order."""
+    from intermash_core import load_grasps
+
+    plan = []
+    for f in files:
+        n = len(load_grasps(f))
+        for s in range(0, n, shard_size):
+            plan.append((f, s, min(n, s + shard_size)))
+    return plan
+
+
+def _shard_path(out: Path, f: Path, s: int) -> Path:
+    stem = f.name[: -len(".grasps.safetensors")] if f.name.endswith(".grasps.safetensors") else f.stem
+    return out / stem / f"shard_{s:07d}{SUFFIX}"
+
+
+def run_encode(
+    job: EncodeJob, data: Path, out: Path, rank: int = 0, world_size: int = 1, progress=None
+) -> dict:
+    """Encode (this rank's part of) ``data`` into ``out``. Rank 0 writes ``index.json`` and ``stats.json`` once
+    every shard exists."""
+    from intermash_core import create, load_grasps
+    from intermash_core.grasp_file import grasp_files
+    from intermash_sapien.cli import resolve_objects
+
+    files = grasp_files(data)
+    plan = shard_plan(files, job.shard_size)
+    rep = create("representations", job.representation, job.representation_options or None)
+    rep_cfg = dataclasses.asdict(rep.cfg) if dataclasses.is_dataclass(getattr(rep, "cfg", None)) else {}
+    done = skipped = 0
+    failed_total = []
+    for k, (f, s, e) in enumerate(plan):
+        if k % world_size != rank:
+            continue
+        path = _shard_path(out, f, s)
+        if path.is_file():
+            skipped += 1
+            continue
+        g = load_grasps(f)
+        part = g.select(np.arange(s, e))
+        hand = create("hands", g.hand, {"dtype": "float32"})
+        objects = resolve_objects(job.objects or None, g.meta)
+        enc = rep.encode(hand, part, objects)
+        bad = {i for i, _ in enc.failed}
+        keep = np.array([i for i in range(len(part)) if i not in bad], dtype=np.int64)
+        failed_total += [(str(f), s + i, loss) for i, loss in enc.failed]
+        shard = TokenShard(
+            enc.tokens[keep],
+            enc.loss[keep],
+            part.root_pose[keep],
+            part.joints[keep],
+            part.object_scales[keep],
+            s + keep,
+            job.representation,
+            rep_cfg,
+            rep.layout.to_json(),
+            g.hand,
+            list(g.joint_names),
+            [part.object_ids[i] for i in keep],
+            str(f),
+            [[s + i, loss] for i, loss in enc.failed],
+        )
+        save_tokens(path, shard)
+        done += 1
+        if progress is not None:
+            progress(k + 1, len(plan), f"{f.name}[{s}:{e}]")
+    summary = {"shards": len(plan), "encoded_now": done, "already_done": skipped, "failed": failed_total}
+    if rank == 0 and all(_shard_path(out, f, s).is_file() for f, s, _ in plan):
+        summary.update(_finalise(out, plan))
+    return summary
+
+
+def _finalise(out: Path, plan) -> dict:
+    from intermash_core.tokens import TokenStats
+
+    shards = [load_tokens(_shard_path(out, f, s)) for f, s, _ in plan]
+    tokens = torch.cat([sh.tokens for sh in shards]) if shards else torch.zeros(0)
+    stats = TokenStats.fit(tokens) if len(tokens) else None
+    if stats is not None:
+        stats.save(out / "stats.json")
+    per_hand = {}
+    for sh in shards:
+        per_hand[sh.hand] = per_hand.get(sh.hand, 0) + len(sh)
+    index = {
+        "shards": [str(_shard_path(out, f, s).relative_to(out)) for f, s, _ in plan],
+        "per_hand": per_hand,
+        "tokens": int(len(tokens)),
+        "layout": shards[0].layout if shards else None,
+        "representation": shards[0].representation if shards else None,
+        "failed": sum(len(sh.failed) for sh in shards),
+    }
+    atomic_write_json(out / "index.json", index)
+    return {"tokens": index["tokens"], "per_hand": per_hand, "failed_left_out": index["failed"]}
+
+
+def _fabric_main(fabric, job: EncodeJob, data: Path, out: Path):  # pragma: no cover - launched by Fabric
+    torch.set_num_threads(max(1, torch.get_num_threads() // fabric.world_size))
+    res = run_encode(job, data, out, fabric.global_rank, fabric.world_size)
+    fabric.barrier()
+    if fabric.global_rank == 0:
+        res = run_encode(job, data, out, 0, 1)  # everything exists now: rank 0 finalises
+        print(json.dumps(res, default=str))

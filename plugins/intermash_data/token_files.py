@@ -1,0 +1,115 @@
+"""Token files (``*.tokens.safetensors``): the fitted tokens of a shard of grasps, with their ground truth.
+
+Tensors: ``tokens`` (N, n, D) float32, ``loss`` (N,), ``root_pose`` (N, 4, 4), ``joints`` (N, J),
+``object_scales`` (N,), ``grasp_index`` (N,) (position in the source grasp file). Metadata (strings): ``schema``
+``intermash.tokens``, ``schema_version``, ``representation``, ``representation_config`` (JSON), ``layout`` (JSON),
+``hand``, ``joint_names`` (JSON), ``object_ids`` (JSON), ``source`` (grasp file), ``failed`` (JSON list of
+``[index, loss]`` left out). Written atomically; the schema version is checked on load.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from intermash_core.errors import DataFormatError, SchemaVersionError
+from intermash_core.files import atomic_write_bytes
+
+__all__ = ["TokenShard", "save_tokens", "load_tokens", "SCHEMA", "SCHEMA_VERSION", "SUFFIX"]
+
+SCHEMA = "intermash.tokens"
+SCHEMA_VERSION = 1
+SUFFIX = ".tokens.safetensors"
+
+
+@dataclasses.dataclass
+class TokenShard:
+    tokens: torch.Tensor
+    loss: torch.Tensor
+    root_pose: np.ndarray
+    joints: np.ndarray
+    object_scales: np.ndarray
+    grasp_index: np.ndarray
+    representation: str
+    representation_config: dict
+    layout: dict
+    hand: str
+    joint_names: list[str]
+    object_ids: list[str]
+    source: str = ""
+    failed: list = dataclasses.field(default_factory=list)
+
+    def __len__(self) -> int:
+        return int(self.tokens.shape[0])
+
+
+def save_tokens(path: str | Path, s: TokenShard) -> Path:
+    from safetensors.torch import save
+
+    t = {
+        "tokens": s.tokens.float().contiguous(),
+        "loss": s.loss.double().contiguous(),
+        "root_pose": torch.as_tensor(s.root_pose, dtype=torch.float64).contiguous(),
+        "joints": torch.as_tensor(s.joints, dtype=torch.float64).contiguous(),
+        "object_scales": torch.as_tensor(s.object_scales, dtype=torch.float64).contiguous(),
+        "grasp_index": torch.as_tensor(s.grasp_index, dtype=torch.int64).contiguous(),
+    }
+    meta = {
+        "schema": SCHEMA,
+        "schema_version": str(SCHEMA_VERSION),
+        "representation": s.representation,
+        "representation_config": json.dumps(s.representation_config),
+        "layout": json.dumps(s.layout),
+        "hand": s.hand,
+        "joint_names": json.dumps(s.joint_names),
+        "object_ids": json.dumps(s.object_ids),
+        "source": s.source,
+        "failed": json.dumps(s.failed),
+    }
+    return atomic_write_bytes(path, save(t, metadata=meta))
+
+
+def load_tokens(path: str | Path) -> TokenShard:
+    from safetensors import safe_open
+
+    path = Path(path)
+    if not path.is_file():
+        raise DataFormatError(f"token file {str(path)!r} does not exist")
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            meta = f.metadata() or {}
+            t = {k: f.get_tensor(k) for k in f.keys()}
+    except Exception as exc:
+        raise DataFormatError(f"{path}: not a readable token file ({exc})") from None
+    if meta.get("schema") != SCHEMA:
+        raise DataFormatError(
+            f"{path}: metadata field 'schema' is {meta.get('schema')!r}, expected {SCHEMA!r}"
+        )
+    if meta.get("schema_version") != str(SCHEMA_VERSION):
+        raise SchemaVersionError(
+            f"{path}: token schema_version {meta.get('schema_version')!r} is not supported "
+            f"(this intermash reads {SCHEMA_VERSION})"
+        )
+    for k in ("tokens", "loss", "root_pose", "joints", "object_scales", "grasp_index"):
+        if k not in t:
+            raise DataFormatError(f"{path}: tensor {k!r} is missing")
+    return TokenShard(
+        t["tokens"],
+        t["loss"],
+        t["root_pose"].numpy(),
+        t["joints"].numpy(),
+        t["object_scales"].numpy(),
+        t["grasp_index"].numpy(),
+        meta["representation"],
+        json.loads(meta["representation_config"]),
+        json.loads(meta["layout"]),
+        meta["hand"],
+        json.loads(meta["joint_names"]),
+        json.loads(meta["object_ids"]),
+        meta.get("source", ""),
+        json.loads(meta.get("failed", "[]")),
+    )

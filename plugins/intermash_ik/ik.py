@@ -1,0 +1,200 @@
+"""Patch-wise IK: decoded hand patches -> root pose and joint angles of a hand.
+
+1. Decode the hand patches of the tokens (``S_i``, anchor order).
+2. Initialise the root pose in closed form: Umeyama alignment (rotation + translation) of the template patch
+   centres (the hand's correspondence, template pose) onto the decoded patch centres.
+3. Optimise root pose (6-D rotation + translation) and the independent DoF, batched, so the posed template
+   patches match the decoded patches patch by patch (per-patch L1 Chamfer, known correspondence). Joint limits
+   are respected by construction (the DoF are a sigmoid of free variables between the limits), mimic joints by
+   expanding the DoF; a light regulariser pulls toward the template pose.
+
+``method="global"`` replaces the per-patch Chamfer by one Chamfer between all posed hand points and all decoded
+points (no correspondence), for comparison.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+import torch
+
+from intermash_core.geometry.rigid import pose_link_points
+from intermash_core.geometry.rotations import matrix_to_rot6d, rot6d_to_matrix, umeyama
+from intermash_core.types import GraspBatch
+
+__all__ = ["IKConfig", "PatchIK", "IKResult"]
+
+
+@dataclasses.dataclass
+class IKConfig:
+    """Options of the IK solver."""
+
+    method: str = "patch"  # "patch" (per-patch Chamfer) or "global" (one Chamfer, no correspondence)
+    iterations: int = 90
+    lr: float = 0.04
+    lr_decay: float = 0.98  # per 10 iterations
+    template_points: int = 16  # template points per patch
+    decoded_points: int = 16  # decoded points per patch
+    reg: float = 1e-4  # weight of the pull toward the template pose (per DoF, radians^2)
+    success_threshold_m: float = 0.1  # total L1 Chamfer below this counts as an IK success
+    residual_points: int = 4096  # hand surface points for the reported residual
+    device: str = "cpu"
+    dtype: str = "float32"
+    seed: int = 0
+
+
+@dataclasses.dataclass
+class IKResult:
+    """Solved poses (numpy) and per-sample diagnostics."""
+
+    root_pose: np.ndarray  # (B, 4, 4)
+    joints: np.ndarray  # (B, J)
+    residual_m: np.ndarray  # (B,) total L1 Chamfer between the solved hand surface and the decoded points
+    success: np.ndarray  # (B,) bool
+    seconds: float
+
+
+def _logit(x):
+    x = x.clamp(1e-4, 1 - 1e-4)
+    return torch.log(x) - torch.log1p(-x)
+
+
+class PatchIK:
+    """Batched IK for one hand and one (InterMASH-like) representation."""
+
+    def __init__(self, hand, representation, cfg: IKConfig | None = None):
+        self.cfg = cfg = cfg or IKConfig()
+        self.device = torch.device(cfg.device)
+        self.dtype = {"float32": torch.float32, "float64": torch.float64}[cfg.dtype]
+        self.hand = hand.to(device=self.device, dtype=self.dtype)
+        self.rep = representation
+        c, s, idx = representation.correspondence(self.hand)
+        g = np.random.default_rng(cfg.seed)
+        k = cfg.template_points
+        ids = np.zeros((len(c.centres), k), dtype=np.int64)
+        for i in range(len(c.centres)):
+            pool = np.where(c.labels == i)[0]
+            ids[i] = g.choice(pool, size=k, replace=len(pool) < k)
+        flat = torch.as_tensor(ids.reshape(-1))
+        self._link = s.link_index[flat].to(self.device)
+        self._local = s.local[flat].to(self.device, self.dtype)
+        self.n, self.k = len(c.centres), k
+        h = self.hand
+        self.lo = h.lower[h._dof_idx].to(self.device, self.dtype)
+        self.hi = h.upper[h._dof_idx].to(self.device, self.dtype)
+        self.q0 = h.reduce(h.template_q[None].to(self.device, self.dtype))[0]
+        self._res_samples = h.surface_samples(cfg.residual_points, seed=cfg.seed + 3)
+        self._full_target = None
+
+    def template_patches(self, q: torch.Tensor, root: torch.Tensor) -> torch.Tensor:
+        """(B, n, k, 3) template patch points at joints q (B, J) and root (B, 4, 4)."""
+        T = self.hand.link_poses(q, root)
+        return pose_link_points(T, self._link, self._local).reshape(q.shape[0], self.n, self.k, 3)
+
+    def solve_points(self, target: torch.Tensor) -> IKResult:
+        """IK for decoded hand patches ``target`` (B, n, R, 3) (anchor order)."""
+        cfg = self.cfg
+        t0 = time.perf_counter()
+        target = target.to(self.device, self.dtype)
+        B = target.shape[0]
+        self._full_target = target.reshape(B, -1, 3)
+        if target.shape[2] > cfg.decoded_points:
+            step = target.shape[2] / cfg.decoded_points
+            target = target[:, :, (torch.arange(cfg.decoded_points) * step).long()]
+        # closed-form root: template patch centres (template pose, base frame) -> decoded patch centres
+        with torch.no_grad():
+            tp = self.template_patches(self.hand.template_q[None].to(self.device, self.dtype), None)[
+                0
+            ]  # (n, k, 3)
+            src = tp.mean(1)[None].expand(B, -1, -1)
+            dst = target.mean(2)
+            R0, t0_ = umeyama(src.double(), dst.double())
+        r6 = matrix_to_rot6d(R0.to(self.dtype)).clone().requires_grad_(True)
+        t = t0_.to(self.dtype).clone().requires_grad_(True)
+        z = (
+            _logit((self.q0 - self.lo) / (self.hi - self.lo).clamp_min(1e-9))
+            .expand(B, -1)
+            .clone()
+            .requires_grad_(True)
+        )
+        opt = torch.optim.Adam([r6, t, z], lr=cfg.lr)
+        sched = torch.optim.lr_scheduler.StepLR(opt, 10, gamma=cfg.lr_decay)
+        tgt_flat = target.reshape(B, -1, 3)
+        for _ in range(cfg.iterations):
+            opt.zero_grad(set_to_none=True)
+            qd = self.lo + (self.hi - self.lo) * torch.sigmoid(z)
+            q = self.hand.expand(qd)
+            root = torch.eye(4, dtype=self.dtype, device=self.device).repeat(B, 1, 1)
+            root[:, :3, :3] = rot6d_to_matrix(r6)
+            root[:, :3, 3] = t
+            pts = self.template_patches(q, root)  # (B, n, k, 3)
+            if cfg.method == "patch":
+                loss = (
+                    _chamfer(pts.reshape(B * self.n, self.k, 3), target.reshape(B * self.n, -1, 3))
+                    .reshape(B, self.n)
+                    .mean(1)
+                )
+            else:
+                loss = _chamfer(pts.reshape(B, -1, 3), tgt_flat)
+            loss = loss + cfg.reg * ((qd - self.q0) ** 2).sum(-1)
+            loss.sum().backward()
+            opt.step()
+            sched.step()
+        with torch.no_grad():
+            qd = self.lo + (self.hi - self.lo) * torch.sigmoid(z)
+            q = self.hand.expand(qd)
+            root = torch.eye(4, dtype=self.dtype, device=self.device).repeat(B, 1, 1)
+            root[:, :3, :3] = rot6d_to_matrix(r6)
+            root[:, :3, 3] = t
+            surf = self.hand.surface_points(q, self._res_samples, root)  # (B, P, 3)
+            full = self._full_target if self._full_target is not None else tgt_flat
+            resid = _chamfer_nn(surf, full)
+        secs = time.perf_counter() - t0
+        r = resid.double().cpu().numpy()
+        return IKResult(
+            root.double().cpu().numpy(), q.double().cpu().numpy(), r, r < cfg.success_threshold_m, secs
+        )
+
+    def solve(self, tokens: torch.Tensor, resolution: int = 64) -> IKResult:
+        """IK for (B, n, D) tokens of the representation."""
+        dec = self.rep.decode(tokens.to(torch.float64), resolution=resolution)
+        return self.solve_points(dec.hand_points)
+
+    def to_grasps(self, res: IKResult, object_ids, object_scales, meta=None) -> GraspBatch:
+        return GraspBatch(
+            self.hand.name,
+            self.hand.joint_names,
+            list(object_ids),
+            np.asarray(object_scales),
+            res.root_pose,
+            res.joints,
+            extras={"ik_residual_m": res.residual_m, "ik_success": res.success},
+            meta=meta or {},
+        )
+
+
+def _chamfer_nn(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """(B, P, 3), (B, Q, 3) -> (B,) L1 Chamfer for reporting (k-d trees on the CPU, chunked cdist on a GPU)."""
+    if a.device.type == "cpu":
+        from scipy.spatial import cKDTree
+
+        out = []
+        for x, y in zip(a.double().numpy(), b.double().numpy()):
+            out.append(cKDTree(y).query(x)[0].mean() + cKDTree(x).query(y)[0].mean())
+        return torch.as_tensor(out, dtype=a.dtype)
+    return torch.cat([_chamfer(a[i : i + 1], b[i : i + 1]) for i in range(a.shape[0])])
+
+
+def _chamfer(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """(M, R, 3), (M, K, 3) -> (M,) L1 Chamfer with the nearest neighbours found without autograd."""
+    with torch.no_grad():
+        d = torch.cdist(a, b)
+        ia = d.argmin(-1)
+        ib = d.transpose(1, 2).contiguous().argmin(-1)
+    nb = torch.gather(b, 1, ia[..., None].expand(-1, -1, 3))
+    na = torch.gather(a, 1, ib[..., None].expand(-1, -1, 3))
+    return ((a - nb) ** 2).sum(-1).add(1e-10).sqrt().mean(-1) + ((b - na) ** 2).sum(-1).add(
+        1e-10
+    ).sqrt().mean(-1)
