@@ -15,12 +15,22 @@ __all__ = ["TokenDataset", "TokenDataModule"]
 
 
 class TokenDataset(torch.utils.data.Dataset):
-    """All token shards of one or more ``intermash encode`` folders, normalised with the first folder's stats.
+    """All token shards of one or more ``intermash encode`` folders, normalised per channel.
+
+    Parameters
+    ----------
+    folders : list of path
+        ``intermash encode`` output folders (same token layout).
+    normalize : bool
+        Standardise every channel.
+    stats : TokenStats or path, optional
+        The statistics to normalise with (e.g. the ones a trained model was trained with); default: pooled
+        over every token of ``folders`` (each folder's ``stats.json`` describes that folder alone).
 
     Items: ``{"tokens": (n, D) normalised, "hand": hand index, "source": folder index, "object_id": str}``.
     """
 
-    def __init__(self, folders: list[str | Path], normalize: bool = True):
+    def __init__(self, folders: list[str | Path], normalize: bool = True, stats=None):
         from intermash_core.tokens import TokenStats
 
         self.folders = [Path(f) for f in folders]
@@ -49,7 +59,12 @@ class TokenDataset(torch.utils.data.Dataset):
                 objs += sh.object_ids
         self.layout = layout
         self.tokens = torch.cat(toks) if toks else torch.zeros(0)
-        self.stats = TokenStats.load(self.folders[0] / "stats.json") if normalize else None
+        if not normalize:
+            self.stats = None
+        elif stats is None:
+            self.stats = TokenStats.fit(self.tokens)
+        else:
+            self.stats = stats if isinstance(stats, TokenStats) else TokenStats.load(stats)
         if self.stats is not None:
             self.tokens = self.stats.normalize(self.tokens)
         self.hand_index = torch.as_tensor(hand_idx, dtype=torch.long)

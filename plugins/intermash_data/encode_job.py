@@ -53,7 +53,7 @@ def run_encode(
     every shard exists."""
     from intermash_core import create, load_grasps
     from intermash_core.grasp_file import grasp_files
-    from intermash_sapien.cli import resolve_objects
+    from intermash_sapien.cli import objects_reference, resolve_objects
 
     files = grasp_files(data)
     plan = shard_plan(files, job.shard_size)
@@ -91,6 +91,7 @@ def run_encode(
             [part.object_ids[i] for i in keep],
             str(f),
             [[s + i, loss] for i, loss in enc.failed],
+            objects_reference(job.objects or None, g.meta),
         )
         save_tokens(path, shard)
         done += 1

@@ -25,7 +25,7 @@ class SynthJobConfig:
     objects: str = "primitives"  # object set name or a mesh folder
     split: str = "train"  # train | test | all
     per_object: int = 12  # candidates optimised per object
-    max_objects: int = 0  # 0: every object of the split
+    max_objects: int = 0  # 0: every object of the split; N: N objects spread evenly over it
     seed: int = 0
     protocol: str = "dro"  # SAPIEN protocol used to filter
     workers: int = 2
@@ -54,9 +54,11 @@ def run_synthesis(cfg: SynthJobConfig, out: Path, progress=None) -> dict:
     save_resolved(cfg, out)
     hand = create("hands", cfg.hand, {"dtype": "float32", "device": cfg.device})
     objects = _objects(cfg)
-    ids = objects.ids(None if cfg.split == "all" else cfg.split)
-    if cfg.max_objects:
-        ids = ids[: cfg.max_objects]
+    all_ids = objects.ids(None if cfg.split == "all" else cfg.split)
+    ids = all_ids
+    if cfg.max_objects and cfg.max_objects < len(all_ids):
+        ids = [all_ids[i] for i in np.linspace(0, len(all_ids) - 1, cfg.max_objects).round().astype(int)]
+    seed_index = {oid: i for i, oid in enumerate(all_ids)}  # an object's seed does not depend on the subset
     meta_objects = {
         "set": cfg.objects if cfg.objects in _registered_sets() else "mesh_folder",
         "options": None if cfg.objects in _registered_sets() else {"path": str(Path(cfg.objects).resolve())},
@@ -73,11 +75,13 @@ def run_synthesis(cfg: SynthJobConfig, out: Path, progress=None) -> dict:
         t0 = time.perf_counter()
         sdf = build_sdf_grid(o.vertices, o.faces, resolution=cfg.synthesis.sdf_resolution)
         hull = o.to_trimesh().convex_hull
-        rng = np.random.default_rng([cfg.seed, k])
+        rng = np.random.default_rng([cfg.seed, seed_index[oid]])
         face = rng.choice(len(hull.faces), size=2000, p=hull.area_faces / hull.area_faces.sum())
         w = rng.dirichlet([1, 1, 1], size=2000)
         pts = np.einsum("nj,njd->nd", w, hull.triangles[face])
-        gen = torch.Generator().manual_seed(int(np.random.SeedSequence([cfg.seed, k]).generate_state(1)[0]))
+        gen = torch.Generator().manual_seed(
+            int(np.random.SeedSequence([cfg.seed, seed_index[oid]]).generate_state(1)[0])
+        )
         res = synth.optimize(
             sdf,
             pts,
@@ -105,6 +109,7 @@ def run_synthesis(cfg: SynthJobConfig, out: Path, progress=None) -> dict:
     h64 = create("hands", cfg.hand, {"dtype": "float64"})
     n_raw = n_acc = 0
     pen, synth_s = [], 0.0
+    t_filter = time.perf_counter()
     for k, oid in enumerate(ids):
         raw = load_grasps(out / "raw" / f"{_safe(oid)}.grasps.safetensors")
         if progress:
@@ -118,6 +123,7 @@ def run_synthesis(cfg: SynthJobConfig, out: Path, progress=None) -> dict:
         acc = raw.select(np.where(ok)[0])
         acc.extras["penetration_mm"] = np.array([r.penetration_mm for r in rep.results if r.success])
         save_grasps(out / "accepted" / f"{_safe(oid)}.grasps.safetensors", acc)
+    filter_s = time.perf_counter() - t_filter
     accepted = [load_grasps(p) for p in sorted((out / "accepted").glob("*.grasps.safetensors"))]
     accepted = [a for a in accepted if len(a)]
     merged = GraspBatch.concatenate(accepted) if accepted else None
@@ -140,6 +146,7 @@ def run_synthesis(cfg: SynthJobConfig, out: Path, progress=None) -> dict:
         "synthesis_seconds": synth_s,
         "seconds_per_candidate": synth_s / n_raw if n_raw else float("nan"),
         "seconds_per_accepted_grasp": synth_s / n_acc if n_acc else float("nan"),
+        "filter_seconds": filter_s,  # wall time of this call's filtering (less after a resume)
         "protocol": cfg.protocol,
         "iterations": cfg.synthesis.iterations,
     }

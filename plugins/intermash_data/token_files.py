@@ -42,6 +42,7 @@ class TokenShard:
     object_ids: list[str]
     source: str = ""
     failed: list = dataclasses.field(default_factory=list)
+    objects: dict | None = None  # the source grasp file's object set reference ({"set", "options"})
 
     def __len__(self) -> int:
         return int(self.tokens.shape[0])
@@ -69,6 +70,7 @@ def save_tokens(path: str | Path, s: TokenShard) -> Path:
         "object_ids": json.dumps(s.object_ids),
         "source": s.source,
         "failed": json.dumps(s.failed),
+        "objects": json.dumps(s.objects),
     }
     return atomic_write_bytes(path, save(t, metadata=meta))
 
@@ -112,4 +114,5 @@ def load_tokens(path: str | Path) -> TokenShard:
         json.loads(meta["object_ids"]),
         meta.get("source", ""),
         json.loads(meta.get("failed", "[]")),
+        json.loads(meta.get("objects", "null")),
     )

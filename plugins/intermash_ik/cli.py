@@ -27,39 +27,25 @@ def add_commands(subparsers) -> None:
 def _cmd_ik(args) -> int:
     import dataclasses
 
-    import torch
-
-    from intermash_core import GraspBatch, create, save_grasps
+    from intermash_core import save_grasps
+    from intermash_core.errors import DataFormatError
     from intermash_data.token_files import SUFFIX, load_tokens
 
-    from .ik import IKConfig, PatchIK
+    from .ik import IKConfig, solve_shards
 
     files = sorted(args.tokens.rglob(f"*{SUFFIX}")) if args.tokens.is_dir() else [args.tokens]
+    if not files:
+        raise DataFormatError(f"{args.tokens}: no {SUFFIX} files found (write them with `intermash encode`)")
     shards = [load_tokens(f) for f in files]
-    rep = create(
-        "representations",
-        shards[0].representation,
-        {k: v for k, v in shards[0].representation_config.items()},
-    )
-    hand = create("hands", args.hand or shards[0].hand, {"dtype": "float32", "device": args.device})
     cfg = IKConfig(method=args.method, device=args.device)
     if args.iterations:
         cfg = dataclasses.replace(cfg, iterations=args.iterations)
-    ik = PatchIK(hand, rep, cfg)
-    out = []
-    for sh in shards:
-        for s in range(0, len(sh), args.batch_size):
-            res = ik.solve(sh.tokens[s : s + args.batch_size])
-            out.append(
-                ik.to_grasps(
-                    res,
-                    sh.object_ids[s : s + args.batch_size],
-                    sh.object_scales[s : s + args.batch_size],
-                    {"source": "intermash ik", "tokens": str(sh.source)},
-                )
-            )
-    batch = GraspBatch.concatenate(out)
-    batch.meta = {**batch.meta, "objects": None}
+    hand = None
+    if args.hand:
+        from intermash_core import create
+
+        hand = create("hands", args.hand, {"dtype": cfg.dtype, "device": args.device})
+    batch = solve_shards(shards, hand, cfg, args.batch_size)
     save_grasps(args.out, batch)
     r = batch.extras["ik_residual_m"]
     print(
@@ -73,5 +59,4 @@ def _cmd_ik(args) -> int:
             indent=2,
         )
     )
-    _ = torch
     return 0

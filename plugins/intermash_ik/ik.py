@@ -15,6 +15,7 @@ points (no correspondence), for comparison.
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
 
 import numpy as np
@@ -24,7 +25,7 @@ from intermash_core.geometry.rigid import pose_link_points
 from intermash_core.geometry.rotations import matrix_to_rot6d, rot6d_to_matrix, umeyama
 from intermash_core.types import GraspBatch
 
-__all__ = ["IKConfig", "PatchIK", "IKResult"]
+__all__ = ["IKConfig", "PatchIK", "IKResult", "solve_shards"]
 
 
 @dataclasses.dataclass
@@ -173,6 +174,62 @@ class PatchIK:
             extras={"ik_residual_m": res.residual_m, "ik_success": res.success},
             meta=meta or {},
         )
+
+
+def solve_shards(shards, hand=None, cfg: IKConfig | None = None, batch_size: int = 64, progress=None):
+    """IK for token shards (:class:`intermash_data.token_files.TokenShard`) of one representation.
+
+    Parameters
+    ----------
+    shards : list of TokenShard
+    hand : HandEmbodiment, optional
+        Default: the shards' hand (built-in or user hand of that name).
+    cfg : IKConfig, optional
+    batch_size : int
+        Samples solved together.
+    progress : callable, optional
+        ``progress(done, total)``.
+
+    Returns
+    -------
+    GraspBatch
+        One grasp per token sample, with extras ``ik_residual_m`` (N,) and ``ik_success`` (N,), and the
+        shards' object set reference in ``meta["objects"]``.
+    """
+    from intermash_core import create
+    from intermash_core.errors import DataFormatError
+
+    if not shards:
+        raise DataFormatError("no token shards to solve")
+    reps = {(sh.representation, json.dumps(sh.representation_config, sort_keys=True)) for sh in shards}
+    if len(reps) > 1:
+        raise DataFormatError(
+            f"token shards come from {len(reps)} different representation configs; solve them separately"
+        )
+    sh0 = shards[0]
+    rep = create("representations", sh0.representation, dict(sh0.representation_config))
+    cfg = cfg or IKConfig()
+    if hand is None:
+        hand = create("hands", sh0.hand, {"dtype": cfg.dtype, "device": cfg.device})
+    ik = PatchIK(hand, rep, cfg)
+    out = []
+    total = sum(len(sh) for sh in shards)
+    done = 0
+    for sh in shards:
+        for s in range(0, len(sh), batch_size):
+            res = ik.solve(sh.tokens[s : s + batch_size])
+            out.append(
+                ik.to_grasps(
+                    res,
+                    sh.object_ids[s : s + batch_size],
+                    sh.object_scales[s : s + batch_size],
+                    {"source": "intermash ik", "tokens": str(sh.source), "objects": sh.objects},
+                )
+            )
+            done += len(res.joints)
+            if progress is not None:
+                progress(done, total)
+    return GraspBatch.concatenate(out)
 
 
 def _chamfer_nn(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:

@@ -170,7 +170,9 @@ def fit_patches(points, mask, anchors, spec: PatchSpec, cfg: FitConfig, dtype=to
         mask[..., :k].bool().contiguous(),
         anchors.to(dtype),
     )
-    params = init_patches(points, mask, anchors, spec, cfg, degree=stages[0])
+    params = init_patches(
+        points, mask, anchors, spec, cfg, degree=stages[0] if cfg.refine else spec.sh_degree
+    )
     if not cfg.refine:
         with torch.no_grad():
             loss = chamfer_l1(decode_patches(params.to(dtype), anc, None, None, spec, grid=grid), pts, msk)
@@ -224,6 +226,13 @@ def fit_patches(points, mask, anchors, spec: PatchSpec, cfg: FitConfig, dtype=to
                 break
         x = best.clone().requires_grad_(True)
     with torch.no_grad():
+        # the refinement sees a subset of the points; per patch, keep the full-degree closed form where it fits
+        # all points better (so refining never makes a patch worse than not refining)
+        closed = params if stages[0] == spec.sh_degree else init_patches(points, mask, anchors, spec, cfg)
+        pa, ma = points.to(dtype), mask.bool()
+        full_r = chamfer_l1(decode_patches(best, anc, None, None, spec, grid=grid), pa, ma)
+        full_c = chamfer_l1(decode_patches(closed.to(dtype), anc, None, None, spec, grid=grid), pa, ma)
+        best = torch.where((full_c < full_r)[..., None], closed.to(dtype), best)
         loss = chamfer_l1(decode_patches(best, anc, None, None, spec, grid=grid), pts, msk)
     return best.double(), loss
 

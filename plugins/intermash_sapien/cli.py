@@ -33,6 +33,19 @@ def resolve_objects(spec: str | None, meta: dict):
     return create("object_sets", "primitives")
 
 
+def objects_reference(spec: str | None, meta: dict) -> dict | None:
+    """The ``{"set", "options"}`` reference that :func:`resolve_objects` resolves (to store in derived files)."""
+    from intermash_core.registry import get_registry
+
+    if not spec:
+        return meta.get("objects")
+    if spec in get_registry().names("object_sets"):
+        return {"set": spec, "options": None}
+    o = meta.get("objects") or {}
+    opts = dict(o.get("options") or {}) if o.get("set") == "mesh_folder" else {}
+    return {"set": "mesh_folder", "options": {**opts, "path": str(Path(spec).resolve())}}
+
+
 def add_commands(subparsers) -> None:
     p = subparsers.add_parser("eval", help="evaluate grasps in SAPIEN (dro, dexgraspnet) or geometrically")
     p.add_argument("grasps", type=Path, help="a .grasps.safetensors file")

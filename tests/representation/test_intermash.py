@@ -81,9 +81,37 @@ def test_fitting_recovers_a_known_patch():
     )
     cd = chamfer_l1(decode_patches(params, anchors, u, phi, spec), pts)
     cd_closed = chamfer_l1(decode_patches(closed, anchors, u, phi, spec), pts)
-    # ~4.5 cm wide patches with wavy boundaries: recovered to a few per cent of their size; refining helps
+    # ~4.5 cm wide patches with wavy boundaries: recovered to a few per cent of their size. The points come from
+    # the model family itself, so the closed form (all 256 points) is already near exact and the refinement
+    # (a 64-point subset) must not lose more than a little of it
     assert torch.isfinite(params).all() and cd.median() < 0.003 and cd.max() < 0.006, cd
-    assert cd.mean() <= cd_closed.mean()
+    assert cd.mean() <= 1.1 * cd_closed.mean()
+
+
+def test_refinement_beats_the_closed_form_on_shapes_outside_the_model_family():
+    import trimesh
+
+    from intermash_mash.fit import FitConfig, chamfer_l1, fit_patches
+    from intermash_mash.patches import PatchSpec, decode_patches, patch_grid
+
+    spec = PatchSpec()
+    pts, _ = trimesh.sample.sample_surface(trimesh.creation.box((0.06, 0.04, 0.03)), 20000, seed=0)
+    pts = torch.as_tensor(pts)
+    anchors = torch.tensor(
+        [[0, 0, 0.015], [0.03, 0, 0], [0.03, 0.02, 0.015], [0, 0.02, 0], [0.02, 0, -0.015]],
+        dtype=torch.float64,
+    )
+    # each patch: the 256 surface points nearest its anchor (faces, edges and corners of the box), shuffled
+    patch = pts[torch.cdist(anchors, pts).topk(256, largest=False).indices]  # (5, 256, 3)
+    patch = patch[:, torch.randperm(256, generator=torch.Generator().manual_seed(0))]
+    mask = torch.ones(patch.shape[:-1], dtype=torch.bool)
+    u, phi = patch_grid(256, dtype=torch.float64)
+    cds = []
+    for cfg in (FitConfig(), FitConfig(refine=False, schedule="direct")):
+        params, _ = fit_patches(patch, mask, anchors, spec, cfg, dtype=torch.float64)
+        cds.append(chamfer_l1(decode_patches(params, anchors, u, phi, spec), patch))
+    refined, closed = cds
+    assert (refined <= closed).all() and refined.mean() < 0.8 * closed.mean(), (refined, closed)
 
 
 def test_correspondence_is_cached_and_consistent(tmp_path, monkeypatch):
