@@ -142,9 +142,13 @@ def chamfer_l1(a: torch.Tensor, b: torch.Tensor, b_mask: torch.Tensor | None = N
         d2 = torch.cdist(A, B)  # (M, R, K)
         if b_mask is not None:
             bm = b_mask.reshape(-1, b.shape[-2]).bool()
-            d2 = d2.masked_fill(~bm[:, None, :], float("inf"))
-        ia = d2.argmin(-1)  # (M, R): nearest b of each a
-        ib = d2.transpose(1, 2).contiguous().argmin(-1)  # (M, K): nearest a of each b
+            if bm.all():
+                b_mask = None  # nothing to mask (and no per-set weighting needed)
+            else:
+                d2.masked_fill_(~bm[:, None, :], float("inf"))
+        # min(dim).indices is about twice as fast as argmin on CPU, and reducing over dim 1 needs no transpose copy
+        ia = d2.min(-1).indices  # (M, R): nearest b of each a
+        ib = d2.min(1).indices  # (M, K): nearest a of each b
     nb = torch.gather(B, 1, ia[..., None].expand(-1, -1, 3))  # (M, R, 3)
     na = torch.gather(A, 1, ib[..., None].expand(-1, -1, 3))  # (M, K, 3)
     ab = torch.sqrt(((A - nb) ** 2).sum(-1) + eps).mean(-1)

@@ -300,9 +300,11 @@ class InterMASH(Representation):
 
     def contact_values(self, object_points: torch.Tensor, hand_points: torch.Tensor) -> torch.Tensor:
         """K(P) for (..., K, 3) object points against (Ph, 3) hand points -> (..., K)."""
-        flat = object_points.reshape(-1, 3).to(hand_points)
-        d = torch.cat([torch.cdist(c, hand_points).min(-1).values for c in flat.split(2048)])
-        d = d.reshape(object_points.shape[:-1])
+        # the nearest-neighbour search in float32 (micrometre-level error, well under the 1 cm sigmoid width)
+        hp = hand_points.float()
+        flat = object_points.reshape(-1, 3).to(hp)
+        d = torch.cat([torch.cdist(c, hp).min(-1).values for c in flat.split(4096)])
+        d = d.reshape(object_points.shape[:-1]).to(object_points.dtype)
         return 1 - 2 * (torch.sigmoid(self.cfg.contact_sharpness * d) - 0.5)
 
     def _fit_contact(self, op, om, oparams, hand_pts):
