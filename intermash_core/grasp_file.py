@@ -21,7 +21,15 @@ from .errors import DataFormatError, SchemaVersionError
 from .files import atomic_write_bytes
 from .types import GraspBatch
 
-__all__ = ["SCHEMA", "SCHEMA_VERSION", "SUFFIX", "save_grasps", "load_grasps", "grasp_files"]
+__all__ = [
+    "SCHEMA",
+    "SCHEMA_VERSION",
+    "SUFFIX",
+    "save_grasps",
+    "load_grasps",
+    "grasp_files",
+    "read_schema_file",
+]
 
 SCHEMA = "intermash.grasps"
 SCHEMA_VERSION = 1
@@ -54,6 +62,45 @@ def save_grasps(path: str | Path, batch: GraspBatch) -> Path:
     return atomic_write_bytes(path, save(tensors, metadata=meta))
 
 
+def read_schema_file(
+    path: str | Path, schema: str, version: int, *, framework: str, kind: str, suffix: str
+) -> tuple[dict, dict]:
+    """Read a schema-versioned safetensors file: returns ``(metadata, tensors)`` after checking both fields.
+
+    The one reader behind every intermash safetensors container (grasp files here, token shards in the data
+    plugin). ``framework`` is safetensors' (``"numpy"`` or ``"pt"``); ``kind`` and ``suffix`` name the file in
+    the messages.
+
+    Raises
+    ------
+    DataFormatError
+        The file is missing, not a safetensors file, or its ``schema`` field is not ``schema``.
+    SchemaVersionError
+        Its ``schema_version`` is not ``version``.
+    """
+    from safetensors import safe_open
+
+    path = Path(path)
+    if not path.is_file():
+        raise DataFormatError(f"{kind} {str(path)!r} does not exist")
+    try:
+        with safe_open(str(path), framework=framework) as f:
+            meta = f.metadata() or {}
+            tensors = {k: f.get_tensor(k) for k in f.keys()}
+    except Exception as exc:
+        raise DataFormatError(f"{path}: not a readable {kind} ({exc}); expected a {suffix} file") from exc
+    if meta.get("schema") != schema:
+        raise DataFormatError(
+            f"{path}: metadata field 'schema' is {meta.get('schema')!r}, expected {schema!r}"
+        )
+    if meta.get("schema_version") != str(version):
+        raise SchemaVersionError(
+            f"{path}: {kind} schema_version {meta.get('schema_version')!r} is not supported by this "
+            f"intermash (reads version {version}); convert it with the intermash version that wrote it"
+        )
+    return meta, tensors
+
+
 def load_grasps(path: str | Path) -> GraspBatch:
     """Read a grasp file written by :func:`save_grasps`.
 
@@ -65,26 +112,10 @@ def load_grasps(path: str | Path) -> GraspBatch:
         The file's schema version is not :data:`SCHEMA_VERSION`.
     """
     import numpy as np
-    from safetensors import safe_open
 
-    path = Path(path)
-    if not path.is_file():
-        raise DataFormatError(f"grasp file {str(path)!r} does not exist")
-    try:
-        with safe_open(str(path), framework="numpy") as f:
-            meta = f.metadata() or {}
-            tensors = {k: f.get_tensor(k) for k in f.keys()}
-    except Exception as exc:
-        raise DataFormatError(f"{path}: not a readable grasp file ({exc}); expected a {SUFFIX} file") from exc
-    if meta.get("schema") != SCHEMA:
-        raise DataFormatError(
-            f"{path}: metadata field 'schema' is {meta.get('schema')!r}, expected {SCHEMA!r}"
-        )
-    if meta.get("schema_version") != str(SCHEMA_VERSION):
-        raise SchemaVersionError(
-            f"{path}: schema_version {meta.get('schema_version')!r} is not supported by this intermash "
-            f"(reads version {SCHEMA_VERSION}); convert it with the intermash version that wrote it"
-        )
+    meta, tensors = read_schema_file(
+        path, SCHEMA, SCHEMA_VERSION, framework="numpy", kind="grasp file", suffix=SUFFIX
+    )
     for field in ("hand", "joint_names", "object_ids"):
         if field not in meta:
             raise DataFormatError(f"{path}: metadata field {field!r} is missing")

@@ -16,8 +16,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from intermash_core.errors import DataFormatError, SchemaVersionError
+from intermash_core.errors import DataFormatError
 from intermash_core.files import atomic_write_bytes
+from intermash_core.grasp_file import read_schema_file
 
 __all__ = ["TokenShard", "save_tokens", "load_tokens", "SCHEMA", "SCHEMA_VERSION", "SUFFIX"]
 
@@ -76,26 +77,7 @@ def save_tokens(path: str | Path, s: TokenShard) -> Path:
 
 
 def load_tokens(path: str | Path) -> TokenShard:
-    from safetensors import safe_open
-
-    path = Path(path)
-    if not path.is_file():
-        raise DataFormatError(f"token file {str(path)!r} does not exist")
-    try:
-        with safe_open(str(path), framework="pt") as f:
-            meta = f.metadata() or {}
-            t = {k: f.get_tensor(k) for k in f.keys()}
-    except Exception as exc:
-        raise DataFormatError(f"{path}: not a readable token file ({exc})") from None
-    if meta.get("schema") != SCHEMA:
-        raise DataFormatError(
-            f"{path}: metadata field 'schema' is {meta.get('schema')!r}, expected {SCHEMA!r}"
-        )
-    if meta.get("schema_version") != str(SCHEMA_VERSION):
-        raise SchemaVersionError(
-            f"{path}: token schema_version {meta.get('schema_version')!r} is not supported "
-            f"(this intermash reads {SCHEMA_VERSION})"
-        )
+    meta, t = read_schema_file(path, SCHEMA, SCHEMA_VERSION, framework="pt", kind="token file", suffix=SUFFIX)
     for k in ("tokens", "loss", "root_pose", "joints", "object_scales", "grasp_index"):
         if k not in t:
             raise DataFormatError(f"{path}: tensor {k!r} is missing")

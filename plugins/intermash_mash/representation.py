@@ -102,6 +102,7 @@ class InterMASH(Representation):
             resolution=cfg.fit_resolution,
         )
         self._objects: dict = {}
+        self._mesh_hash: dict = {}
         self._corr: dict = {}
         ps = self.spec.size
         nc = num_sh(cfg.contact_degree)
@@ -161,14 +162,17 @@ class InterMASH(Representation):
         return pts.reshape(q.shape[0], *idx.shape, 3)
 
     # -- objects ------------------------------------------------------------------------------------------
+    def _object_key(self, obj: ObjectMesh, scale: float) -> tuple:
+        """``(id, scale, vertex hash)``; the hash is computed once per mesh object (encode asks once per grasp)."""
+        hit = self._mesh_hash.get(id(obj))
+        if hit is None or hit[0] is not obj:
+            digest = hashlib.sha256(np.ascontiguousarray(obj.vertices).tobytes()).hexdigest()[:16]
+            hit = self._mesh_hash[id(obj)] = (obj, digest)  # holding obj keeps its id from being reused
+        return (obj.id, float(scale), hit[1])
+
     def object_patch_points(self, obj: ObjectMesh, scale: float) -> tuple[torch.Tensor, torch.Tensor]:
         """Object patch points (n, K, 3) and validity (n, K), anchor order (cached in memory)."""
-        key = (
-            "points",
-            obj.id,
-            float(scale),
-            hashlib.sha256(np.ascontiguousarray(obj.vertices).tobytes()).hexdigest()[:16],
-        )
+        key = ("points", *self._object_key(obj, scale))
         if key in self._objects:
             return self._objects[key]
         cfg = self.cfg
@@ -197,11 +201,7 @@ class InterMASH(Representation):
 
     def object_patches(self, obj: ObjectMesh, scale: float):
         """Object patch points (n, K, 3), validity (n, K) and fitted object tokens (n, P); cached on disk."""
-        key = (
-            obj.id,
-            float(scale),
-            hashlib.sha256(np.ascontiguousarray(obj.vertices).tobytes()).hexdigest()[:16],
-        )
+        key = self._object_key(obj, scale)
         if key in self._objects:
             return self._objects[key]
         cfg = self.cfg
