@@ -21,7 +21,10 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:  # pragma: no cover
     import torch
 
-__all__ = ["HandEmbodiment", "SurfaceSamples", "KEYPOINT_NAMES"]
+__all__ = ["HandEmbodiment", "SurfaceSamples", "KEYPOINT_NAMES", "FINGER_NAMES"]
+
+#: Semantic finger names, thumb first (the order of fingers and fingertips everywhere).
+FINGER_NAMES: tuple[str, ...] = ("thumb", "index", "middle", "ring", "little")
 
 #: The fixed semantic keypoint list shared by every hand (homologous keypoints). A hand with fewer fingers
 #: maps its fingers onto a subset; ``HandEmbodiment.keypoint_mask`` says which ones it has.

@@ -15,6 +15,7 @@ from typing import Any
 import yaml
 
 from intermash_core.errors import HandAssetError, SchemaVersionError
+from intermash_core.interfaces.embodiment import FINGER_NAMES
 
 __all__ = [
     "MANIFEST_NAME",
@@ -28,8 +29,7 @@ __all__ = [
 
 MANIFEST_NAME = "hand.yaml"
 MANIFEST_VERSION = 1
-#: semantic finger names, thumb first (the order of fingertips everywhere)
-FINGERS = ("thumb", "index", "middle", "ring", "little")
+FINGERS = FINGER_NAMES  # semantic finger names, thumb first (defined in the core)
 
 
 @dataclasses.dataclass

@@ -26,7 +26,7 @@ from scipy.optimize import linear_sum_assignment
 
 from intermash_core.files import atomic_write_bytes, cache_dir, sha256_file
 from intermash_core.geometry.sampling import farthest_point_sampling
-from intermash_core.interfaces.embodiment import KEYPOINT_NAMES
+from intermash_core.interfaces.embodiment import FINGER_NAMES, KEYPOINT_NAMES
 
 __all__ = [
     "Correspondence",
@@ -40,7 +40,6 @@ __all__ = [
 
 REFERENCE_HAND = "human"
 CORRESPONDENCE_VERSION = 2
-FINGERS = ("thumb", "index", "middle", "ring", "little")
 
 
 @dataclasses.dataclass
@@ -104,7 +103,7 @@ def skeleton_bones(mask: np.ndarray) -> list[tuple[int, int]]:
     """Bones (pairs of keypoint indices) between the keypoints a hand has: wrist -> base -> knuckle -> joint -> tip."""
     names = list(KEYPOINT_NAMES)
     bones = []
-    for f in FINGERS:
+    for f in FINGER_NAMES:
         chain = [0] + [names.index(f"{f}_{p}") for p in ("base", "knuckle", "joint", "tip")]
         if all(mask[c] for c in chain):
             bones += list(zip(chain[:-1], chain[1:]))

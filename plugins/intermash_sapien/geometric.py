@@ -10,7 +10,7 @@ import torch
 
 from intermash_core.files import atomic_write_json
 from intermash_core.interfaces import EvalReport, Evaluator
-from intermash_core.interfaces.embodiment import KEYPOINT_NAMES
+from intermash_core.interfaces.embodiment import FINGER_NAMES, KEYPOINT_NAMES
 from intermash_core.types import GraspResult
 
 __all__ = ["GeometricConfig", "GeometricEvaluator"]
@@ -47,7 +47,7 @@ class GeometricEvaluator(Evaluator):
         h = hand.to(dtype="float64")
         s = h.surface_samples(self.cfg.surface_points, seed=self.cfg.seed)
         link = s.link_index.numpy()
-        tips = [KEYPOINT_NAMES.index(f"{f}_tip") for f in ("thumb", "index", "middle", "ring", "little")]
+        tips = [KEYPOINT_NAMES.index(f"{f}_tip") for f in FINGER_NAMES]
         tips = [t for t in tips if bool(h.keypoint_mask[t])]
         results, queries = [], {}
         for i in range(len(grasps)):
