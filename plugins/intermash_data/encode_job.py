@@ -61,6 +61,7 @@ def run_encode(
     rep_cfg = dataclasses.asdict(rep.cfg) if dataclasses.is_dataclass(getattr(rep, "cfg", None)) else {}
     done = skipped = 0
     failed_total = []
+    loaded = (None, None, None, None)  # (file, grasps, hand, objects): the plan is ordered by file
     for k, (f, s, e) in enumerate(plan):
         if k % world_size != rank:
             continue
@@ -68,10 +69,16 @@ def run_encode(
         if path.is_file():
             skipped += 1
             continue
-        g = load_grasps(f)
+        if loaded[0] != f:
+            g = load_grasps(f)
+            loaded = (
+                f,
+                g,
+                create("hands", g.hand, {"dtype": "float32"}),
+                resolve_objects(job.objects or None, g.meta),
+            )
+        _, g, hand, objects = loaded
         part = g.select(np.arange(s, e))
-        hand = create("hands", g.hand, {"dtype": "float32"})
-        objects = resolve_objects(job.objects or None, g.meta)
         enc = rep.encode(hand, part, objects)
         bad = {i for i, _ in enc.failed}
         keep = np.array([i for i in range(len(part)) if i not in bad], dtype=np.int64)

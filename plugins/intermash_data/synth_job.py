@@ -47,6 +47,7 @@ def run_synthesis(cfg: SynthJobConfig, out: Path, progress=None) -> dict:
     from intermash_core import create, load_grasps, save_grasps
     from intermash_core.config import save_resolved
     from intermash_core.geometry.sdf_grid import build_sdf_grid
+    from intermash_sapien.cli import objects_reference
 
     out = Path(out)
     (out / "raw").mkdir(parents=True, exist_ok=True)
@@ -59,10 +60,7 @@ def run_synthesis(cfg: SynthJobConfig, out: Path, progress=None) -> dict:
     if cfg.max_objects and cfg.max_objects < len(all_ids):
         ids = [all_ids[i] for i in np.linspace(0, len(all_ids) - 1, cfg.max_objects).round().astype(int)]
     seed_index = {oid: i for i, oid in enumerate(all_ids)}  # an object's seed does not depend on the subset
-    meta_objects = {
-        "set": cfg.objects if cfg.objects in _registered_sets() else "mesh_folder",
-        "options": None if cfg.objects in _registered_sets() else {"path": str(Path(cfg.objects).resolve())},
-    }
+    meta_objects = objects_reference(cfg.objects, {})
     synth = GraspSynthesizer(hand, cfg.synthesis, device=cfg.device)
     timing = {}
     for k, oid in enumerate(ids):
@@ -152,12 +150,6 @@ def run_synthesis(cfg: SynthJobConfig, out: Path, progress=None) -> dict:
     }
     atomic_write_json(out / "summary.json", summary)
     return summary
-
-
-def _registered_sets():
-    from intermash_core.registry import get_registry
-
-    return set(get_registry().names("object_sets"))
 
 
 def _safe(oid: str) -> str:

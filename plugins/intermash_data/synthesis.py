@@ -78,8 +78,8 @@ class GraspSynthesizer:
         self.hand = hand.to(device=self.device, dtype="float32")
         self.samples = self.hand.surface_samples(self.cfg.hand_points, seed=0)
         h = self.hand
-        self.lo_d = h.lower[h._dof_idx].to(self.device)
-        self.hi_d = h.upper[h._dof_idx].to(self.device)
+        self.lo_d = h.reduce(h.lower[None])[0].to(self.device)  # (D,) limits of the independent DoF
+        self.hi_d = h.reduce(h.upper[None])[0].to(self.device)
         # the point the palm presents to the object: the contact candidates' centroid at the template pose
         with torch.no_grad():
             cc = h.contact_candidates(h.template_q[None].to(self.device))[0]

@@ -99,6 +99,7 @@ def _stage_encode(cfg: QuickstartConfig, out: Path) -> dict:
     from intermash_data.encode_job import EncodeJob, run_encode
     from intermash_data.objects import sample_points
     from intermash_data.token_files import SUFFIX, load_tokens
+    from intermash_sapien.cli import resolve_objects
 
     src = _grasps_to_encode(out)
     t = time.perf_counter()
@@ -109,7 +110,8 @@ def _stage_encode(cfg: QuickstartConfig, out: Path) -> dict:
     rep = create("representations", cfg.representation)
     h = create("hands", g.hand, {"dtype": "float64"})
     samples = h.surface_samples(20_000, seed=cfg.seed)
-    objects = create("object_sets", (g.meta.get("objects") or {}).get("set", "primitives"))
+    objects = resolve_objects(None, g.meta)
+    object_gt = {}  # (object id, scale) -> ground-truth object points, shared by the grasps on one object
     hand_cd, obj_cd = [], []
     from scipy.spatial import cKDTree
 
@@ -121,12 +123,15 @@ def _stage_encode(cfg: QuickstartConfig, out: Path) -> dict:
             p = dec.hand_points[i].reshape(-1, 3).numpy()
             hand_cd.append(cKDTree(gt[i]).query(p)[0].mean() + cKDTree(p).query(gt[i])[0].mean())
             o = dec.object_points[i].reshape(-1, 3).numpy()
-            og = sample_points(objects[sh.object_ids[i]], 20_000, seed=cfg.seed, scale=sh.object_scales[i])[0]
+            key = (sh.object_ids[i], float(sh.object_scales[i]))
+            if key not in object_gt:
+                object_gt[key] = sample_points(objects[key[0]], 20_000, seed=cfg.seed, scale=key[1])[0]
+            og = object_gt[key]
             obj_cd.append(cKDTree(og).query(o)[0].mean() + cKDTree(o).query(og)[0].mean())
     return {
         "grasps": len(g),
         "tokens": int(summary.get("tokens", sum(len(s) for s in shards))),
-        "failed_left_out": len(summary.get("failed", [])),
+        "failed_left_out": summary.get("failed_left_out", len(summary["failed"])),
         "seconds": round(dt, 2),
         "hand_cd_l1_mm": round(float(np.mean(hand_cd)) * 1000, 3) if hand_cd else None,
         "object_cd_l1_mm": round(float(np.mean(obj_cd)) * 1000, 3) if obj_cd else None,
