@@ -15,6 +15,7 @@ import zlib
 import numpy as np
 
 from intermash_core.errors import HandAssetError
+from intermash_core.geometry.sampling import farthest_point_sampling
 
 from .description import RobotDescription
 from .geometry import link_meshes, merge, sample_surface
@@ -456,7 +457,7 @@ def fill_manifest(m: HandManifest, desc: RobotDescription, seed: int = 0) -> Han
                 cand = pts[ok]
                 if len(cand) == 0:
                     continue
-                sel = _fps(cand, min(CANDIDATES_PER_LINK, len(cand)))
+                sel = farthest_point_sampling(cand, CANDIDATES_PER_LINK)
                 m.contact_candidates[ln] = [[round(float(x), 6) for x in p] for p in cand[sel]]
 
     # ---- self-collision proxies: spheres fitted to each representation link ------------------------------
@@ -467,18 +468,6 @@ def fill_manifest(m: HandManifest, desc: RobotDescription, seed: int = 0) -> Han
                     {"link": ln, "xyz": [round(float(x), 6) for x in c], "radius": round(float(r), 6)}
                 )
     return m
-
-
-def _fps(points: np.ndarray, k: int) -> np.ndarray:
-    """Farthest-point sampling (deterministic: starts from the point nearest the centroid)."""
-    c = points.mean(0)
-    idx = [int(np.argmin(((points - c) ** 2).sum(1)))]
-    d = ((points - points[idx[0]]) ** 2).sum(1)
-    for _ in range(1, k):
-        i = int(np.argmax(d))
-        idx.append(i)
-        d = np.minimum(d, ((points - points[i]) ** 2).sum(1))
-    return np.array(idx)
 
 
 def _fit_spheres(mesh, seed: int, max_spheres: int = 12) -> list[tuple[np.ndarray, float]]:

@@ -83,11 +83,14 @@ class PatchIK:
         self._local = s.local[flat].to(self.device, self.dtype)
         self.n, self.k = len(c.centres), k
         h = self.hand
-        self.lo = h.lower[h._dof_idx].to(self.device, self.dtype)
-        self.hi = h.upper[h._dof_idx].to(self.device, self.dtype)
+        self.lo = h.reduce(h.lower[None].to(self.device, self.dtype))[0]  # (D,) limits of the independent DoF
+        self.hi = h.reduce(h.upper[None].to(self.device, self.dtype))[0]
         self.q0 = h.reduce(h.template_q[None].to(self.device, self.dtype))[0]
         self._res_samples = h.surface_samples(cfg.residual_points, seed=cfg.seed + 3)
-        self._full_target = None
+        with torch.no_grad():  # template patch centres (template pose, base frame), for the closed-form root
+            self._template_centres = self.template_patches(
+                self.hand.template_q[None].to(self.device, self.dtype), None
+            )[0].mean(1)  # (n, 3)
 
     def template_patches(self, q: torch.Tensor, root: torch.Tensor) -> torch.Tensor:
         """(B, n, k, 3) template patch points at joints q (B, J) and root (B, 4, 4)."""
@@ -100,16 +103,13 @@ class PatchIK:
         t0 = time.perf_counter()
         target = target.to(self.device, self.dtype)
         B = target.shape[0]
-        self._full_target = target.reshape(B, -1, 3)
+        full_target = target.reshape(B, -1, 3)  # the residual is measured against every decoded point
         if target.shape[2] > cfg.decoded_points:
             step = target.shape[2] / cfg.decoded_points
             target = target[:, :, (torch.arange(cfg.decoded_points) * step).long()]
         # closed-form root: template patch centres (template pose, base frame) -> decoded patch centres
         with torch.no_grad():
-            tp = self.template_patches(self.hand.template_q[None].to(self.device, self.dtype), None)[
-                0
-            ]  # (n, k, 3)
-            src = tp.mean(1)[None].expand(B, -1, -1)
+            src = self._template_centres[None].expand(B, -1, -1)
             dst = target.mean(2)
             R0, t0_ = umeyama(src.double(), dst.double())
         r6 = matrix_to_rot6d(R0.to(self.dtype)).clone().requires_grad_(True)
@@ -150,8 +150,7 @@ class PatchIK:
             root[:, :3, :3] = rot6d_to_matrix(r6)
             root[:, :3, 3] = t
             surf = self.hand.surface_points(q, self._res_samples, root)  # (B, P, 3)
-            full = self._full_target if self._full_target is not None else tgt_flat
-            resid = _chamfer_nn(surf, full)
+            resid = _chamfer_nn(surf, full_target)
         secs = time.perf_counter() - t0
         r = resid.double().cpu().numpy()
         return IKResult(

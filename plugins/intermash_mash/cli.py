@@ -40,7 +40,6 @@ def render_patches(names, png: Path, n_anchors: int = 128) -> Path:
     from intermash_core import create
     from intermash_core.files import atomic_write_bytes
 
-    from .correspondence import build_correspondence
     from .representation import InterMASH, InterMASHConfig
 
     rep = InterMASH(InterMASHConfig(n_anchors=n_anchors))
@@ -48,10 +47,7 @@ def render_patches(names, png: Path, n_anchors: int = 128) -> Path:
     fig = plt.figure(figsize=(4.2 * len(names), 4.6))
     for k, name in enumerate(names):
         h = create("hands", name, {"dtype": "float64"})
-        c = build_correspondence(
-            h, rep.anchors.numpy(), n_samples=rep.cfg.template_samples, seed=rep.cfg.seed
-        )
-        s = h.surface_samples(c.n_samples, seed=c.sample_seed)
+        c, s, _ = rep.correspondence(h)
         with torch.no_grad():
             pts = h.surface_points(h.template_q[None], s)[0].numpy()
         T = c.canonical

@@ -212,12 +212,11 @@ def _save(path, c: Correspondence):
 def build_correspondence(
     hand,
     anchors: np.ndarray,
-    reference=None,
     n_samples: int = 16384,
     seed: int = 0,
     normal_weight: float = 0.02,
 ) -> Correspondence:
-    """The correspondence of ``hand`` (cached); ``reference`` is the reference hand's embodiment (default: built-in human)."""
+    """The correspondence of ``hand`` to the anchors through the built-in reference hand (cached on disk)."""
     from intermash_core import create
 
     n = len(anchors)
@@ -226,27 +225,25 @@ def build_correspondence(
     path = cache_dir("correspondence") / f"{hand.name}_{key}.npz"
     if path.is_file():
         return _load(path)
-    ref = reference if reference is not None else create("hands", REFERENCE_HAND, {"dtype": "float64"})
-    ref = ref.to(dtype="float64")
-    _, _, _, ref_lab, ref_centres, _ = _patches(ref, n, n_samples, seed, normal_weight)
+    ref = create("hands", REFERENCE_HAND, {"dtype": "float64"})
+    _, _, _, ref_lab, ref_centres, Tr = _patches(ref, n, n_samples, seed, normal_weight)
     # reference order: anchors <-> reference patch centres (canonical frame), linear assignment
     cost = np.linalg.norm(anchors[:, None] - ref_centres[None], axis=-1)
     ai, pj = linear_sum_assignment(cost)
     ref_patch_of_anchor = pj[np.argsort(ai)]  # (n,)
     if h.name == ref.name:
-        _, _, _, lab, centres, T = _patches(h, n, n_samples, seed, normal_weight)
+        lab, centres, T = ref_lab, ref_centres, Tr
         anchor_of_patch = np.empty(n, dtype=np.int64)
         anchor_of_patch[ref_patch_of_anchor] = np.arange(n)
     else:
-        s, pts, can, lab, centres, T = _patches(h, n, n_samples, seed, normal_weight)
+        _, _, _, lab, centres, T = _patches(h, n, n_samples, seed, normal_weight)
         mask = h.keypoint_mask.numpy() & ref.keypoint_mask.numpy()
         bones = skeleton_bones(mask)
         keys = sorted({i for b in bones for i in b})
         kp_h = _kp_canonical(h, T)
-        _, rpts, _, _, rcentres_can, Tr = _patches(ref, n, n_samples, seed, normal_weight)
         kp_r = _kp_canonical(ref, Tr)
         sig_h = skeleton_signatures(centres, kp_h, bones, keys) / _skeleton_length(kp_h, bones)
-        sig_r = skeleton_signatures(rcentres_can, kp_r, bones, keys) / _skeleton_length(kp_r, bones)
+        sig_r = skeleton_signatures(ref_centres, kp_r, bones, keys) / _skeleton_length(kp_r, bones)
         cost = ((sig_r[:, None] - sig_h[None]) ** 2).sum(-1)  # (ref patch, hand patch)
         ri, hj = linear_sum_assignment(cost)
         hand_patch_of_ref = hj[np.argsort(ri)]

@@ -139,7 +139,10 @@ class InterMASH(Representation):
 
     # -- correspondence -----------------------------------------------------------------------------------
     def correspondence(self, hand):
-        key = (hand.name, id(hand))
+        """``(Correspondence, SurfaceSamples, patch sample indices (n, K))`` of ``hand``, built once per hand:
+        ``hand.to(...)`` copies share it (the samples are link-local and are cast where they are used)."""
+        m = getattr(hand, "manifest", None)
+        key = (hand.name, str(m.manifest_path) if m is not None else "")
         if key not in self._corr:
             c = build_correspondence(
                 hand,
@@ -337,7 +340,7 @@ class InterMASH(Representation):
         lay = self.layout
         u, phi = patch_grid(resolution, device=tokens.device, dtype=dt)
         anchors = self.anchors.to(device=tokens.device, dtype=dt)
-        hand_params = tokens[..., lay.group("hand.rotation").start : lay.group("hand.mask").stop]
+        hand_params = self.hand_params(tokens)
         obj_params = tokens[..., lay.group("object.rotation").start : lay.group("object.mask").stop]
         hp = decode_patches(hand_params, anchors, u, phi, self.spec)  # (N, n, R, 3)
         op = decode_patches(obj_params, anchors, u, phi, self.spec)
@@ -352,6 +355,7 @@ class InterMASH(Representation):
         return DecodedGeometry(hp, valid, op, valid.clone(), contact)
 
     def hand_params(self, tokens: torch.Tensor) -> torch.Tensor:
+        """(..., n, T) tokens -> (..., n, P) hand patch parameters (rotation, SH, mask)."""
         lay = self.layout
         return tokens[..., lay.group("hand.rotation").start : lay.group("hand.mask").stop]
 

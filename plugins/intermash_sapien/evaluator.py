@@ -7,7 +7,6 @@ import hashlib
 import json
 import multiprocessing as mp
 import os
-import time
 from collections.abc import Callable, Mapping
 from multiprocessing.connection import wait
 from pathlib import Path
@@ -317,9 +316,3 @@ class SapienEvaluator(Evaluator):
         finally:
             for w in workers:
                 w.stop()
-
-
-def _timed(fn):  # pragma: no cover - convenience for benchmarks
-    t = time.perf_counter()
-    out = fn()
-    return out, time.perf_counter() - t
