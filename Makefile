@@ -15,7 +15,7 @@ export XDG_CACHE_HOME           ?= $(CACHE)/xdg
 export MESA_SHADER_CACHE_DIR    ?= $(CACHE)/mesa
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: install quickstart test test-all lint bench clean
+.PHONY: install quickstart test test-all lint bench data clean
 
 install: $(STAMP)
 
@@ -40,6 +40,21 @@ test-all: install
 lint: install
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+
+# The shipped dataset (data/intermash-synth-v1), regenerated from scratch with its recipes; resumable (a rerun
+# continues the runs in runs/data/). Two local processes per hand (--devices 2, one thread each). Time on 2 cores:
+# docs/data.md.
+DATASET      := intermash-synth-v1
+DATA_HANDS   := allegro barrett shadow human
+DATA_RECIPES := data/recipes/$(DATASET)
+DATA_RUNS    := runs/data/$(DATASET)
+
+data: install
+	for h in $(DATA_HANDS); do \
+	  $(VENV)/bin/intermash data synth --config $(DATA_RECIPES)/$$h.yaml --out $(DATA_RUNS)/$$h --devices 2 || exit 1; \
+	done
+	$(VENV)/bin/intermash data pack $(addprefix $(DATA_RUNS)/,$(DATA_HANDS)) --name $(DATASET) --out data/$(DATASET)
+	$(VENV)/bin/intermash data info data/$(DATASET)
 
 bench: install
 	$(PY) bench/hands.py

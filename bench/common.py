@@ -59,66 +59,84 @@ def write_json(path: str | None, rows: list[dict], **extra) -> None:
     atomic_write_json(Path(path), {"rows": rows, "machine": machine(), **extra})
 
 
-REPO = Path(__file__).resolve().parents[1]
-SYNTH_ROOT = REPO / "runs" / "synth"
+def add_data_arguments(ap, grasps: int) -> None:
+    """``--runs`` (a dataset folder or synthesis run folders; default: the shipped dataset) and ``--grasps``."""
+    from intermash_core.dataset import default_dataset
+
+    ap.add_argument(
+        "--runs",
+        type=Path,
+        default=default_dataset(),
+        help="a dataset folder (default: the shipped data/intermash-synth-v1) or a folder of synthesis runs "
+        "(<runs>/<hand>/raw, eval)",
+    )
+    ap.add_argument("--grasps", type=int, default=grasps, help="grasps per hand (spread over objects)")
 
 
-def synth_grasps(hand: str, n: int, root: Path = SYNTH_ROOT):
-    """Grasps of ``hand`` from an ``intermash data synth`` run in ``root/hand``, spread over its objects.
-
-    Per object the SAPIEN-accepted grasps come first, then the remaining optimised candidates (hand poses
-    in contact with the object that the filter rejected or has not judged yet). Returns ``(chosen, rest,
-    info)``: ``n`` grasps picked round-robin over objects, the grasps not picked (e.g. for training a
-    baseline), and counts.
-    """
+def _candidates(hand: str, root: Path):
+    """All candidates of ``hand`` with their simulator verdicts: ``(GraspBatch, accepted (N,) bool)``."""
     import numpy as np
 
     from intermash_core import GraspBatch, load_grasps
+    from intermash_core.dataset import is_dataset, open_dataset
+    from intermash_core.files import read_jsonl
 
+    if is_dataset(root):
+        ds = open_dataset(root)
+        if hand not in ds.hands:
+            raise SystemExit(f"dataset {root} has no grasps of {hand!r}; it has {', '.join(ds.hands)}")
+        c = ds.load(hand, "candidates")
+        return c, c.extras["success"].astype(bool)
     run = Path(root) / hand
-    raw_files = sorted((run / "raw").glob("*.grasps.safetensors"))
-    if not raw_files:
+    parts, flags = [], []
+    for f in sorted((run / "raw").glob("*.grasps.safetensors")):
+        raw = load_grasps(f)
+        rows = {r["index"]: r for r in read_jsonl(run / "eval" / f.name.split(".")[0] / "results.jsonl")}
+        parts.append(raw)
+        flags.append(np.array([bool(rows.get(i, {}).get("success")) for i in range(len(raw))]))
+    if not parts:
         raise SystemExit(
-            f"no synthesized grasps for {hand!r} in {run}/raw; create them with\n"
+            f"no synthesized grasps for {hand!r} in {run}/raw; give --runs a dataset folder or create them with\n"
             f"  intermash data synth --hand {hand} --objects primitives --out {run}"
         )
-    per_obj = []
-    n_acc = 0
-    for f in raw_files:
-        raw = load_grasps(f)
-        acc_file = run / "accepted" / f.name
-        ok = np.zeros(len(raw), dtype=bool)
-        if acc_file.is_file():
-            acc = load_grasps(acc_file)
-            for j in range(len(acc)):
-                ok |= np.all(np.isclose(raw.joints, acc.joints[j]), axis=1) & np.all(
-                    np.isclose(raw.root_pose, acc.root_pose[j]).reshape(len(raw), -1), axis=1
-                )
-        n_acc += int(ok.sum())
-        per_obj.append((raw, list(np.where(ok)[0]) + list(np.where(~ok)[0]), ok))
-    picked: list[list[int]] = [[] for _ in per_obj]
-    total = sum(len(o[1]) for o in per_obj)
+    return GraspBatch.concatenate(parts), np.concatenate(flags)
+
+
+def synth_grasps(hand: str, n: int, root: Path):
+    """``n`` grasps of ``hand`` spread over objects, from a dataset folder or a folder of synthesis runs.
+
+    Per object the simulator-accepted grasps come first, then the remaining optimised candidates (hand poses in
+    contact with the object that the filter rejected). Returns ``(chosen, rest, info)``: the grasps picked
+    round-robin over objects, the grasps not picked (e.g. for training a baseline), and counts.
+    """
+    import numpy as np
+
+    from intermash_core import GraspBatch
+
+    cands, ok = _candidates(hand, Path(root))
+    by_obj: dict[str, list[int]] = {}
+    for i, o in enumerate(cands.object_ids):
+        by_obj.setdefault(o, []).append(i)
+    orders = [[i for i in ids if ok[i]] + [i for i in ids if not ok[i]] for _, ids in sorted(by_obj.items())]
+    total = len(cands)
     if n > total:
-        raise SystemExit(f"{run} has {total} grasps of {hand!r}; asked for {n}")
+        raise SystemExit(f"{root} has {total} grasps of {hand!r}; asked for {n}")
+    picked: list[int] = []
     k = 0
-    while sum(map(len, picked)) < n:
-        for i, (_, order, _) in enumerate(per_obj):
-            if k < len(order) and sum(map(len, picked)) < n:
-                picked[i].append(order[k])
+    while len(picked) < n:
+        for order in orders:
+            if k < len(order) and len(picked) < n:
+                picked.append(order[k])
         k += 1
-    chosen = GraspBatch.concatenate([o[0].select(p) for o, p in zip(per_obj, picked) if p])
-    rest_parts = [
-        o[0].select(sorted(set(range(len(o[0]))) - set(p)))
-        for o, p in zip(per_obj, picked)
-        if len(p) < len(o[0])
-    ]
-    rest = GraspBatch.concatenate(rest_parts) if rest_parts else None
-    accepted_chosen = sum(int(o[2][p].sum()) for o, p in zip(per_obj, picked) if p)
+    chosen = cands.select(sorted(picked))
+    rest_idx = sorted(set(range(total)) - set(picked))
+    rest = cands.select(rest_idx) if rest_idx else None
     info = {
-        "objects": len(per_obj),
+        "source": str(root),
+        "objects": len(by_obj),
         "candidates": total,
-        "accepted": n_acc,
-        "accepted_in_set": accepted_chosen,
+        "accepted": int(ok.sum()),
+        "accepted_in_set": int(ok[sorted(picked)].sum()),
     }
     return chosen, rest, info
 

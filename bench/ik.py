@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from common import chamfer_l1, print_table, synth_grasps, write_json  # noqa: E402
+from common import add_data_arguments, chamfer_l1, print_table, synth_grasps, write_json  # noqa: E402
 
 from intermash_core import create  # noqa: E402
 from intermash_core.tokens import TokenStats  # noqa: E402
@@ -75,7 +75,7 @@ def main(argv=None) -> int:
     from intermash_ik.ik import IKConfig, PatchIK
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--grasps", type=int, default=256)
+    add_data_arguments(ap, grasps=256)
     ap.add_argument("--hands", default="allegro,barrett,shadow,human")
     ap.add_argument("--noise", type=float, default=0.05)
     ap.add_argument("--global-hand", default="shadow")
@@ -85,7 +85,7 @@ def main(argv=None) -> int:
     objects = create("object_sets", "primitives")
     rows = []
     for h in args.hands.split(","):
-        grasps, _, info = synth_grasps(h, args.grasps)
+        grasps, _, info = synth_grasps(h, args.grasps, args.runs)
         hand = create("hands", h, {"dtype": "float32"})
         hand64 = create("hands", h, {"dtype": "float64"})
         samples = hand64.surface_samples(20_000, seed=11)

@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from common import chamfer_l1, print_table, synth_grasps, write_json  # noqa: E402
+from common import add_data_arguments, chamfer_l1, print_table, synth_grasps, write_json  # noqa: E402
 
 from intermash_core import create  # noqa: E402
 
@@ -49,7 +49,6 @@ class GroundTruth:
     """Dense float64 hand and object surfaces of a grasp set."""
 
     def __init__(self, hand_name: str, grasps, objects):
-        from intermash_data.objects import sample_points
 
         h = create("hands", hand_name, {"dtype": "float64"})
         s = h.surface_samples(GT_POINTS, seed=7)
@@ -66,7 +65,7 @@ class GroundTruth:
         for oid, sc in zip(grasps.object_ids, grasps.object_scales):
             key = (oid, float(sc))
             if key not in cache:
-                cache[key] = sample_points(objects[oid], GT_POINTS, seed=7, scale=float(sc))[0]
+                cache[key] = objects[oid].sample_points(GT_POINTS, seed=7, scale=float(sc))[0]
             self.object.append(cache[key])
 
 
@@ -107,7 +106,7 @@ def measure(rep, name, hand_name, variant, grasps, objects, gt: GroundTruth, res
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--grasps", type=int, default=200)
+    add_data_arguments(ap, grasps=200)
     ap.add_argument("--hands", default="allegro,barrett,shadow,human")
     ap.add_argument("--variant-hand", default="allegro")
     ap.add_argument("--vae-steps", type=int, default=2000)
@@ -117,7 +116,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     hands = args.hands.split(",")
     objects = create("object_sets", "primitives")
-    data = {h: synth_grasps(h, args.grasps) for h in hands}
+    data = {h: synth_grasps(h, args.grasps, args.runs) for h in hands}
     gts = {h: GroundTruth(h, data[h][0], objects) for h in hands}
 
     vae_weights = args.vae_weights

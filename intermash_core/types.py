@@ -160,6 +160,18 @@ class ObjectMesh:
             self.id, np.asarray(self.vertices) * float(scale), np.asarray(self.faces), self.source
         )
 
+    def sample_points(self, n: int, seed: int = 0, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """Area-weighted surface points and their outward normals at ``scale``, deterministic by ``seed``.
+
+        Returns ``(points (n, 3), normals (n, 3))`` (:func:`intermash_core.geometry.sampling.sample_mesh_points`).
+        """
+        import numpy as np
+
+        from .geometry.sampling import sample_mesh_points
+
+        pts, nrm, _ = sample_mesh_points(np.asarray(self.vertices) * float(scale), self.faces, n, seed)
+        return pts, nrm
+
     def to_trimesh(self, scale: float = 1.0):
         import trimesh
 

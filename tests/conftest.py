@@ -22,10 +22,17 @@ os.environ.setdefault("TORCHINDUCTOR_CACHE_DIR", str(REPO / ".cache" / "torchind
 os.environ.setdefault("XDG_CACHE_HOME", str(REPO / ".cache" / "xdg"))
 
 
-def pytest_configure(config):
-    import sys
+def project_plugins() -> list[str]:
+    """The entry-point names of this project's own plugins (``[project.entry-points.intermash]``)."""
+    import tomllib
 
-    sys._called_from_test = True  # noqa: SLF001 - documented marker for plugins that care
+    with open(REPO / "pyproject.toml", "rb") as f:
+        return sorted(tomllib.load(f)["project"]["entry-points"]["intermash"])
+
+
+# The test session loads exactly the project's plugins, whatever else is installed in the environment; a test
+# that installs the example plugin adds it for that test (tests/core/test_example_plugin.py).
+os.environ["INTERMASH_LOAD_PLUGINS"] = ",".join(project_plugins())
 
 
 @pytest.fixture(scope="session")

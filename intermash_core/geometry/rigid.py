@@ -23,13 +23,15 @@ def pose_link_points(T: torch.Tensor, link_index: torch.Tensor, local: torch.Ten
     -------
     Tensor
         (B, P, 3). Computed link by link (one small matmul per link), never materialising a (B, P, 4, 4)
-        gather of the transforms; differentiable in ``T`` and ``local``.
+        gather of the transforms; differentiable in ``T`` and ``local``. Points already grouped by link
+        (``link_index`` non-decreasing) skip the sort and its inverse permutation.
     """
     local = local.to(T)
-    order = torch.argsort(link_index, stable=True)
-    li = link_index[order]
+    presorted = bool((link_index[1:] >= link_index[:-1]).all()) if len(link_index) > 1 else True
+    order = None if presorted else torch.argsort(link_index, stable=True)
+    li = link_index if presorted else link_index[order]
     links, counts = torch.unique_consecutive(li, return_counts=True)
-    pts = local[order]
+    pts = local if presorted else local[order]
     chunks = []
     start = 0
     for lk, n in zip(links.tolist(), counts.tolist()):
@@ -38,6 +40,8 @@ def pose_link_points(T: torch.Tensor, link_index: torch.Tensor, local: torch.Ten
         chunks.append(torch.matmul(x, R.transpose(1, 2)) + t[:, None])  # (B, n, 3)
         start += n
     out = torch.cat(chunks, dim=1)  # (B, P, 3) in sorted order
+    if presorted:
+        return out
     inverse = torch.empty_like(order)
     inverse[order] = torch.arange(len(order), device=order.device)
     return out[:, inverse]

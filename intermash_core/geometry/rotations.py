@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ["rot6d_to_matrix", "matrix_to_rot6d", "axis_angle_to_matrix", "matrix_to_axis_angle", "umeyama"]
+__all__ = [
+    "rot6d_to_matrix",
+    "matrix_to_rot6d",
+    "axis_angle_to_matrix",
+    "matrix_to_axis_angle",
+    "umeyama",
+    "align_vectors",
+]
 
 
 def rot6d_to_matrix(r6: torch.Tensor) -> torch.Tensor:
@@ -74,3 +81,31 @@ def umeyama(src: torch.Tensor, dst: torch.Tensor, weights: torch.Tensor | None =
     R = U @ D @ Vh
     t = mu_d - torch.einsum("bij,bj->bi", R, mu_s)
     return R, t
+
+
+def align_vectors(src: torch.Tensor, dst: torch.Tensor, roll: torch.Tensor) -> torch.Tensor:
+    """(B, 3, 3) rotations taking the unit vector ``src`` (3,) onto ``dst`` (B, 3), then rolling by ``roll`` (B,)
+    radians about ``dst`` (Rodrigues; the antiparallel case rotates by pi about an axis orthogonal to ``src``)."""
+    src = src / src.norm()
+    dst = dst / dst.norm(dim=-1, keepdim=True)
+    v = torch.linalg.cross(src.expand_as(dst), dst)
+    c = (dst * src).sum(-1)
+    K = torch.zeros(dst.shape[0], 3, 3, dtype=dst.dtype, device=dst.device)
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+    eye = torch.eye(3, dtype=dst.dtype, device=dst.device).expand_as(K)
+    R = eye + K + K @ K / (1 + c).clamp_min(1e-6)[:, None, None]
+    # antiparallel case: rotate by pi about any axis orthogonal to src
+    anti = c < -0.9999
+    if anti.any():
+        o = src.new_tensor([1.0, 0, 0]) if abs(float(src[0])) < 0.9 else src.new_tensor([0, 1.0, 0])
+        o = o - (o @ src) * src
+        o = o / o.norm()
+        R[anti] = 2 * torch.outer(o, o) - torch.eye(3, dtype=dst.dtype, device=dst.device)
+    # roll about dst
+    k = dst
+    Kr = torch.zeros_like(K)
+    Kr[:, 0, 1], Kr[:, 0, 2], Kr[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    Kr[:, 1, 0], Kr[:, 2, 0], Kr[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
+    Rr = eye + torch.sin(roll)[:, None, None] * Kr + (1 - torch.cos(roll))[:, None, None] * (Kr @ Kr)
+    return Rr @ R

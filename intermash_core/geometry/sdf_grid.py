@@ -12,7 +12,7 @@ import hashlib
 import numpy as np
 import torch
 
-__all__ = ["SdfGrid", "build_sdf_grid"]
+__all__ = ["SdfGrid", "SdfStack", "build_sdf_grid"]
 
 
 @dataclasses.dataclass
@@ -40,19 +40,75 @@ class SdfGrid:
 
     def __call__(self, points: torch.Tensor) -> torch.Tensor:
         """Signed distance at (..., 3) points -> (...); outside the grid, the distance to the grid box is added."""
-        shape = points.shape[:-1]
-        p = points.reshape(-1, 3)
-        lo, hi = self.lo.to(p), self.hi.to(p)
-        u = (p - lo) / (hi - lo) * 2 - 1  # (P, 3) in [-1, 1]
-        grid = self.values.to(p)[None, None]  # (1, 1, X, Y, Z)
-        # grid_sample takes (x, y, z) -> indexes (W, H, D) = (last, middle, first) dims
-        uv = u[:, [2, 1, 0]].reshape(1, 1, 1, -1, 3)
-        v = torch.nn.functional.grid_sample(
-            grid, uv, mode="bilinear", padding_mode="border", align_corners=True
+        stack = SdfStack(self.values[None], self.lo[None], self.hi[None])
+        return stack(points.reshape(1, -1, 3)).reshape(points.shape[:-1])
+
+
+@dataclasses.dataclass
+class SdfStack:
+    """The SDF grids of K objects (one resolution), sampled in one call: object k's points against grid k.
+
+    Attributes
+    ----------
+    values : Tensor
+        (K, R, R, R) signed distances at grid nodes, indexed [k, x, y, z].
+    lo, hi : Tensor
+        (K, 3) grid bounds per object (m).
+    """
+
+    values: torch.Tensor
+    lo: torch.Tensor
+    hi: torch.Tensor
+
+    def __post_init__(self) -> None:
+        # grid_sample reads (x, y, z) coordinates as (W, H, D) = (last, middle, first) dims: keep a [k, z, y, x]
+        # copy so points need no reordering
+        self._zyx = self.values.permute(0, 3, 2, 1).contiguous()[:, None]  # (K, 1, Z, Y, X)
+
+    @staticmethod
+    def stack(grids: list[SdfGrid]) -> SdfStack:
+        """Stack grids of the same resolution (raises ``ValueError`` naming the resolutions otherwise)."""
+        shapes = {tuple(g.values.shape) for g in grids}
+        if len(shapes) != 1:
+            raise ValueError(f"SDF grids of different resolutions cannot be stacked: {sorted(shapes)}")
+        return SdfStack(
+            torch.stack([g.values for g in grids]),
+            torch.stack([g.lo for g in grids]),
+            torch.stack([g.hi for g in grids]),
         )
-        v = v.reshape(-1)
-        outside = (torch.clamp(p - hi, min=0) + torch.clamp(lo - p, min=0)).norm(dim=-1)
-        return (v + outside).reshape(shape)
+
+    def __len__(self) -> int:
+        return int(self.values.shape[0])
+
+    def to(self, device=None, dtype=None) -> SdfStack:
+        return SdfStack(
+            self.values.to(device=device, dtype=dtype),
+            self.lo.to(device=device, dtype=dtype),
+            self.hi.to(device=device, dtype=dtype),
+        )
+
+    def __call__(self, points: torch.Tensor) -> torch.Tensor:
+        """Signed distance of (K, ..., 3) points, object k's against grid k -> (K, ...).
+
+        Trilinear interpolation inside the grid; outside it, the distance to the grid box is added (a lower
+        bound that keeps the gradient pointing back toward the object). Differentiable in ``points``.
+        """
+        K = points.shape[0]
+        if K != len(self):
+            raise ValueError(f"points for {K} objects, but the stack holds {len(self)} grids")
+        shape = points.shape[:-1]
+        p = points.reshape(K, -1, 3)  # (K, P, 3)
+        lo, hi = self.lo.to(p)[:, None], self.hi.to(p)[:, None]  # (K, 1, 3)
+        u = (p - lo) / (hi - lo) * 2 - 1  # (K, P, 3) in [-1, 1] inside the grid
+        v = torch.nn.functional.grid_sample(
+            self._zyx.to(p),
+            u.reshape(K, 1, 1, -1, 3),
+            mode="bilinear",
+            padding_mode="border",
+            align_corners=True,
+        )  # (K, 1, 1, 1, P)
+        outside = (torch.clamp(p - hi, min=0) + torch.clamp(lo - p, min=0)).norm(dim=-1)  # (K, P)
+        return (v.reshape(K, -1) + outside).reshape(shape)
 
 
 def build_sdf_grid(

@@ -3,7 +3,7 @@
 from .embodiment import HandEmbodiment, SurfaceSamples
 from .evaluator import EvalReport, Evaluator
 from .generator import Generator
-from .objects import GraspFormat, ObjectSet
+from .objects import GraspFormat, ObjectSet, object_set_reference, resolve_object_set
 from .representation import DecodedGeometry, EncodedTokens, FeatureGroup, Representation, TokenLayout
 
 __all__ = [
@@ -19,4 +19,6 @@ __all__ = [
     "EvalReport",
     "ObjectSet",
     "GraspFormat",
+    "resolve_object_set",
+    "object_set_reference",
 ]

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:  # pragma: no cover
     import torch
 
-__all__ = ["HandEmbodiment", "SurfaceSamples", "KEYPOINT_NAMES", "FINGER_NAMES"]
+__all__ = ["HandEmbodiment", "PosedHand", "SurfaceSamples", "KEYPOINT_NAMES", "FINGER_NAMES"]
 
 #: Semantic finger names, thumb first (the order of fingers and fingertips everywhere).
 FINGER_NAMES: tuple[str, ...] = ("thumb", "index", "middle", "ring", "little")
@@ -64,6 +64,30 @@ class SurfaceSamples:
 
     def __len__(self) -> int:
         return int(self.link_index.shape[0])
+
+
+@dataclasses.dataclass
+class PosedHand:
+    """Everything a batch of poses puts in the world, from one forward-kinematics pass (see
+    :meth:`HandEmbodiment.posed`).
+
+    Attributes
+    ----------
+    link_poses : Tensor
+        (B, L, 4, 4).
+    surface : Tensor or None
+        (B, P, 3) the posed ``samples`` (``None`` when no samples were given).
+    contact_candidates : Tensor
+        (B, C, 3).
+    proxy_centres : Tensor
+        (B, S, 3) self-collision sphere centres; ``proxy_radii`` (S,) their radii.
+    """
+
+    link_poses: torch.Tensor
+    surface: torch.Tensor | None
+    contact_candidates: torch.Tensor
+    proxy_centres: torch.Tensor
+    proxy_radii: torch.Tensor
 
 
 class HandEmbodiment(abc.ABC):
@@ -156,9 +180,34 @@ class HandEmbodiment(abc.ABC):
     def contact_candidates(self, q: torch.Tensor, root_pose: torch.Tensor | None = None) -> torch.Tensor:
         """(B, C, 3) contact-candidate points on the palmar side of the finger links."""
 
+    @property
+    @abc.abstractmethod
+    def contact_candidate_links(self) -> torch.Tensor:
+        """(C,) int64 index into :attr:`link_names` of the link each contact candidate moves with."""
+
     @abc.abstractmethod
     def collision_proxies(self, q: torch.Tensor, root_pose: torch.Tensor | None = None) -> tuple:
         """Self-collision proxies: ``(centres (B, S, 3), radii (S,), link_index (S,))`` spheres."""
+
+    @property
+    def proxy_pairs(self) -> torch.Tensor:
+        """(P, 2) int64 pairs of proxy spheres checked for self-collision (default: none)."""
+        import torch
+
+        return torch.zeros(0, 2, dtype=torch.long)
+
+    def posed(
+        self, q: torch.Tensor, root_pose: torch.Tensor | None = None, samples: SurfaceSamples | None = None
+    ) -> PosedHand:
+        """Link poses, surface points, contact candidates and proxy spheres of (B, J) poses in one call.
+
+        The default calls the individual methods (each runs FK); rigid hands override it to run FK once.
+        Differentiable in ``q`` and ``root_pose``.
+        """
+        T = self.link_poses(q, root_pose)
+        surface = self.surface_points(q, samples, root_pose) if samples is not None else None
+        c, r, _ = self.collision_proxies(q, root_pose)
+        return PosedHand(T, surface, self.contact_candidates(q, root_pose), c, r)
 
     @abc.abstractmethod
     def to(self, device=None, dtype=None) -> HandEmbodiment:

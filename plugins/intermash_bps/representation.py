@@ -74,8 +74,6 @@ class BPS(Representation):
     def encode(
         self, hand, grasps: GraspBatch, objects: Mapping[str, ObjectMesh], *, progress=None
     ) -> EncodedTokens:
-        from intermash_data.objects import sample_points
-
         h = hand.to(device=self.device, dtype=self.dtype)
         s = h.surface_samples(self.cfg.hand_points, seed=self.cfg.seed)
         N = len(grasps)
@@ -89,8 +87,8 @@ class BPS(Representation):
             for i in range(sl.start, sl.stop):
                 key = (grasps.object_ids[i], float(grasps.object_scales[i]))
                 if key not in self._objects:
-                    pts, _ = sample_points(
-                        objects[key[0]], self.cfg.object_points, seed=self.cfg.seed, scale=key[1]
+                    pts, _ = objects[key[0]].sample_points(
+                        self.cfg.object_points, seed=self.cfg.seed, scale=key[1]
                     )
                     self._objects[key] = self._nearest(torch.as_tensor(pts)[None])[0]
                 tokens[i, :, 3:] = self._objects[key]

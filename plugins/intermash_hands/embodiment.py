@@ -18,7 +18,7 @@ import torch
 
 from intermash_core.errors import HandAssetError
 from intermash_core.geometry.rigid import invert_rigid, pose_link_points
-from intermash_core.interfaces.embodiment import KEYPOINT_NAMES, HandEmbodiment, SurfaceSamples
+from intermash_core.interfaces.embodiment import KEYPOINT_NAMES, HandEmbodiment, PosedHand, SurfaceSamples
 
 from .derive import SPREAD_ALIGNMENT, fill_manifest
 from .description import RobotDescription, load_description, mirror_description
@@ -368,6 +368,18 @@ class Embodiment(HandEmbodiment):
     def collision_proxies(self, q: torch.Tensor, root_pose: torch.Tensor | None = None):
         c = self._pose_points(self.link_poses(q, root_pose), self._px_link, self._px_local)  # (B, S, 3)
         return c, self._px_radius, self._px_link
+
+    def posed(self, q: torch.Tensor, root_pose: torch.Tensor | None = None, samples=None) -> PosedHand:
+        """One FK pass for link poses, surface samples, contact candidates and proxy spheres."""
+        T = self.link_poses(q, root_pose)  # (B, L, 4, 4)
+        surface = pose_link_points(T, samples.link_index, samples.local) if samples is not None else None
+        return PosedHand(
+            T,
+            surface,
+            self._pose_points(T, self._cc_link, self._cc_local),  # (B, C, 3)
+            self._pose_points(T, self._px_link, self._px_local),  # (B, S, 3)
+            self._px_radius,
+        )
 
     @property
     def proxy_pairs(self) -> torch.Tensor:

@@ -6,6 +6,7 @@ import numpy as np
 import trimesh
 
 from intermash_core.errors import HandAssetError
+from intermash_core.geometry.sampling import sample_surface as _sample
 
 from .description import Geometry, RobotDescription
 
@@ -91,7 +92,8 @@ def merge(meshes: list[trimesh.Trimesh]) -> trimesh.Trimesh:
 def sample_surface(
     meshes: list[trimesh.Trimesh], n: int, seed: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Area-weighted samples over several meshes (deterministic by ``seed``).
+    """Area-weighted samples over several link meshes (:func:`intermash_core.geometry.sampling.sample_surface`)
+    with their face normals.
 
     Returns
     -------
@@ -101,23 +103,10 @@ def sample_surface(
     points : (n, 3) float64
     normals : (n, 3) float64 (face normals)
     """
-    rng = np.random.default_rng(seed)
-    areas = np.concatenate([m.area_faces for m in meshes])
-    owners = np.concatenate([np.full(len(m.faces), i) for i, m in enumerate(meshes)])
-    local_face = np.concatenate([np.arange(len(m.faces)) for m in meshes])
-    p = areas / areas.sum()
-    pick = rng.choice(len(areas), size=n, p=p)
-    u, v = rng.random(n), rng.random(n)
-    su = np.sqrt(u)
-    bary = np.stack([1 - su, su * (1 - v), su * v], axis=1)
-    mesh_index, face_index = owners[pick], local_face[pick]
-    points = np.empty((n, 3))
+    mesh_index, face_index, bary, points = _sample([m.triangles for m in meshes], n, seed)
     normals = np.empty((n, 3))
     for i, m in enumerate(meshes):
         sel = mesh_index == i
-        if not sel.any():
-            continue
-        tri = m.triangles[face_index[sel]]  # (k, 3, 3)
-        points[sel] = np.einsum("kj,kjd->kd", bary[sel], tri)
-        normals[sel] = m.face_normals[face_index[sel]]
-    return mesh_index.astype(np.int64), face_index.astype(np.int64), bary, points, normals
+        if sel.any():
+            normals[sel] = m.face_normals[face_index[sel]]
+    return mesh_index, face_index, bary, points, normals

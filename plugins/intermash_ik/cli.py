@@ -29,7 +29,7 @@ def _cmd_ik(args) -> int:
 
     from intermash_core import save_grasps
     from intermash_core.errors import DataFormatError
-    from intermash_data.token_files import SUFFIX, load_tokens
+    from intermash_core.token_file import SUFFIX, load_tokens
 
     from .ik import IKConfig, solve_shards
 

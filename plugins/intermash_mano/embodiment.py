@@ -343,6 +343,14 @@ class ManoHand(HandEmbodiment):
     def contact_candidates(self, q, root_pose=None):
         return self._pose_points(self.link_poses(q, root_pose), self._cc_link, self._cc_local)
 
+    @property
+    def contact_candidate_links(self):
+        return self._cc_link
+
+    @property
+    def proxy_pairs(self):
+        return self._proxy_pairs
+
     def collision_proxies(self, q, root_pose=None):
         c = self._pose_points(self.link_poses(q, root_pose), self._px_link, self._px_local)
         return c, self._px_radius, self._px_link

@@ -179,9 +179,7 @@ class InterMASH(Representation):
         if key in self._objects:
             return self._objects[key]
         cfg = self.cfg
-        from intermash_data.objects import sample_points
-
-        pts, _ = sample_points(obj, cfg.object_samples, seed=cfg.seed, scale=scale)
+        pts, _ = obj.sample_points(cfg.object_samples, seed=cfg.seed, scale=scale)
         A = self.anchors.numpy()
         K = cfg.points_per_patch
         rng = np.random.default_rng(cfg.seed)

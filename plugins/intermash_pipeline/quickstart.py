@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from intermash_core.files import atomic_write_json
-from intermash_data.synth_job import SynthJobConfig
-from intermash_data.synthesis import SynthesisConfig
+from intermash_synth.job import SynthJobConfig
+from intermash_synth.synthesis import SynthesisConfig
 
 __all__ = ["QuickstartConfig", "run_quickstart"]
 
@@ -72,7 +72,7 @@ def _stage_hands(cfg: QuickstartConfig, out: Path) -> dict:
 
 
 def _stage_synth(cfg: QuickstartConfig, out: Path) -> dict:
-    from intermash_data.synth_job import run_synthesis
+    from intermash_synth.job import run_synthesis
 
     s = dataclasses.replace(cfg.synth, seed=cfg.seed)
     summary = run_synthesis(s, out / "synth")
@@ -96,10 +96,9 @@ def _stage_encode(cfg: QuickstartConfig, out: Path) -> dict:
     import torch
 
     from intermash_core import create, load_grasps
-    from intermash_data.encode_job import EncodeJob, run_encode
-    from intermash_data.objects import sample_points
-    from intermash_data.token_files import SUFFIX, load_tokens
-    from intermash_sapien.cli import resolve_objects
+    from intermash_core.interfaces import resolve_object_set
+    from intermash_core.token_file import SUFFIX, load_tokens
+    from intermash_tokens.encode_job import EncodeJob, run_encode
 
     src = _grasps_to_encode(out)
     t = time.perf_counter()
@@ -110,7 +109,7 @@ def _stage_encode(cfg: QuickstartConfig, out: Path) -> dict:
     rep = create("representations", cfg.representation)
     h = create("hands", g.hand, {"dtype": "float64"})
     samples = h.surface_samples(20_000, seed=cfg.seed)
-    objects = resolve_objects(None, g.meta)
+    objects = resolve_object_set(None, g.meta)
     object_gt = {}  # (object id, scale) -> ground-truth object points, shared by the grasps on one object
     hand_cd, obj_cd = [], []
     from scipy.spatial import cKDTree
@@ -125,7 +124,7 @@ def _stage_encode(cfg: QuickstartConfig, out: Path) -> dict:
             o = dec.object_points[i].reshape(-1, 3).numpy()
             key = (sh.object_ids[i], float(sh.object_scales[i]))
             if key not in object_gt:
-                object_gt[key] = sample_points(objects[key[0]], 20_000, seed=cfg.seed, scale=key[1])[0]
+                object_gt[key] = objects[key[0]].sample_points(20_000, seed=cfg.seed, scale=key[1])[0]
             og = object_gt[key]
             obj_cd.append(cKDTree(og).query(o)[0].mean() + cKDTree(o).query(og)[0].mean())
     return {
@@ -141,7 +140,7 @@ def _stage_encode(cfg: QuickstartConfig, out: Path) -> dict:
 
 def _stage_ik(cfg: QuickstartConfig, out: Path) -> dict:
     from intermash_core import save_grasps
-    from intermash_data.token_files import SUFFIX, load_tokens
+    from intermash_core.token_file import SUFFIX, load_tokens
     from intermash_ik.ik import solve_shards
 
     shards = [load_tokens(f) for f in sorted((out / "tokens").rglob(f"*{SUFFIX}"))]
@@ -161,7 +160,7 @@ def _stage_ik(cfg: QuickstartConfig, out: Path) -> dict:
 
 def _stage_eval_ik(cfg: QuickstartConfig, out: Path) -> dict:
     from intermash_core import create, load_grasps
-    from intermash_sapien.cli import resolve_objects
+    from intermash_core.interfaces import resolve_object_set
 
     g = load_grasps(out / "ik.grasps.safetensors")
     ev = create(
@@ -170,7 +169,7 @@ def _stage_eval_ik(cfg: QuickstartConfig, out: Path) -> dict:
         {"protocol": cfg.synth.protocol, "workers": cfg.synth.workers, "seed": cfg.seed},
     )
     hand = create("hands", g.hand, {"dtype": "float64"})
-    rep = ev.evaluate(hand, g, resolve_objects(None, g.meta), out_dir=out / "eval_ik")
+    rep = ev.evaluate(hand, g, resolve_object_set(None, g.meta), out_dir=out / "eval_ik")
     s = rep.summary
     return {
         "protocol": cfg.synth.protocol,

@@ -5,45 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-__all__ = ["add_commands", "resolve_objects"]
-
-
-def resolve_objects(spec: str | None, meta: dict):
-    """The object set for a grasp file: ``--objects`` (a registered set name or a mesh folder), else the file's
-    ``meta['objects']`` (``{"set": name, "options": {...}}``), else the built-in ``primitives``."""
-    from intermash_core import create
-    from intermash_core.registry import get_registry
-
-    if spec:
-        if spec in get_registry().names("object_sets"):
-            return create("object_sets", spec)
-        if Path(spec).exists():
-            # keep the grasp file's mesh-folder options (e.g. centre: false) and only replace the path
-            o = meta.get("objects") or {}
-            opts = dict(o.get("options") or {}) if o.get("set") == "mesh_folder" else {}
-            return create("object_sets", "mesh_folder", {**opts, "path": str(spec)})
-        from intermash_core.errors import UnknownComponentError
-
-        raise UnknownComponentError(
-            "object set", spec, get_registry().names("object_sets") + ["<a mesh folder>"]
-        )
-    o = meta.get("objects")
-    if isinstance(o, dict) and "set" in o:
-        return create("object_sets", o["set"], o.get("options") or None)
-    return create("object_sets", "primitives")
-
-
-def objects_reference(spec: str | None, meta: dict) -> dict | None:
-    """The ``{"set", "options"}`` reference that :func:`resolve_objects` resolves (to store in derived files)."""
-    from intermash_core.registry import get_registry
-
-    if not spec:
-        return meta.get("objects")
-    if spec in get_registry().names("object_sets"):
-        return {"set": spec, "options": None}
-    o = meta.get("objects") or {}
-    opts = dict(o.get("options") or {}) if o.get("set") == "mesh_folder" else {}
-    return {"set": "mesh_folder", "options": {**opts, "path": str(Path(spec).resolve())}}
+__all__ = ["add_commands"]
 
 
 def add_commands(subparsers) -> None:
@@ -69,10 +31,11 @@ def _cmd_eval(args) -> int:
     from intermash_core import create, load_grasps
     from intermash_core.cli import console
     from intermash_core.files import atomic_write_json
+    from intermash_core.interfaces import resolve_object_set
 
     grasps = load_grasps(args.grasps)
     hand = create("hands", args.hand or grasps.hand, {"dtype": "float64"})
-    objects = resolve_objects(args.objects, grasps.meta)
+    objects = resolve_object_set(args.objects, grasps.meta)
     if args.protocol == "geometric":
         ev = create("evaluators", "geometric", {"seed": args.seed})
     else:

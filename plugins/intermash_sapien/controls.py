@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from intermash_core.geometry.sampling import sample_mesh_points
 from intermash_core.types import GraspBatch
 
 from .protocols import closing_targets
@@ -74,13 +75,8 @@ def moved_away(
 
 
 def _even_points(mesh, n: int) -> np.ndarray:
-    """Deterministic area-weighted surface samples."""
-    rng = np.random.default_rng(0)
-    f = rng.choice(len(mesh.faces), size=n, p=mesh.area_faces / mesh.area_faces.sum())
-    u, v = rng.random(n), rng.random(n)
-    su = np.sqrt(u)
-    w = np.stack([1 - su, su * (1 - v), su * v], 1)
-    return np.einsum("nj,njd->nd", w, mesh.triangles[f])
+    """Deterministic area-weighted surface samples (n, 3)."""
+    return sample_mesh_points(mesh.vertices, mesh.faces, n, seed=0)[0]
 
 
 def opened(hand, grasps: GraspBatch, spec: dict) -> GraspBatch:

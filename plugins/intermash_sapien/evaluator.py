@@ -46,28 +46,13 @@ def inputs_hash(hand_name: str, grasps: GraspBatch) -> str:
     return h.hexdigest()[:16]
 
 
-def _hand_ref(hand):
-    manifest = getattr(hand, "manifest", None)
-    if manifest is not None and manifest.manifest_path.is_file():
-        return ("manifest", str(manifest.manifest_path))
-    return ("object", hand)
-
-
-def _load_hand(ref):
-    if ref[0] == "manifest":
-        from intermash_hands.embodiment import load_embodiment
-
-        return load_embodiment(ref[1], dtype="float64")
-    return ref[1].to(dtype="float64")
-
-
 class _Evaluation:
     """State shared by the in-process path and worker processes."""
 
-    def __init__(self, hand_ref, spec, seed):
+    def __init__(self, hand, spec, seed):
         from .scene import HandPhysics
 
-        self.hand = _load_hand(hand_ref)
+        self.hand = hand.to(dtype="float64")
         self.hp = HandPhysics.from_embodiment(self.hand)
         self.spec = spec
         self.seed = seed
@@ -76,6 +61,7 @@ class _Evaluation:
 
     def add_object(self, oid, parts, vertices, faces):
         self.objects[oid] = (parts, vertices, faces)
+        self._queries = {}  # a replaced mesh must not keep the old one's distance queries
 
     def run(self, index, q, root, oid, scale) -> dict:
         from intermash_core.geometry.mesh_query import MeshQuery
@@ -105,11 +91,11 @@ class _Evaluation:
         return res.to_json()
 
 
-def _worker_main(conn, hand_ref, spec, seed):
+def _worker_main(conn, hand, spec, seed):
     import torch
 
     torch.set_num_threads(1)  # one core per worker: the workers are the parallelism
-    ev = _Evaluation(hand_ref, spec, seed)
+    ev = _Evaluation(hand, spec, seed)
     conn.send(("ready",))
     while True:
         msg = conn.recv()
@@ -122,9 +108,9 @@ def _worker_main(conn, hand_ref, spec, seed):
 
 
 class _Worker:
-    def __init__(self, ctx, hand_ref, spec, seed):
+    def __init__(self, ctx, hand, spec, seed):
         self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_worker_main, args=(child, hand_ref, spec, seed), daemon=True)
+        self.proc = ctx.Process(target=_worker_main, args=(child, hand, spec, seed), daemon=True)
         self.proc.start()
         child.close()
         self.objects: set[str] = set()
@@ -150,8 +136,32 @@ class _Worker:
             self.proc.kill()
 
 
+class _Pool:
+    """Worker processes for one hand, kept across ``evaluate`` calls (started once per job)."""
+
+    def __init__(self, hand, spec, seed, n: int):
+        self.ctx = mp.get_context("spawn")
+        self.hand, self.spec, self.seed = hand, spec, seed
+        self.workers = [_Worker(self.ctx, hand, spec, seed) for _ in range(n)]
+
+    def replace(self, w: _Worker) -> _Worker:
+        k = self.workers.index(w)
+        self.workers[k] = _Worker(self.ctx, self.hand, self.spec, self.seed)
+        return self.workers[k]
+
+    def close(self) -> None:
+        for w in self.workers:
+            w.stop()
+        self.workers = []
+
+
 class SapienEvaluator(Evaluator):
-    """SAPIEN (CPU PhysX) evaluation under the ``dro`` or ``dexgraspnet`` protocol."""
+    """SAPIEN (CPU PhysX) evaluation under the ``dro`` or ``dexgraspnet`` protocol.
+
+    Worker processes start on the first ``evaluate`` that needs them and are kept for later calls with the
+    same hand (a synthesis job evaluates chunk after chunk with one pool); :meth:`close` (or leaving a
+    ``with`` block) stops them.
+    """
 
     name = "sapien"
 
@@ -161,6 +171,20 @@ class SapienEvaluator(Evaluator):
         self.spec_hash = spec_hash(self.spec)
         if self.cfg.workers < 0:
             raise ConfigError(f"workers must be >= 0, got {self.cfg.workers}")
+        self._pool: _Pool | None = None
+        self._pool_key = None
+
+    def close(self) -> None:
+        """Stop the worker processes (a later ``evaluate`` starts new ones)."""
+        if self._pool is not None:
+            self._pool.close()
+        self._pool, self._pool_key = None, None
+
+    def __del__(self):  # pragma: no cover - best effort at interpreter exit
+        try:
+            self.close()
+        except Exception:
+            pass
 
     def evaluate(
         self,
@@ -169,6 +193,7 @@ class SapienEvaluator(Evaluator):
         objects: Mapping[str, ObjectMesh],
         out_dir=None,
         progress: Callable[[int, int], None] | None = None,
+        indices=None,
     ) -> EvalReport:
         from intermash_core.geometry.convex import convex_parts
 
@@ -178,6 +203,9 @@ class SapienEvaluator(Evaluator):
                 f"{list(hand.joint_names)[:4]}...; convert them to the hand's joint order first"
             )
         n = len(grasps)
+        wanted = list(range(n)) if indices is None else sorted({int(i) for i in indices})
+        if wanted and (wanted[0] < 0 or wanted[-1] >= n):
+            raise EvaluationError(f"indices must lie in [0, {n}), got {wanted[0]}..{wanted[-1]}")
         done: dict[int, GraspResult] = {}
         results_path = None
         if out_dir is not None:
@@ -209,7 +237,7 @@ class SapienEvaluator(Evaluator):
         missing = [oid for oid in set(grasps.object_ids) if oid not in objects]
         if missing:
             raise EvaluationError(f"grasps refer to objects not in the object set: {sorted(missing)[:5]}")
-        pending = [i for i in range(n) if i not in done]
+        pending = [i for i in wanted if i not in done]
         # group by object (and scale) so worker caches stay warm
         pending.sort(key=lambda i: (grasps.object_ids[i], grasps.object_scales[i], i))
         parts, decompose_s = {}, {}
@@ -222,6 +250,7 @@ class SapienEvaluator(Evaluator):
         first_of_object = {}
         for i in pending:
             first_of_object.setdefault(grasps.object_ids[i], i)
+        total = len(wanted)
 
         def record(row):
             r = GraspResult.from_json(row)
@@ -233,18 +262,17 @@ class SapienEvaluator(Evaluator):
             if results_path is not None:
                 append_jsonl(results_path, [r.to_json()])
             if progress is not None:
-                progress(len(done), n)
+                progress(sum(1 for i in wanted if i in done), total)
 
         if progress is not None:
-            progress(len(done), n)
-        ref = _hand_ref(hand)
+            progress(total - len(pending), total)
         if pending and self.cfg.workers == 0:
             import torch
 
             threads = torch.get_num_threads()
             torch.set_num_threads(1)  # as in the workers: results do not depend on how grasps are distributed
             try:
-                ev = _Evaluation(ref, self.spec, self.cfg.seed)
+                ev = _Evaluation(hand, self.spec, self.cfg.seed)
                 for oid, p in parts.items():
                     ev.add_object(oid, p, objects[oid].vertices, objects[oid].faces)
                 for i in pending:
@@ -260,17 +288,29 @@ class SapienEvaluator(Evaluator):
             finally:
                 torch.set_num_threads(threads)
         elif pending:
-            self._run_workers(ref, grasps, objects, parts, pending, record)
-        results = [done[i] for i in range(n)]
-        summary = summarize(results, grasps, self.spec["protocol"], self.spec_hash)
-        if out_dir is not None:
+            self._run_workers(hand, grasps, objects, parts, pending, record)
+        results = [done[i] for i in wanted]
+        sub = grasps if indices is None else grasps.select(wanted)
+        local = (
+            [dataclasses.replace(r, index=k) for k, r in enumerate(results)]
+            if indices is not None
+            else results
+        )
+        summary = summarize(local, sub, self.spec["protocol"], self.spec_hash)
+        if out_dir is not None and indices is None:
             atomic_write_json(Path(out_dir) / "summary.json", summary.to_json())
         return EvalReport(results, summary)
 
-    def _run_workers(self, ref, grasps, objects, parts, pending, record):
-        ctx = mp.get_context("spawn")
-        n_workers = max(1, min(self.cfg.workers, len(pending)))
-        workers = [_Worker(ctx, ref, self.spec, self.cfg.seed) for _ in range(n_workers)]
+    def _pool_for(self, hand, n_workers: int) -> _Pool:
+        key = (hand.name, id(hand), getattr(getattr(hand, "manifest", None), "manifest_path", None))
+        if self._pool is None or self._pool_key != key:
+            self.close()
+            self._pool, self._pool_key = _Pool(hand, self.spec, self.cfg.seed, n_workers), key
+        return self._pool
+
+    def _run_workers(self, hand, grasps, objects, parts, pending, record):
+        pool = self._pool_for(hand, max(1, self.cfg.workers))
+        workers = pool.workers[: max(1, min(len(pool.workers), len(pending)))]
         queue = list(pending)
         try:
 
@@ -279,9 +319,10 @@ class SapienEvaluator(Evaluator):
                     return
                 i = queue.pop(0)
                 oid = grasps.object_ids[i]
-                if oid not in w.objects:
+                key = (oid, _mesh_key(objects[oid]))
+                if key not in w.objects:
                     w.conn.send(("object", oid, parts[oid], objects[oid].vertices, objects[oid].faces))
-                    w.objects.add(oid)
+                    w.objects.add(key)
                 w.conn.send(
                     ("grasp", i, grasps.joints[i], grasps.root_pose[i], oid, float(grasps.object_scales[i]))
                 )
@@ -307,12 +348,22 @@ class SapienEvaluator(Evaluator):
                             ).to_json()
                         )
                         k = workers.index(w)
-                        workers[k] = _Worker(ctx, ref, self.spec, self.cfg.seed)
+                        workers[k] = pool.replace(w)
                         dispatch(workers[k])
                         continue
                     w.inflight = None
                     record(msg[1])
                     dispatch(w)
-        finally:
-            for w in workers:
-                w.stop()
+        except BaseException:
+            self.close()  # workers may hold unanswered requests: never reuse them
+            raise
+
+
+def _mesh_key(obj) -> str:
+    """A cheap identity of an object's mesh (workers cache meshes by id and this key)."""
+    import hashlib
+
+    v = np.ascontiguousarray(obj.vertices[:64], dtype=np.float64)
+    return hashlib.sha1(
+        v.tobytes() + str(len(obj.vertices)).encode() + str(len(obj.faces)).encode()
+    ).hexdigest()[:12]

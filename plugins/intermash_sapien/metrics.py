@@ -5,15 +5,14 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from intermash_core.metrics import joint_diversity
 from intermash_core.types import EvalSummary, GraspBatch, GraspResult
 
 __all__ = ["summarize"]
 
 
 def _std_mean(x: np.ndarray, ddof: int) -> float:
-    if len(x) <= ddof:
-        return float("nan")
-    return float(np.std(x, axis=0, ddof=ddof).mean())
+    return joint_diversity(x, ddof)
 
 
 def summarize(results: list[GraspResult], grasps: GraspBatch, protocol: str, spec_hash: str) -> EvalSummary:

@@ -51,6 +51,7 @@ def closing_targets(
         pos, axes = hand.joint_frames(qt, root)  # (1, J, 3)
         kp = hand.keypoints(qt, root)[0]  # (K, 3)
     palm_n = root[0, :3, :3] @ hand.palm_normal.to(dt)
+    rule = g.get("closing_rule", "palm_axis")
     fingers = _joint_fingers(hand)
     lo, hi = hand.lower.double().numpy(), hand.upper.double().numpy()
     outer, inner = q.astype(np.float64).copy(), q.astype(np.float64).copy()
@@ -60,12 +61,15 @@ def closing_targets(
         if name in mimic or name not in fingers:
             continue
         a = axes[0, j]
-        if abs(float(a @ palm_n)) > float(g["spread_alignment"]):
-            continue
         p = pos[0, j]
         tip = kp[KEYPOINT_NAMES.index(f"{fingers[name]}_tip")]
-        n = torch.linalg.cross(a, tip - p)
-        o = -p / p.norm().clamp_min(1e-9)
+        n = torch.linalg.cross(a, tip - p)  # the tip's motion when the joint angle increases
+        o = -p / p.norm().clamp_min(1e-9)  # toward the object centre
+        if rule == "palm_axis":
+            if abs(float(a @ palm_n)) > float(g["spread_alignment"]):
+                continue
+        elif abs(float(n @ o)) < float(g["motion_alignment"]) * float(n.norm()):
+            continue  # the tip moves (nearly) tangentially to the object: a spread joint at this pose
         s = 1.0 if float(n @ o) >= 0 else -1.0
         sign[j] = s
         close_lim, open_lim = (hi[j], lo[j]) if s > 0 else (lo[j], hi[j])

@@ -30,7 +30,7 @@ def _cmd_train(args) -> int:
 
     from intermash_core import create, load_grasps
     from intermash_core.grasp_file import grasp_files
-    from intermash_sapien.cli import resolve_objects
+    from intermash_core.interfaces import resolve_object_set
 
     from .representation import VAEConfig, VAERepresentation, collect_patches, train_vae
 
@@ -42,7 +42,7 @@ def _cmd_train(args) -> int:
         if args.max_grasps:
             b = b.select(np.arange(min(len(b), args.max_grasps)))
         data.append((create("hands", b.hand, {"dtype": "float32"}), b))
-    objects = resolve_objects(args.objects, data[0][1].meta)
+    objects = resolve_object_set(args.objects, data[0][1].meta)
     patches = collect_patches(rep, data, objects)
     out = train_vae(patches, args.out, cfg, max_steps=args.steps)
     print(f"trained on {len(patches)} patches; weights: {out} (config {Path(out).with_suffix('.json')})")

@@ -20,16 +20,34 @@ def _pip(*args):
 
 @pytest.fixture(scope="module")
 def installed_example():
+    import os
+
     r = _pip("install", "--no-deps", "--no-build-isolation", "--no-index", "-q", str(EXAMPLE))
     if r.returncode != 0:
         r = _pip("install", "--no-deps", "-q", str(EXAMPLE))
     assert r.returncode == 0, r.stderr
     from intermash_core.plugins import reset_plugin_manager
 
+    from ..conftest import project_plugins
+
+    before = os.environ["INTERMASH_LOAD_PLUGINS"]
+    os.environ["INTERMASH_LOAD_PLUGINS"] = ",".join(project_plugins() + ["example"])
     reset_plugin_manager()
     yield
+    os.environ["INTERMASH_LOAD_PLUGINS"] = before
     _pip("uninstall", "-y", "-q", "intermash-example-plugin")
     reset_plugin_manager()
+
+
+def test_session_loads_only_the_project_plugins():
+    """An entry point installed in the environment but not part of the project is not loaded by the tests."""
+    from intermash_core.plugins import get_plugin_manager, reset_plugin_manager
+
+    from ..conftest import project_plugins
+
+    reset_plugin_manager()
+    names = sorted(n for n, _ in get_plugin_manager().list_name_plugin())
+    assert names == project_plugins()
 
 
 def test_example_plugin_appears_in_intermash_plugins(installed_example):

@@ -17,7 +17,7 @@ class TestPrimitives(ObjectSetContract):
 
 
 def test_primitives_cover_the_kinds_sizes_and_a_fixed_split():
-    from intermash_data.objects import KINDS
+    from intermash_objects.objects import KINDS
 
     s = create("object_sets", "primitives")
     assert len(s.ids()) == 6 * len(KINDS) and len(s.ids("test")) == len(KINDS)
@@ -34,11 +34,9 @@ def test_primitives_cover_the_kinds_sizes_and_a_fixed_split():
 
 
 def test_point_clouds_are_deterministic():
-    from intermash_data.objects import sample_points
-
     o = create("object_sets", "primitives")["torus_00"]
-    p1, n1 = sample_points(o, 500, seed=3)
-    p2, _ = sample_points(o, 500, seed=3)
+    p1, n1 = o.sample_points(500, seed=3)
+    p2, _ = o.sample_points(500, seed=3)
     np.testing.assert_array_equal(p1, p2)
     np.testing.assert_allclose(np.linalg.norm(n1, axis=1), 1, atol=1e-9)
 

@@ -1,32 +1,37 @@
-"""Grasp synthesis: energies, determinism, the resumable job with SAPIEN filtering."""
+"""Grasp synthesis: energies, determinism, batching over objects, the resumable job with simulation filtering,
+and its scale-out over processes."""
 
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 import torch
 
-from intermash_core import create
+from intermash_core import create, load_grasps
 
 
-def _synth(hand="allegro", iters=150, B=6, seed=0):
-    from intermash_core.geometry.sdf_grid import build_sdf_grid
-    from intermash_data.synthesis import GraspSynthesizer, SynthesisConfig
+def _synth(ids=("cylinder_01",), iters=150, M=6, seed=0, hand="allegro", **cfg):
+    from intermash_core.geometry.sdf_grid import SdfStack, build_sdf_grid
+    from intermash_synth.job import _hull_samples, _object_generator
+    from intermash_synth.synthesis import GraspSynthesizer, SynthesisConfig
 
-    o = create("object_sets", "primitives")["cylinder_01"]
-    hull = o.to_trimesh().convex_hull
-    rng = np.random.default_rng(0)
-    face = rng.choice(len(hull.faces), 500, p=hull.area_faces / hull.area_faces.sum())
-    pts = hull.triangles[face].mean(1)
-    syn = GraspSynthesizer(create("hands", hand, {"dtype": "float32"}), SynthesisConfig(iterations=iters))
+    objs = create("object_sets", "primitives")
+    order = objs.ids("train")
+    grids = [build_sdf_grid(objs[o].vertices, objs[o].faces) for o in ids]
+    hulls = [_hull_samples(objs[o], seed, order.index(o)) for o in ids]
+    syn = GraspSynthesizer(
+        create("hands", hand, {"dtype": "float32"}), SynthesisConfig(iterations=iters, **cfg)
+    )
     return syn.optimize(
-        build_sdf_grid(o.vertices, o.faces),
-        pts,
-        hull.face_normals[face],
-        B,
-        torch.Generator().manual_seed(seed),
+        SdfStack.stack(grids),
+        [h[0] for h in hulls],
+        [h[1] for h in hulls],
+        M,
+        [_object_generator(seed, order.index(o)) for o in ids],
     )
 
 
@@ -34,28 +39,148 @@ def test_optimisation_lowers_the_energy_and_is_deterministic():
     short = _synth(iters=5)
     long = _synth(iters=150)
     again = _synth(iters=150)
-    assert np.median(long.energy["E"]) < np.median(short.energy["E"])
+    # the annealed optimiser lowers the median energy by a large factor in 150 steps
+    assert np.median(long.energy["E"]) < 0.5 * np.median(short.energy["E"])
     np.testing.assert_array_equal(long.joints, again.joints)
-    for k in ("E_fc", "E_dis", "E_pen", "E_spen", "E_joints"):
-        assert np.isfinite(long.energy[k]).all()
+    np.testing.assert_array_equal(long.root_pose, again.root_pose)
     assert long.energy["E_joints"].max() < 0.05
+    # the returned energy terms are the energy of the returned poses (not of an earlier iterate)
+    total = (
+        long.energy["E_fc"]
+        + 100 * long.energy["E_dis"]
+        + 100 * long.energy["E_pen"]
+        + 10 * long.energy["E_spen"]
+        + long.energy["E_joints"]
+    )
+    np.testing.assert_allclose(total, long.energy["E"], rtol=1e-5)
+
+
+def test_an_objects_grasps_do_not_depend_on_its_batch_mates():
+    """Each object has its own generator and RMSProp statistics: optimising it alone or beside another object
+    gives the same grasps."""
+    alone = _synth(ids=("box_00",), iters=40, M=4)
+    together = _synth(ids=("cylinder_01", "box_00"), iters=40, M=4)
+    np.testing.assert_allclose(together.joints[4:], alone.joints, atol=1e-5)
+    np.testing.assert_allclose(together.root_pose[4:], alone.root_pose, atol=1e-5)
+    assert not np.allclose(together.joints[:4], alone.joints, atol=1e-3)
+
+
+def test_init_joints_and_contact_links_are_checked():
+    from intermash_core.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="init_joints names joints \\['nope'\\]"):
+        _synth(iters=1, init_joints={"nope": 0.1})
+    with pytest.raises(ConfigError, match="contact_links names \\['palm_of_nothing'\\]"):
+        _synth(iters=1, contact_links=["palm_of_nothing"])
+
+
+def test_init_joints_set_the_initial_pose():
+    """With no iterations and no joint noise, the returned joints are the initial pose (clamped to limits)."""
+    h = create("hands", "allegro", {"dtype": "float32"})
+    res = _synth(iters=0, M=3, joint_noise=0.0, init_joints={"joint_13.0": 0.9})
+    j = h.joint_names.index("joint_13.0")
+    np.testing.assert_allclose(res.joints[:, j], 0.9, atol=1e-6)
+    k = h.joint_names.index("joint_1.0")
+    np.testing.assert_allclose(res.joints[:, k], float(h.template_q[k]), atol=1e-6)
+
+
+def test_job_config_is_validated():
+    from intermash_core.errors import ConfigError
+    from intermash_synth.job import SynthJobConfig
+
+    for field, value, match in [
+        ("per_object", 0, "per_object must be >= 1"),
+        ("workers", -3, "workers must be >= 0"),
+        ("split", "validation", "split must be train, test or all"),
+    ]:
+        with pytest.raises(ConfigError, match=match):
+            SynthJobConfig(**{field: value}).validate()
 
 
 @pytest.mark.sapien
 def test_synth_job_filters_and_resumes(tmp_path):
-    from intermash_data.synth_job import SynthJobConfig, run_synthesis
-    from intermash_data.synthesis import SynthesisConfig
+    from intermash_synth.job import SynthJobConfig, run_synthesis
+    from intermash_synth.synthesis import SynthesisConfig
 
     cfg = SynthJobConfig(
-        hand="barrett", per_object=6, max_objects=2, workers=0, synthesis=SynthesisConfig(iterations=200)
+        hand="barrett",
+        per_object=6,
+        max_objects=2,
+        workers=0,
+        batch_objects=2,
+        synthesis=SynthesisConfig(iterations=200),
     )
     s = run_synthesis(cfg, tmp_path)
-    assert s["candidates"] == 12 and 0 <= s["accepted"] <= 12
-    assert s["success_after"] == 1.0 or s["accepted"] == 0
-    assert (tmp_path / "summary.json").is_file() and (tmp_path / "config.yaml").is_file()
-    raw = sorted((tmp_path / "raw").glob("*.grasps.safetensors"))
-    assert len(raw) == 2
-    mtimes = [p.stat().st_mtime_ns for p in raw]
+    raw = load_grasps(tmp_path / "raw" / "chunk_00000.grasps.safetensors")
+    rows = [
+        json.loads(line)
+        for line in (tmp_path / "eval" / "chunk_00000" / "results.jsonl").read_text().splitlines()
+    ]
+    assert s["candidates"] == len(raw) == 12 and len(rows) == 12
+    # accepted = exactly the candidates the simulator kept, and the merged file holds them in order
+    ok = sorted(r["index"] for r in rows if r["success"])
+    assert s["accepted"] == len(ok)
+    if ok:
+        merged = load_grasps(tmp_path / "grasps.grasps.safetensors")
+        np.testing.assert_array_equal(merged.joints, raw.joints[ok])
+        assert s["success_after"] == 1.0  # the deterministic simulator keeps every accepted grasp
+    assert set(raw.object_ids) == {"box_00", "torus_00"}  # 2 objects spread over the 55-object train split
+    mtime = (tmp_path / "raw" / "chunk_00000.grasps.safetensors").stat().st_mtime_ns
     again = run_synthesis(cfg, tmp_path)  # resume: nothing is optimised again
-    assert [p.stat().st_mtime_ns for p in raw] == mtimes and again["accepted"] == s["accepted"]
-    assert json.loads((tmp_path / "summary.json").read_text())["candidates"] == 12
+    assert (tmp_path / "raw" / "chunk_00000.grasps.safetensors").stat().st_mtime_ns == mtime
+    assert again["accepted"] == s["accepted"]
+    # a rerun with settings that change the results is refused, naming the field
+    from intermash_core.errors import UsageError
+
+    with pytest.raises(UsageError, match="per_object"):
+        run_synthesis(SynthJobConfig(**{**cfg.__dict__, "per_object": 7}), tmp_path)
+
+
+@pytest.mark.sapien
+def test_bad_meshes_are_all_reported_before_any_work(tmp_path):
+    import trimesh
+
+    from intermash_core.errors import ObjectAssetError
+    from intermash_synth.job import SynthJobConfig, run_synthesis
+
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    trimesh.creation.box(extents=[0.05, 0.05, 0.05]).export(meshes / "good.stl")
+    for name in ("flat", "open"):
+        m = trimesh.creation.box(extents=[0.05, 0.05, 0.05])
+        m.faces = m.faces[:-4]  # not watertight, not repairable by hole filling of 4 faces? -> checked below
+        (meshes / f"{name}.obj").write_text("v 0 0 0\nv 0.05 0 0\nv 0 0.05 0\nf 1 2 3\n")
+    cfg = SynthJobConfig(hand="barrett", objects=str(meshes), split="all", per_object=2, workers=0)
+    with pytest.raises(ObjectAssetError) as e:
+        run_synthesis(cfg, tmp_path / "out")
+    assert "2 of 3 objects" in str(e.value) and "flat" in str(e.value) and "open" in str(e.value)
+    assert not (tmp_path / "out" / "raw").exists() or not any((tmp_path / "out" / "raw").iterdir())
+
+
+@pytest.mark.sapien
+def test_two_processes_give_the_same_merged_output_as_one(tmp_path):
+    """`intermash data synth --devices 2` (Lightning Fabric, two local ranks) merges to the same files as one."""
+    common = [
+        "data", "synth", "--hand", "barrett", "--per-object", "3",
+        "max_objects=4", "batch_objects=1", "workers=0", "threads=1", "recheck=false",
+        "synthesis.iterations=30",
+    ]  # fmt: skip
+    exe = [sys.executable, "-m", "intermash_core.cli"]
+    one = subprocess.run([*exe, *common, "--out", str(tmp_path / "one")], capture_output=True, text=True)
+    assert one.returncode == 0, one.stderr[-2000:]
+    two = subprocess.run(
+        [*exe, *common, "--devices", "2", "--out", str(tmp_path / "two")], capture_output=True, text=True
+    )
+    assert two.returncode == 0, two.stderr[-2000:]
+    a = load_grasps(tmp_path / "one" / "grasps.grasps.safetensors")
+    b = load_grasps(tmp_path / "two" / "grasps.grasps.safetensors")
+    assert a.object_ids == b.object_ids
+    np.testing.assert_array_equal(a.joints, b.joints)
+    np.testing.assert_array_equal(a.root_pose, b.root_pose)
+    sa = json.loads((tmp_path / "one" / "summary.json").read_text())
+    sb = json.loads((tmp_path / "two" / "summary.json").read_text())
+    for k in ("candidates", "accepted", "diversity", "penetration_mm_mean"):
+        assert sa[k] == sb[k], k
+    # each rank wrote its own chunks: rank 1 took the odd ones
+    assert json.loads((tmp_path / "two" / "eval" / "timing_rank1_of_2.json").read_text())["optimize_s"] > 0
+    assert torch.get_num_threads() >= 1

@@ -34,7 +34,7 @@ def test_encode_shards_resume_and_stats(grasp_dir, tmp_path, capsys):
     capsys.readouterr()
     assert main(["encode", "--data", str(grasp_dir), "--out", str(out), "--shard-size", "3"]) == 0
     assert shard.stat().st_mtime_ns == t0  # finished shards are not redone
-    from intermash_data.token_files import load_tokens
+    from intermash_core.token_file import load_tokens
 
     sh = load_tokens(shard)
     assert sh.tokens.shape[1:] == (128, 48) and sh.representation == "intermash" and len(sh.joint_names) > 0
@@ -64,7 +64,7 @@ def test_token_file_schema_is_checked(tmp_path):
     from safetensors.torch import save
 
     from intermash_core.errors import DataFormatError, SchemaVersionError
-    from intermash_data.token_files import load_tokens
+    from intermash_core.token_file import load_tokens
 
     (tmp_path / "a.tokens.safetensors").write_bytes(
         save({"tokens": torch.zeros(1)}, metadata={"schema": "intermash.tokens", "schema_version": "7"})
@@ -77,7 +77,7 @@ def test_token_file_schema_is_checked(tmp_path):
 
 
 def test_datamodule_mixes_hands_at_ratios(grasp_dir, tmp_path):
-    from intermash_data.datamodule import TokenDataModule
+    from intermash_tokens.datamodule import TokenDataModule
 
     a, b = tmp_path / "a", tmp_path / "b"
     assert main(["encode", "--data", str(grasp_dir / "allegro.grasps.safetensors"), "--out", str(a)]) == 0

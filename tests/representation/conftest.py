@@ -9,7 +9,7 @@ def grasp_like(hand_name: str, n: int = 4, seed: int = 0):
     import torch
 
     from intermash_core import GraspBatch, create
-    from intermash_data.synthesis import _align
+    from intermash_core.geometry.rotations import align_vectors
 
     hand = create("hands", hand_name, {"dtype": "float64"})
     objects = create("object_sets", "primitives")
@@ -23,7 +23,7 @@ def grasp_like(hand_name: str, n: int = 4, seed: int = 0):
         d = rng.normal(size=3)
         d /= np.linalg.norm(d)
         ext = float(np.linalg.norm(objects[oid].to_trimesh().extents)) / 2
-        R = _align(
+        R = align_vectors(
             hand.palm_normal.float(),
             torch.tensor(-d[None], dtype=torch.float32),
             torch.tensor([rng.uniform(0, 6.28)], dtype=torch.float32),

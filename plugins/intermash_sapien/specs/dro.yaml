@@ -20,7 +20,15 @@ grasp:
   open_fraction: 0.25        # start 25 % of the way toward the opening limit
   squeeze_fraction: 0.15     # target 15 % further toward the closing limit
   duration: 1.0              # s
-  spread_alignment: 0.7      # joints whose axis is this aligned with the palm normal keep their value
+  # Which joints squeeze, and which way. D(R,O) moves every finger link toward the object; here each finger
+  # joint's closing sign is that of (axis x (tip - joint)) . (object centre - joint), and a joint whose tip moves
+  # (nearly) tangentially to the object at the grasp pose keeps its value (a spread joint at that pose):
+  #   motion:    |cos(tip motion, direction to the object)| < motion_alignment  -> kept
+  #   palm_axis: |cos(joint axis, palm normal)| > spread_alignment              -> kept (intermash <= 0.1.0;
+  #              it also kept thumb flexion joints, whose axes lie along the palm normal, so thumbs never squeezed)
+  closing_rule: motion
+  motion_alignment: 0.3
+  spread_alignment: 0.7
 push:
   directions: [[1, 0, 0], [0, 1, 0], [0, 0, 1], [-1, 0, 0], [0, -1, 0], [0, 0, -1]]
   acceleration: 0.5          # m/s^2: force = 0.5 x object mass

@@ -2,7 +2,7 @@
 
 Every object is an :class:`~intermash_core.types.ObjectMesh` in metres, centred on its bounding-box centre
 (folders can keep the file frame with ``centre: false``), checked watertight (or a union of watertight parts,
-as convex decompositions are), with deterministic point clouds from :func:`sample_points`.
+as convex decompositions are), with deterministic point clouds from :meth:`ObjectMesh.sample_points`.
 """
 
 from __future__ import annotations
@@ -24,27 +24,11 @@ __all__ = [
     "PrimitiveObjects",
     "MeshFolderConfig",
     "MeshFolder",
-    "sample_points",
     "prepare_mesh",
     "MESH_SUFFIXES",
 ]
 
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
-
-
-def sample_points(
-    obj: ObjectMesh, n: int, seed: int = 0, scale: float = 1.0
-) -> tuple[np.ndarray, np.ndarray]:
-    """Area-weighted surface points and their outward normals, deterministic by ``seed``: (n, 3), (n, 3)."""
-    m = obj.to_trimesh(scale)
-    rng = np.random.default_rng(seed)
-    p = m.area_faces / m.area_faces.sum()
-    f = rng.choice(len(m.faces), size=n, p=p)
-    u, v = rng.random(n), rng.random(n)
-    su = np.sqrt(u)
-    w = np.stack([1 - su, su * (1 - v), su * v], 1)
-    pts = np.einsum("nj,njd->nd", w, m.triangles[f])
-    return pts, np.asarray(m.face_normals)[f]
 
 
 def prepare_mesh(

@@ -15,8 +15,7 @@ import numpy as np
 import torch
 
 from intermash_core.files import atomic_write_json
-
-from .token_files import SUFFIX, TokenShard, load_tokens, save_tokens
+from intermash_core.token_file import SUFFIX, TokenShard, load_tokens, save_tokens
 
 __all__ = ["EncodeJob", "run_encode", "shard_plan"]
 
@@ -53,7 +52,7 @@ def run_encode(
     every shard exists."""
     from intermash_core import create, load_grasps
     from intermash_core.grasp_file import grasp_files
-    from intermash_sapien.cli import objects_reference, resolve_objects
+    from intermash_core.interfaces import object_set_reference, resolve_object_set
 
     files = grasp_files(data)
     plan = shard_plan(files, job.shard_size)
@@ -75,7 +74,7 @@ def run_encode(
                 f,
                 g,
                 create("hands", g.hand, {"dtype": "float32"}),
-                resolve_objects(job.objects or None, g.meta),
+                resolve_object_set(job.objects or None, g.meta),
             )
         _, g, hand, objects = loaded
         part = g.select(np.arange(s, e))
@@ -98,7 +97,7 @@ def run_encode(
             [part.object_ids[i] for i in keep],
             str(f),
             [[s + i, loss] for i, loss in enc.failed],
-            objects_reference(job.objects or None, g.meta),
+            object_set_reference(job.objects or None, g.meta),
         )
         save_tokens(path, shard)
         done += 1

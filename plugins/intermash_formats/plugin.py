@@ -1,26 +1,8 @@
-"""hookimpls of the ``data`` plugin: object sets, grasp formats and ``intermash data ...``."""
+"""hookimpls of the ``formats`` plugin: grasp formats and ``intermash data import | export | info``."""
 
 from __future__ import annotations
 
 from intermash_core import hookimpl
-
-
-@hookimpl
-def register_object_sets(register):
-    from .objects import MeshFolder, MeshFolderConfig, PrimitiveObjects, PrimitivesConfig
-
-    register(
-        "primitives",
-        PrimitiveObjects,
-        config=PrimitivesConfig,
-        description="built-in procedural objects, 3-20 cm, watertight, fixed train/test split",
-    )
-    register(
-        "mesh_folder",
-        MeshFolder,
-        config=MeshFolderConfig,
-        description="any mesh file or folder (.obj .stl .ply .glb), centred and checked",
-    )
 
 
 @hookimpl

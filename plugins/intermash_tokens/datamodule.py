@@ -8,8 +8,7 @@ from pathlib import Path
 import torch
 
 from intermash_core.errors import DataFormatError
-
-from .token_files import load_tokens
+from intermash_core.token_file import load_tokens
 
 __all__ = ["TokenDataset", "TokenDataModule"]
 

@@ -24,8 +24,8 @@ import math
 import numpy as np
 import torch
 
-from intermash_core.geometry.rotations import matrix_to_rot6d, rot6d_to_matrix
-from intermash_core.geometry.sdf_grid import SdfGrid
+from intermash_core.geometry.rotations import align_vectors, matrix_to_rot6d, rot6d_to_matrix
+from intermash_core.geometry.sdf_grid import SdfStack
 
 __all__ = ["SynthesisConfig", "GraspSynthesizer", "SynthesisResult"]
 
@@ -53,6 +53,10 @@ class SynthesisConfig:
     distance_max: float = 0.04
     jitter_deg: float = 30.0  # approach-direction jitter
     joint_noise: float = 0.1  # std of the initial joint noise, fraction of each joint's range
+    # initial joint values that replace the hand's template pose (joint name -> value), e.g. an opposed thumb
+    init_joints: dict[str, float] = dataclasses.field(default_factory=dict)
+    # links whose contact candidates the force-closure term may use (empty: every candidate of the manifest)
+    contact_links: list[str] = dataclasses.field(default_factory=list)
     sdf_resolution: int = 64
     # thresholds of "estimated success" (DexGraspNet): checked again exactly before simulation
     max_e_fc: float = 0.3
@@ -62,7 +66,7 @@ class SynthesisConfig:
 
 @dataclasses.dataclass
 class SynthesisResult:
-    """Optimised grasps of one object: poses in the object frame and final energies (numpy, (B, ...))."""
+    """Optimised grasps of K objects, object-major (the M candidates of object 0 first), as numpy (B = K M, ...)."""
 
     root_pose: np.ndarray  # (B, 4, 4)
     joints: np.ndarray  # (B, J)
@@ -70,59 +74,101 @@ class SynthesisResult:
 
 
 class GraspSynthesizer:
-    """Optimises batches of grasps of one hand on one object at a time."""
+    """Optimises batches of grasps of one hand on several objects at once.
+
+    The candidates of K objects (M each) are optimised together as one batch of K M; each object's candidates
+    use their own ``torch.Generator`` and their own RMSProp statistics, so an object's grasps do not depend
+    on which objects share its batch.
+    """
 
     def __init__(self, hand, cfg: SynthesisConfig | None = None, device="cpu"):
         self.cfg = cfg or SynthesisConfig()
         self.device = torch.device(device)
         self.hand = hand.to(device=self.device, dtype="float32")
-        self.samples = self.hand.surface_samples(self.cfg.hand_points, seed=0)
+        s = self.hand.surface_samples(self.cfg.hand_points, seed=0)
+        order = torch.argsort(s.link_index, stable=True)  # grouped by link: posing needs no permutation
+        self.samples = dataclasses.replace(
+            s, **{f.name: getattr(s, f.name)[order] for f in dataclasses.fields(s)}
+        )
         h = self.hand
         self.lo_d = h.reduce(h.lower[None])[0].to(self.device)  # (D,) limits of the independent DoF
         self.hi_d = h.reduce(h.upper[None])[0].to(self.device)
-        # the point the palm presents to the object: the contact candidates' centroid at the template pose
+        q0 = h.template_q.detach().float().cpu().clone()
+        unknown = sorted(set(self.cfg.init_joints) - set(h.joint_names))
+        if unknown:
+            from intermash_core.errors import ConfigError
+
+            raise ConfigError(
+                f"synthesis.init_joints names joints {unknown} that hand {h.name!r} does not have; "
+                f"its joints: {', '.join(h.joint_names)}"
+            )
+        for name, value in self.cfg.init_joints.items():
+            q0[h.joint_names.index(name)] = float(value)
+        self.init_q = h.expand(h.reduce(q0[None]))[0]  # (J,) the initial pose, mimic-consistent
+        # the point the palm presents to the object: the contact candidates' centroid at the initial pose
+        cand_links = [h.link_names[i] for i in h.contact_candidate_links.tolist()]
+        if self.cfg.contact_links:
+            unknown = sorted(set(self.cfg.contact_links) - set(cand_links))
+            if unknown:
+                from intermash_core.errors import ConfigError
+
+                raise ConfigError(
+                    f"synthesis.contact_links names {unknown}, which carry no contact candidates on hand "
+                    f"{h.name!r}; links with candidates: {', '.join(dict.fromkeys(cand_links))}"
+                )
+        keep = [
+            i for i, ln in enumerate(cand_links) if not self.cfg.contact_links or ln in self.cfg.contact_links
+        ]
+        self.cand_idx = torch.as_tensor(keep, dtype=torch.long, device=self.device)  # (C',) usable candidates
         with torch.no_grad():
-            cc = h.contact_candidates(h.template_q[None].to(self.device))[0]
+            cc = h.contact_candidates(self.init_q[None].to(self.device))[0][self.cand_idx]
         self.grasp_centre = cc.mean(0)  # (3,) base frame
         self.palm_normal = h.palm_normal.to(self.device, torch.float32)
         self.n_cand = cc.shape[0]
-        self.pairs = (
-            h.proxy_pairs.to(self.device)
-            if hasattr(h, "proxy_pairs")
-            else torch.zeros(0, 2, dtype=torch.long)
-        )
+        self.pairs = h.proxy_pairs.to(self.device)
 
     # -- energy ------------------------------------------------------------------------------------------
-    def energy(self, t, r6, qd, contacts, sdf: SdfGrid):
-        """Per-grasp energy terms for root translation (B, 3), rotation (B, 6), DoF (B, D), contacts (B, n)."""
+    def energy(self, t, r6, qd, contacts, sdf: SdfStack):
+        """Per-grasp energy terms.
+
+        Parameters
+        ----------
+        t, r6, qd : Tensor
+            (B, 3) root translation, (B, 6) rotation, (B, D) independent DoF, with B = K M (object-major).
+        contacts : Tensor
+            (B, n) indices of the active contact candidates.
+        sdf : SdfStack
+            The K objects' SDF grids.
+
+        Returns
+        -------
+        (total (B,), {term: (B,)})
+        """
         cfg, h = self.cfg, self.hand
-        B = t.shape[0]
+        B, K = t.shape[0], len(sdf)
         R = rot6d_to_matrix(r6)  # (B, 3, 3)
         root = torch.eye(4, device=t.device, dtype=t.dtype).repeat(B, 1, 1)
         root[:, :3, :3] = R
         root[:, :3, 3] = t
-        q = h.expand(qd)
-        T = h.link_poses(q, root)  # (B, L, 4, 4)
-        from intermash_core.geometry.rigid import pose_link_points
+        ph = h.posed(h.expand(qd), root, self.samples)  # one FK pass
 
-        cand = pose_link_points(T, h._cc_link, h._cc_local)  # (B, C, 3)
+        def field(x):  # (B, P, 3) -> (B, P): each candidate's points against its own object's grid
+            return sdf(x.reshape(K, -1, 3)).reshape(x.shape[:-1])
+
+        cand = ph.contact_candidates[:, self.cand_idx]  # (B, C', 3) the usable candidates
         x = torch.gather(cand, 1, contacts[..., None].expand(-1, -1, 3))  # (B, n, 3)
         xd = x.detach().requires_grad_(True)
         with torch.enable_grad():
-            (grad,) = torch.autograd.grad(sdf(xd).sum(), xd)
-        n = -grad / grad.norm(dim=-1, keepdim=True).clamp_min(
-            1e-9
-        )  # (B, n, 3) inward normals (force directions)
-        d = sdf(x)  # (B, n) signed distance, negative inside
+            (grad,) = torch.autograd.grad(field(xd).sum(), xd)
+        n = -grad / grad.norm(dim=-1, keepdim=True).clamp_min(1e-9)  # (B, n, 3) inward normals (forces)
+        d = field(x)  # (B, n) signed distance, negative inside
         e_dis = d.abs().sum(-1)
         f = n.sum(1)  # (B, 3)
         tau = torch.linalg.cross(x, n, dim=-1).sum(1)  # (B, 3)
         e_fc = (f**2).sum(-1) + (tau**2).sum(-1)
-        pts = pose_link_points(T, self.samples.link_index, self.samples.local)  # (B, P, 3)
-        e_pen = torch.relu(-sdf(pts)).sum(-1)
+        e_pen = torch.relu(-field(ph.surface)).sum(-1)  # surface (B, P, 3)
         if len(self.pairs):
-            c = pose_link_points(T, h._px_link, h._px_local)  # (B, S, 3) proxy sphere centres
-            r = h._px_radius.to(c)
+            c, r = ph.proxy_centres, ph.proxy_radii.to(ph.proxy_centres)  # (B, S, 3), (S,)
             dd = (c[:, self.pairs[:, 0]] - c[:, self.pairs[:, 1]]).norm(dim=-1)
             e_spen = torch.relu(r[self.pairs[:, 0]] + r[self.pairs[:, 1]] - dd).sum(-1)
         else:
@@ -132,21 +178,22 @@ class GraspSynthesizer:
         return total, {"E_fc": e_fc, "E_dis": e_dis, "E_pen": e_pen, "E_spen": e_spen, "E_joints": e_joints}
 
     # -- initialisation ----------------------------------------------------------------------------------
-    def initial(self, hull_points: np.ndarray, hull_normals: np.ndarray, B: int, gen: torch.Generator):
-        """Initial poses (t, r6, qd) for B grasps around an object whose convex hull surface is sampled."""
-        cfg, h, dev = self.cfg, self.hand, self.device
+    def initial(self, hull_points: np.ndarray, hull_normals: np.ndarray, M: int, gen: torch.Generator):
+        """Initial poses (t (M, 3), r6 (M, 6), qd (M, D)) for M grasps of one object whose convex hull surface is
+        sampled at ``hull_points`` (H, 3) with outward ``hull_normals`` (H, 3)."""
+        cfg, h = self.cfg, self.hand
         idx = (
-            torch.randperm(len(hull_points), generator=gen)[:B]
-            if len(hull_points) >= B
-            else torch.randint(len(hull_points), (B,), generator=gen)
+            torch.randperm(len(hull_points), generator=gen)[:M]
+            if len(hull_points) >= M
+            else torch.randint(len(hull_points), (M,), generator=gen)
         )
         p = torch.as_tensor(hull_points[idx.numpy()], dtype=torch.float32)
         nrm = torch.as_tensor(hull_normals[idx.numpy()], dtype=torch.float32)  # outward
         # jitter the approach direction (-nrm) within a cone, then roll uniformly about it
         jit = math.radians(cfg.jitter_deg)
         a = -nrm
-        tilt = torch.rand(B, generator=gen) * jit
-        az = torch.rand(B, generator=gen) * 2 * math.pi
+        tilt = torch.rand(M, generator=gen) * jit
+        az = torch.rand(M, generator=gen) * 2 * math.pi
         u = torch.linalg.cross(
             a,
             torch.where(
@@ -159,35 +206,67 @@ class GraspSynthesizer:
             a * torch.cos(tilt)[:, None]
             + (u * torch.cos(az)[:, None] + w * torch.sin(az)[:, None]) * torch.sin(tilt)[:, None]
         )
-        roll = torch.rand(B, generator=gen) * 2 * math.pi
-        R = _align(self.palm_normal.cpu(), a, roll)  # (B, 3, 3): palm normal -> approach direction
-        gap = cfg.distance_min + torch.rand(B, generator=gen) * (cfg.distance_max - cfg.distance_min)
+        roll = torch.rand(M, generator=gen) * 2 * math.pi
+        R = align_vectors(self.palm_normal.cpu(), a, roll)  # (M, 3, 3): palm normal -> approach direction
+        gap = cfg.distance_min + torch.rand(M, generator=gen) * (cfg.distance_max - cfg.distance_min)
         centre = p + nrm * gap[:, None]  # where the grasp centre goes
         t = centre - torch.einsum("bij,j->bi", R, self.grasp_centre.cpu())
-        qd0 = h.reduce(h.template_q[None].float().cpu())[0]
+        qd0 = h.reduce(self.init_q[None])[0]
         lo, hi = self.lo_d.cpu(), self.hi_d.cpu()
-        noise = torch.randn(B, len(qd0), generator=gen) * cfg.joint_noise * (hi - lo)
+        noise = torch.randn(M, len(qd0), generator=gen) * cfg.joint_noise * (hi - lo)
         qd = torch.maximum(torch.minimum(qd0 + noise, hi), lo)
-        return t.to(dev), matrix_to_rot6d(R).to(dev), qd.to(dev)
+        return t, matrix_to_rot6d(R), qd
 
     # -- optimisation ------------------------------------------------------------------------------------
     def optimize(
         self,
-        sdf: SdfGrid,
-        hull_points: np.ndarray,
-        hull_normals: np.ndarray,
-        B: int,
-        generator: torch.Generator,
+        sdf: SdfStack,
+        hull_points: list[np.ndarray],
+        hull_normals: list[np.ndarray],
+        M: int,
+        generators: list[torch.Generator],
         progress=None,
     ) -> SynthesisResult:
+        """Optimise M candidates on each of K objects together.
+
+        Parameters
+        ----------
+        sdf : SdfStack
+            K SDF grids.
+        hull_points, hull_normals : list of ndarray
+            Per object, (H, 3) points on its convex hull and their outward normals (initial poses face them).
+        M : int
+            Candidates per object.
+        generators : list of torch.Generator
+            One per object (CPU generators); all randomness of object k comes from ``generators[k]``.
+        progress : callable, optional
+            ``progress(step, iterations)`` every 50 steps.
+
+        Returns
+        -------
+        SynthesisResult
+            K M grasps, object-major.
+        """
         cfg, dev = self.cfg, self.device
+        K = len(sdf)
+        if not (len(hull_points) == len(hull_normals) == len(generators) == K):
+            raise ValueError(
+                f"{K} SDF grids but {len(hull_points)} hulls and {len(generators)} generators; give one per object"
+            )
         sdf = sdf.to(device=dev, dtype=torch.float32)
-        t, r6, qd = self.initial(hull_points, hull_normals, B, generator)
-        contacts = torch.randint(self.n_cand, (B, cfg.n_contact), generator=generator).to(dev)
+        init = [self.initial(hp, hn, M, g) for hp, hn, g in zip(hull_points, hull_normals, generators)]
+        t, r6, qd = (torch.cat([x[i] for x in init]).to(dev) for i in range(3))  # (B, .)
+        B = K * M
+        nc = cfg.n_contact
+        contacts = torch.cat([torch.randint(self.n_cand, (M, nc), generator=g) for g in generators]).to(dev)
         x = torch.cat([t, r6, qd], dim=1).requires_grad_(True)  # (B, 9 + D)
 
         def split(x):
             return x[:, :3], x[:, 3:9], x[:, 9:]
+
+        def draws():  # per object: switch (M, nc), new contact (M, nc), acceptance (M,) uniforms
+            u = torch.cat([torch.rand(M, 2 * nc + 1, generator=g) for g in generators]).to(dev)  # (B, 2nc+1)
+            return u[:, :nc], (u[:, nc : 2 * nc] * self.n_cand).long().clamp_max(self.n_cand - 1), u[:, -1]
 
         E, terms = self.energy(*split(x), contacts, sdf)
         (g,) = torch.autograd.grad(E.sum(), x)
@@ -195,16 +274,15 @@ class GraspSynthesizer:
         for step in range(cfg.iterations):
             s = cfg.step_size * cfg.step_decay ** (step // cfg.step_decay_every)
             temp = cfg.temperature * cfg.temperature_decay ** (step // cfg.temperature_decay_every)
-            v = cfg.rmsprop_mu * (g**2).mean(0, keepdim=True) + (1 - cfg.rmsprop_mu) * v
+            g2 = (g**2).reshape(K, M, -1).mean(1, keepdim=True).expand(K, M, -1).reshape(B, -1)  # per object
+            v = cfg.rmsprop_mu * g2 + (1 - cfg.rmsprop_mu) * v
             x_new = (x - s * g / (v.sqrt() + 1e-6)).detach().requires_grad_(True)
-            switch = torch.rand(B, cfg.n_contact, generator=generator).to(dev) < cfg.switch_probability
-            c_new = torch.where(
-                switch, torch.randint(self.n_cand, (B, cfg.n_contact), generator=generator).to(dev), contacts
-            )
+            u_switch, c_rand, u_accept = draws()
+            c_new = torch.where(u_switch < cfg.switch_probability, c_rand, contacts)
             E_new, terms_new = self.energy(*split(x_new), c_new, sdf)
             (g_new,) = torch.autograd.grad(E_new.sum(), x_new)
             with torch.no_grad():
-                accept = torch.rand(B, generator=generator).to(dev) < torch.exp((E - E_new) / temp)
+                accept = u_accept < torch.exp((E - E_new) / temp)
                 a = accept[:, None]
                 x = torch.where(a, x_new, x).detach().requires_grad_(True)
                 g = torch.where(a, g_new, g)
@@ -215,38 +293,10 @@ class GraspSynthesizer:
                 progress(step + 1, cfg.iterations)
         with torch.no_grad():
             t, r6, qd = split(x)
-            R = rot6d_to_matrix(r6)
             root = torch.eye(4).repeat(B, 1, 1)
-            root[:, :3, :3] = R.cpu()
+            root[:, :3, :3] = rot6d_to_matrix(r6).cpu()
             root[:, :3, 3] = t.cpu()
             q = self.hand.expand(qd).cpu()
         energy = {k: v.detach().cpu().double().numpy() for k, v in terms.items()}
         energy["E"] = E.detach().cpu().double().numpy()
         return SynthesisResult(root.double().numpy(), q.double().numpy(), energy)
-
-
-def _align(src: torch.Tensor, dst: torch.Tensor, roll: torch.Tensor) -> torch.Tensor:
-    """(B, 3, 3) rotations taking the unit vector ``src`` (3,) onto ``dst`` (B, 3), then rolling by ``roll`` about it."""
-    src = src / src.norm()
-    dst = dst / dst.norm(dim=-1, keepdim=True)
-    v = torch.linalg.cross(src.expand_as(dst), dst)
-    c = (dst * src).sum(-1)
-    K = torch.zeros(dst.shape[0], 3, 3)
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
-    eye = torch.eye(3).expand_as(K)
-    R = eye + K + K @ K / (1 + c).clamp_min(1e-6)[:, None, None]
-    # antiparallel case: rotate by pi about any axis orthogonal to src
-    anti = c < -0.9999
-    if anti.any():
-        o = torch.tensor([1.0, 0, 0]) if abs(float(src[0])) < 0.9 else torch.tensor([0, 1.0, 0])
-        o = o - (o @ src) * src
-        o = o / o.norm()
-        R[anti] = 2 * torch.outer(o, o) - torch.eye(3)
-    # roll about dst
-    k = dst
-    Kr = torch.zeros_like(K)
-    Kr[:, 0, 1], Kr[:, 0, 2], Kr[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
-    Kr[:, 1, 0], Kr[:, 2, 0], Kr[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
-    Rr = eye + torch.sin(roll)[:, None, None] * Kr + (1 - torch.cos(roll))[:, None, None] * (Kr @ Kr)
-    return Rr @ R

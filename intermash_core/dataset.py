@@ -1,0 +1,161 @@
+"""Versioned grasp datasets: a folder of grasp files with a manifest of counts, recipes and sha256 checksums.
+
+Layout of a dataset folder (e.g. ``data/intermash-synth-v1``)::
+
+    manifest.json                       schema "intermash.dataset", name, version, code version, hands, files
+    configs/<hand>.yaml                 the exact synthesis config each hand's grasps were made with
+    <hand>/grasps.grasps.safetensors    the accepted grasps (with their synthesis energies as extras)
+    <hand>/candidates.grasps.safetensors  every optimised candidate, its energies and its verdict (analysis)
+
+``manifest.json`` lists every file with its sha256; :func:`open_dataset` verifies them, and a mismatch is a
+:class:`~intermash_core.errors.DataFormatError` naming the file. The manifest is written last (atomically), so
+a half-written dataset has no manifest and is never mistaken for a finished one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+from .errors import DataFormatError, SchemaVersionError
+from .files import atomic_write_json, sha256_file
+
+__all__ = [
+    "SCHEMA",
+    "SCHEMA_VERSION",
+    "Dataset",
+    "open_dataset",
+    "is_dataset",
+    "write_manifest",
+    "default_dataset",
+]
+
+SCHEMA = "intermash.dataset"
+SCHEMA_VERSION = 1
+MANIFEST = "manifest.json"
+
+
+@dataclasses.dataclass
+class Dataset:
+    """An opened (and verified) dataset folder.
+
+    Attributes
+    ----------
+    root : Path
+    manifest : dict
+        The parsed ``manifest.json``.
+    """
+
+    root: Path
+    manifest: dict
+
+    @property
+    def name(self) -> str:
+        return self.manifest["name"]
+
+    @property
+    def hands(self) -> list[str]:
+        return sorted(self.manifest["hands"])
+
+    def grasp_file(self, hand: str, kind: str = "grasps") -> Path:
+        """The path of a hand's ``grasps`` (accepted) or ``candidates`` file."""
+        if hand not in self.manifest["hands"]:
+            from .errors import UnknownComponentError
+
+            raise UnknownComponentError(f"hand in dataset {self.name}", hand, self.hands)
+        rel = self.manifest["hands"][hand]["files"][kind]
+        return self.root / rel
+
+    def load(self, hand: str, kind: str = "grasps"):
+        """The hand's grasps as a :class:`~intermash_core.types.GraspBatch`."""
+        from .grasp_file import load_grasps
+
+        return load_grasps(self.grasp_file(hand, kind))
+
+    def info(self) -> dict:
+        """What ``intermash data info`` prints: per hand, counts (per object too), the recipe, the code version."""
+        return {
+            "name": self.name,
+            "version": self.manifest.get("version"),
+            "root": str(self.root),
+            "code_version": self.manifest.get("code_version"),
+            "created": self.manifest.get("created"),
+            "objects": self.manifest.get("objects"),
+            "protocol": self.manifest.get("protocol"),
+            "hands": self.manifest["hands"],
+            "files": len(self.manifest["files"]),
+            "bytes": sum(int(f["bytes"]) for f in self.manifest["files"].values()),
+        }
+
+
+def is_dataset(path: str | Path) -> bool:
+    return (Path(path) / MANIFEST).is_file()
+
+
+def open_dataset(path: str | Path, verify: bool = True) -> Dataset:
+    """Open a dataset folder; with ``verify``, check every file's size and sha256 against the manifest.
+
+    Raises
+    ------
+    DataFormatError
+        No manifest, a malformed one, a missing file or a checksum mismatch (the message names the file).
+    SchemaVersionError
+        The manifest's schema version is not :data:`SCHEMA_VERSION`.
+    """
+    root = Path(path)
+    mpath = root / MANIFEST
+    if not mpath.is_file():
+        raise DataFormatError(f"{root}: no {MANIFEST}; not a dataset folder (build one with `make data`)")
+    try:
+        manifest = json.loads(mpath.read_text())
+    except json.JSONDecodeError as exc:
+        raise DataFormatError(f"{mpath}: not valid JSON ({exc})") from None
+    if manifest.get("schema") != SCHEMA:
+        raise DataFormatError(f"{mpath}: field 'schema' is {manifest.get('schema')!r}, expected {SCHEMA!r}")
+    if manifest.get("schema_version") != SCHEMA_VERSION:
+        raise SchemaVersionError(
+            f"{mpath}: schema_version {manifest.get('schema_version')!r} is not supported (reads {SCHEMA_VERSION})"
+        )
+    for key in ("name", "hands", "files"):
+        if key not in manifest:
+            raise DataFormatError(f"{mpath}: field {key!r} is missing")
+    if verify:
+        for rel, entry in manifest["files"].items():
+            f = root / rel
+            if not f.is_file():
+                raise DataFormatError(f"{f}: listed in {mpath} but missing; the dataset is incomplete")
+            if f.stat().st_size != int(entry["bytes"]) or sha256_file(f) != entry["sha256"]:
+                raise DataFormatError(
+                    f"{f}: checksum mismatch with {mpath} (the file was changed or damaged); "
+                    f"restore it (git checkout -- {f}) or rebuild the dataset with `make data`"
+                )
+    return Dataset(root, manifest)
+
+
+def write_manifest(root: str | Path, fields: dict[str, Any]) -> Path:
+    """Write ``manifest.json`` for the files now under ``root`` (every file except the manifest itself).
+
+    ``fields`` holds ``name``, ``version``, ``hands`` and any other top-level entries; ``schema``,
+    ``schema_version`` and ``files`` (relative path -> ``{"sha256", "bytes"}``) are added here.
+    """
+    root = Path(root)
+    files = {}
+    for f in sorted(
+        p for p in root.rglob("*") if p.is_file() and p.name != MANIFEST and not p.name.startswith(".")
+    ):
+        files[f.relative_to(root).as_posix()] = {"sha256": sha256_file(f), "bytes": f.stat().st_size}
+    manifest = {"schema": SCHEMA, "schema_version": SCHEMA_VERSION, **fields, "files": files}
+    return atomic_write_json(root / MANIFEST, manifest)
+
+
+def default_dataset() -> Path:
+    """The dataset shipped with the repository (``data/intermash-synth-v1`` beside the installed package), or
+    ``INTERMASH_DATASET`` when set."""
+    import os
+
+    env = os.environ.get("INTERMASH_DATASET")
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[1] / "data" / "intermash-synth-v1"

@@ -1,0 +1,88 @@
+"""``intermash data synth``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+__all__ = ["add_commands"]
+
+
+def add_commands(subparsers) -> None:
+    from intermash_core.cli import command_group
+
+    g = command_group(subparsers, "data", "objects, grasp synthesis, dataset import/export")
+    p = g.add_parser(
+        "synth", help="synthesise grasps for a hand on an object set, filtered in SAPIEN (resumable)"
+    )
+    p.add_argument("--hand", default=None, help="registered hand (default: the config file's)")
+    p.add_argument("--objects", default=None, help="object set name or mesh folder (default: primitives)")
+    p.add_argument("--per-object", type=int, default=None, help="candidates per object")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--config", action="append", help="YAML config file(s)")
+    p.add_argument("--devices", type=int, default=1, help="processes on this machine (Lightning Fabric DDP)")
+    p.add_argument("--num-nodes", type=int, default=1, help="machines (Lightning Fabric; see docs/data.md)")
+    p.add_argument("--accelerator", default="cpu", help="cpu | cuda | auto (each process gets a device)")
+    p.add_argument(
+        "overrides", nargs="*", help="key=value overrides (e.g. synthesis.iterations=3000 split=test)"
+    )
+    p.set_defaults(func=_cmd_synth)
+
+    p = g.add_parser(
+        "pack", help="pack finished synthesis runs (one per hand) into a versioned dataset folder"
+    )
+    p.add_argument("runs", nargs="+", type=Path, help="synthesis output folders")
+    p.add_argument("--name", required=True, help="dataset name, e.g. intermash-synth-v1")
+    p.add_argument("--version", type=int, default=1)
+    p.add_argument("--out", type=Path, required=True, help="dataset folder (replaced when the pack succeeds)")
+    p.set_defaults(func=_cmd_pack)
+
+
+def _cmd_synth(args) -> int:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from intermash_core.cli import console
+    from intermash_core.config import load_config
+
+    from .job import SynthJobConfig, run_synthesis
+
+    ov = list(args.overrides) + ([f"hand={args.hand}"] if args.hand else [])
+    ov += [f"objects={args.objects}"] if args.objects else []
+    if args.per_object is not None:
+        ov.append(f"per_object={args.per_object}")
+    cfg, _ = load_config(SynthJobConfig, args.config or [], ov)
+    cfg.validate()
+    if args.devices * args.num_nodes > 1:
+        import lightning as L
+
+        from .job import _fabric_main
+
+        fabric = L.Fabric(
+            accelerator=args.accelerator, devices=args.devices, num_nodes=args.num_nodes, strategy="ddp"
+        )
+        fabric.launch(_fabric_main, cfg, args.out)
+        return 0
+    con = console()
+    with Progress(
+        TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=con
+    ) as prog:
+        tasks = {}
+
+        def progress(kind, done, total, label):
+            if kind not in tasks:
+                tasks[kind] = prog.add_task(kind, total=total)
+            prog.update(tasks[kind], completed=done, total=total, description=f"{kind}: {label}")
+
+        summary = run_synthesis(cfg, args.out, progress)
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _cmd_pack(args) -> int:
+    from .pack import pack_dataset
+
+    hands = pack_dataset(args.runs, args.out, args.name, args.version)
+    for h, e in hands.items():
+        print(f"{h}: {e['accepted']} accepted of {e['candidates']} candidates on {e['objects']} objects")
+    print(f"dataset: {args.out}")
+    return 0

@@ -1,0 +1,146 @@
+"""``intermash data pack``: turn finished synthesis runs (one per hand) into a versioned dataset folder.
+
+Each run contributes ``configs/<hand>.yaml`` (its resolved config), ``<hand>/grasps.grasps.safetensors`` (the
+accepted grasps) and ``<hand>/candidates.grasps.safetensors`` (every candidate with its energies, its
+verdict ``success`` and ``penetration_mm``); the manifest (:mod:`intermash_core.dataset`) records counts per
+hand and object, the code version and every file's sha256.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from intermash_core.errors import UsageError
+
+__all__ = ["pack_dataset", "code_version"]
+
+
+def code_version() -> dict:
+    """The intermash version and, in a git checkout, the commit (and whether the tree had changes)."""
+    from importlib.metadata import version
+
+    root = Path(__file__).resolve().parents[2]
+    out = {"intermash": version("intermash"), "commit": None, "dirty": None}
+    try:
+        out["commit"] = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        status = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True, text=True
+        ).stdout
+        out["dirty"] = bool(status.strip())
+    except (OSError, subprocess.CalledProcessError):
+        pass
+    return out
+
+
+def _candidates(run: Path):
+    """Every raw candidate of a run, with its simulation verdict as extras (chunk order)."""
+    from intermash_core import GraspBatch, load_grasps
+    from intermash_core.files import read_jsonl
+
+    parts = []
+    for f in sorted((run / "raw").glob("chunk_*.grasps.safetensors")):
+        raw = load_grasps(f)
+        name = f.name.split(".")[0]
+        rows = {r["index"]: r for r in read_jsonl(run / "eval" / name / "results.jsonl")}
+        if len(rows) != len(raw):
+            raise UsageError(
+                f"{run}: chunk {name} has {len(raw)} candidates but {len(rows)} results; finish the run"
+            )
+        raw.extras["success"] = np.array([bool(rows[i]["success"]) for i in range(len(raw))], dtype=np.uint8)
+        raw.extras["penetration_mm"] = np.array([float(rows[i]["penetration_mm"]) for i in range(len(raw))])
+        parts.append(raw)
+    if not parts:
+        raise UsageError(f"{run}: no raw chunks; run `intermash data synth` into it first")
+    return GraspBatch.concatenate(parts)
+
+
+def pack_dataset(runs: list[Path], out: Path, name: str, version: int = 1) -> dict:
+    """Pack finished synthesis runs into the dataset folder ``out`` (replaced atomically at the end).
+
+    Returns the manifest's ``hands`` entry.
+    """
+    from intermash_core import load_grasps, save_grasps
+    from intermash_core.dataset import open_dataset, write_manifest
+
+    out = Path(out)
+    tmp = out.with_name(f".{out.name}.partial")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    (tmp / "configs").mkdir(parents=True)
+    hands, objects_ref, protocol = {}, None, None
+    for run in map(Path, runs):
+        s_path = run / "summary.json"
+        if not s_path.is_file():
+            raise UsageError(
+                f"{run}: no summary.json; the synthesis run is not finished (rerun it to finish)"
+            )
+        summary = json.loads(s_path.read_text())
+        hand = summary["hand"]
+        if hand in hands:
+            raise UsageError(f"two runs for hand {hand!r}: {hands[hand]['run']} and {run}")
+        accepted = load_grasps(run / "grasps.grasps.safetensors")
+        cands = _candidates(run)
+        (tmp / hand).mkdir()
+        save_grasps(tmp / hand / "grasps.grasps.safetensors", accepted)
+        save_grasps(tmp / hand / "candidates.grasps.safetensors", cands)
+        shutil.copyfile(run / "config.yaml", tmp / "configs" / f"{hand}.yaml")
+        ref = accepted.meta.get("objects")
+        if objects_ref is not None and ref != objects_ref:
+            raise UsageError(f"{run}: made on another object set ({ref}) than the other runs ({objects_ref})")
+        objects_ref, protocol = ref, summary["protocol"]
+        per_object = {}
+        for o in accepted.object_ids:
+            per_object[o] = per_object.get(o, 0) + 1
+        hands[hand] = {
+            "accepted": len(accepted),
+            "candidates": len(cands),
+            "objects": len(set(cands.object_ids)),
+            "objects_with_grasps": len(per_object),
+            "success_before": summary["success_before"],
+            "diversity": summary["diversity"],
+            "penetration_mm_mean": summary["penetration_mm_mean"],
+            "seconds_per_accepted_grasp": summary["seconds_per_accepted_grasp"],
+            "iterations": summary["iterations"],
+            "per_object": dict(sorted(per_object.items())),
+            "config": f"configs/{hand}.yaml",
+            "files": {
+                "grasps": f"{hand}/grasps.grasps.safetensors",
+                "candidates": f"{hand}/candidates.grasps.safetensors",
+            },
+            "run": str(run),
+        }
+    for h in hands.values():
+        h.pop("run")
+    write_manifest(
+        tmp,
+        {
+            "name": name,
+            "version": version,
+            "created": datetime.date.today().isoformat(),
+            "code_version": code_version(),
+            "objects": objects_ref,
+            "protocol": protocol,
+            "recipe": "make data (Makefile): intermash data synth --config configs/<hand>.yaml per hand, then "
+            "intermash data pack",
+            "hands": dict(sorted(hands.items())),
+        },
+    )
+    open_dataset(tmp)  # verify before replacing anything
+    if out.exists():
+        old = out.with_name(f".{out.name}.old")
+        if old.exists():
+            shutil.rmtree(old)
+        out.rename(old)
+        tmp.rename(out)
+        shutil.rmtree(old)
+    else:
+        tmp.rename(out)
+    return hands
