@@ -109,9 +109,6 @@ def synth_grasps(hand: str, n: int, root: Path):
     contact with the object that the filter rejected). Returns ``(chosen, rest, info)``: the grasps picked
     round-robin over objects, the grasps not picked (e.g. for training a baseline), and counts.
     """
-    import numpy as np
-
-    from intermash_core import GraspBatch
 
     cands, ok = _candidates(hand, Path(root))
     by_obj: dict[str, list[int]] = {}
@@ -142,9 +139,7 @@ def synth_grasps(hand: str, n: int, root: Path):
 
 
 def chamfer_l1(a, b, workers: int = 2) -> float:
-    """L1 Chamfer distance (mean nearest-neighbour distance in each direction, summed) of (P, 3) and (Q, 3)."""
-    from scipy.spatial import cKDTree
+    """L1 Chamfer distance of (P, 3) and (Q, 3) point clouds (:func:`intermash_core.geometry.chamfer.chamfer_l1_np`)."""
+    from intermash_core.geometry.chamfer import chamfer_l1_np
 
-    return float(
-        cKDTree(b).query(a, workers=workers)[0].mean() + cKDTree(a).query(b, workers=workers)[0].mean()
-    )
+    return chamfer_l1_np(a, b, workers=workers)

@@ -3,6 +3,7 @@
 Importing this package is cheap: it imports neither torch, SAPIEN nor Lightning.
 """
 
+from .config import create
 from .errors import (
     ConfigError,
     DataFormatError,
@@ -14,7 +15,7 @@ from .errors import (
 )
 from .grasp_file import load_grasps, save_grasps
 from .hookspecs import hookimpl
-from .registry import create, get_registry
+from .registry import get_registry
 from .types import EvalSummary, GraspBatch, GraspResult, ObjectMesh
 
 __all__ = [

@@ -15,8 +15,10 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from .errors import ConfigError
+from .registry import SINGULAR, get_registry
 
 __all__ = [
+    "create",
     "Choice",
     "load_config",
     "component_config",
@@ -165,7 +167,6 @@ def resolve_section(kind: str, section: Any, where=lambda key: "config") -> dict
     Choice
         The component name and its config dataclass instance (or ``None``).
     """
-    from .registry import get_registry
 
     if isinstance(section, str):
         section = {"name": section}
@@ -197,7 +198,7 @@ def component_config(comp, options: Any = None, where=lambda key: "config") -> A
         if options:
             keys = list(options) if isinstance(options, Mapping) else [type(options).__name__]
             raise ConfigError(
-                f"{where(keys[0])}: {comp.kind[:-1]} {comp.name!r} takes no options (got {keys})"
+                f"{where(keys[0])}: {SINGULAR[comp.kind]} {comp.name!r} takes no options (got {keys})"
             )
         return None
     if options is None:
@@ -214,14 +215,14 @@ def component_config(comp, options: Any = None, where=lambda key: "config") -> A
     for k in options:
         if k not in valid:
             raise ConfigError(
-                f"{where(k)}: unknown key {k!r} for {comp.kind[:-1]} {comp.name!r}; valid keys: {', '.join(valid)}"
+                f"{where(k)}: unknown key {k!r} for {SINGULAR[comp.kind]} {comp.name!r}; valid keys: {', '.join(valid)}"
             )
     try:
         merged = OmegaConf.merge(base, options)
         return OmegaConf.to_object(merged)
     except OmegaConfBaseException as exc:
         key = str(getattr(exc, "full_key", "?"))
-        raise _omega_error(exc, where(key), f"{comp.kind[:-1]} {comp.name!r}", valid) from exc
+        raise _omega_error(exc, where(key), f"{SINGULAR[comp.kind]} {comp.name!r}", valid) from exc
 
 
 def to_yaml(cfg: Any) -> str:
@@ -240,3 +241,10 @@ def save_resolved(cfg: Any, out_dir: str | Path, name: str = "config.yaml") -> P
     from .files import atomic_write_text
 
     return atomic_write_text(Path(out_dir) / name, to_yaml(cfg))
+
+
+def create(kind: str, name: str, config: Any = None) -> Any:
+    """Build a component by name with its default config, or with ``config`` (a dataclass or mapping)."""
+    comp = get_registry().get(kind, name)
+    cfg = component_config(comp, config)
+    return comp.factory(cfg)

@@ -80,6 +80,15 @@ def register_grasp_formats(register):
 
 
 @hookspec
+def register_ik_solvers(register):
+    """Register IK solvers (decoded representation geometry -> root pose and joint angles of a hand).
+
+    Call ``register(name, factory, config=ConfigDataclass, description="")``. ``factory(config)`` returns an
+    :class:`intermash_core.interfaces.IKSolver`.
+    """
+
+
+@hookspec
 def register_commands(subparsers):
     """Add subcommands to the ``intermash`` command line.
 

@@ -24,7 +24,7 @@ import pluggy
 from . import hookspecs
 from .errors import PluginError
 
-__all__ = ["ENTRY_POINT_GROUP", "get_plugin_manager", "reset_plugin_manager", "plugin_sources"]
+__all__ = ["ENTRY_POINT_GROUP", "get_plugin_manager", "reset_plugin_manager", "plugin_sources", "on_reset"]
 
 ENTRY_POINT_GROUP = "intermash"
 
@@ -85,15 +85,22 @@ def get_plugin_manager() -> pluggy.PluginManager:
         return pm
 
 
+_on_reset: list = []
+
+
+def on_reset(callback) -> None:
+    """Call ``callback()`` whenever the plugin manager is reset (the registry forgets its components)."""
+    _on_reset.append(callback)
+
+
 def reset_plugin_manager() -> None:
     """Forget the plugin manager (tests; after installing a plugin in-process)."""
     global _pm
     with _lock:
         _pm = None
         _sources.clear()
-    from . import registry
-
-    registry.reset_registry()
+    for callback in _on_reset:
+        callback()
 
 
 def plugin_sources(plugin_name: str) -> tuple[str, str]:

@@ -14,9 +14,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from . import plugins
 from .errors import DuplicateComponentError, PluginError, UnknownComponentError
 
-__all__ = ["KINDS", "Component", "Registry", "get_registry", "reset_registry", "create"]
+__all__ = ["KINDS", "SINGULAR", "Component", "Registry", "get_registry", "reset_registry"]
 
 #: kind (as used in configs and ``intermash plugins``) -> hook name
 KINDS: dict[str, str] = {
@@ -26,15 +27,18 @@ KINDS: dict[str, str] = {
     "evaluators": "register_evaluators",
     "object_sets": "register_object_sets",
     "grasp_formats": "register_grasp_formats",
+    "ik_solvers": "register_ik_solvers",
 }
 
-_SINGULAR = {
+#: kind -> its singular name in messages ("hand", "object set", ...): the one table every message uses
+SINGULAR = {
     "hands": "hand",
     "representations": "representation",
     "generators": "generator",
     "evaluators": "evaluator",
     "object_sets": "object set",
     "grasp_formats": "grasp format",
+    "ik_solvers": "IK solver",
 }
 
 
@@ -79,29 +83,27 @@ class Registry:
 
     # -- building ------------------------------------------------------------------------------------
     def _collect(self, kind: str) -> dict[str, Component]:
-        from .plugins import plugin_sources
-
         hook = getattr(self._pm.hook, KINDS[kind])
         found: dict[str, Component] = {}
         # Call each implementation with a register callback bound to that plugin, so every component
         # is attributed to the plugin that registered it.
         for impl in reversed(hook.get_hookimpls()):
             plugin_name = self._pm.get_name(impl.plugin) or repr(impl.plugin)
-            dist, _ = plugin_sources(plugin_name)
+            dist, _ = plugins.plugin_sources(plugin_name)
 
             def register(name, factory, config=None, description="", _p=plugin_name, _d=dist):
                 if not isinstance(name, str) or not name:
                     raise PluginError(
-                        f"plugin {_p!r} registered a {_SINGULAR[kind]} with an invalid name {name!r}"
+                        f"plugin {_p!r} registered a {SINGULAR[kind]} with an invalid name {name!r}"
                     )
                 if config is not None and not dataclasses.is_dataclass(config):
                     raise PluginError(
-                        f"plugin {_p!r}: config for {_SINGULAR[kind]} {name!r} must be a dataclass type"
+                        f"plugin {_p!r}: config for {SINGULAR[kind]} {name!r} must be a dataclass type"
                     )
                 if name in found:
                     prev = found[name]
                     raise DuplicateComponentError(
-                        _SINGULAR[kind],
+                        SINGULAR[kind],
                         name,
                         f"plugin {prev.plugin!r} ({prev.distribution})",
                         f"plugin {_p!r} ({_d})",
@@ -124,7 +126,7 @@ class Registry:
         """Return one component; an unknown name raises with the list of known names."""
         comps = self.components(kind)
         if name not in comps:
-            raise UnknownComponentError(_SINGULAR[kind], name, list(comps))
+            raise UnknownComponentError(SINGULAR[kind], name, list(comps))
         return comps[name]
 
     def names(self, kind: str) -> list[str]:
@@ -162,11 +164,9 @@ _registry: Registry | None = None
 def get_registry() -> Registry:
     """Return the process-wide registry (loads plugins on first use)."""
     global _registry
-    from .plugins import get_plugin_manager
-
     with _lock:
         if _registry is None:
-            _registry = Registry(get_plugin_manager())
+            _registry = Registry(plugins.get_plugin_manager())
         return _registry
 
 
@@ -177,10 +177,4 @@ def reset_registry() -> None:
         _registry = None
 
 
-def create(kind: str, name: str, config: Any = None) -> Any:
-    """Build a component by name with its default config, or with ``config`` (a dataclass or mapping)."""
-    from .config import component_config
-
-    comp = get_registry().get(kind, name)
-    cfg = component_config(comp, config)
-    return comp.factory(cfg)
+plugins.on_reset(reset_registry)  # a new plugin manager means new components

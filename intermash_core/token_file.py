@@ -1,10 +1,12 @@
 """Token files (``*.tokens.safetensors``): the fitted tokens of a shard of grasps, with their ground truth.
 
-Tensors: ``tokens`` (N, n, D) float32, ``loss`` (N,), ``root_pose`` (N, 4, 4), ``joints`` (N, J),
-``object_scales`` (N,), ``grasp_index`` (N,) (position in the source grasp file). Metadata (strings): ``schema``
-``intermash.tokens``, ``schema_version``, ``representation``, ``representation_config`` (JSON), ``layout`` (JSON),
-``hand``, ``joint_names`` (JSON), ``object_ids`` (JSON), ``source`` (grasp file), ``failed`` (JSON list of
-``[index, loss]`` left out). Written atomically; the schema version is checked on load.
+Tensors: ``tokens`` (N, n, D) float32, ``loss`` (N,), ``object_scales`` (N,), ``grasp_index`` (N,) (position in
+the source grasp file, or the sample index), and the ground truth ``root_pose`` (N, 4, 4) / ``joints`` (N, J)
+when the tokens were encoded from grasps (sampled tokens have none: ``kind`` = ``"sampled"``). Metadata
+(strings): ``schema`` ``intermash.tokens``, ``schema_version``, ``kind``, ``representation``,
+``representation_config`` (JSON), ``layout`` (JSON), ``hand``, ``joint_names`` (JSON), ``object_ids`` (JSON),
+``source`` (grasp file or checkpoint), ``failed`` (JSON list of ``[index, loss]`` left out), ``objects`` (the
+object-set reference). Written atomically; the schema version is checked on load.
 """
 
 from __future__ import annotations
@@ -29,10 +31,13 @@ SUFFIX = ".tokens.safetensors"
 
 @dataclasses.dataclass
 class TokenShard:
+    """A shard of token sequences (see the module docstring); ``root_pose`` / ``joints`` are ``None`` for
+    sampled tokens."""
+
     tokens: torch.Tensor
     loss: torch.Tensor
-    root_pose: np.ndarray
-    joints: np.ndarray
+    root_pose: np.ndarray | None
+    joints: np.ndarray | None
     object_scales: np.ndarray
     grasp_index: np.ndarray
     representation: str
@@ -48,6 +53,11 @@ class TokenShard:
     def __len__(self) -> int:
         return int(self.tokens.shape[0])
 
+    @property
+    def kind(self) -> str:
+        """``"encoded"`` (with ground-truth poses) or ``"sampled"``."""
+        return "encoded" if self.joints is not None else "sampled"
+
 
 def save_tokens(path: str | Path, s: TokenShard) -> Path:
     from safetensors.torch import save
@@ -55,14 +65,18 @@ def save_tokens(path: str | Path, s: TokenShard) -> Path:
     t = {
         "tokens": s.tokens.float().contiguous(),
         "loss": s.loss.double().contiguous(),
-        "root_pose": torch.as_tensor(s.root_pose, dtype=torch.float64).contiguous(),
-        "joints": torch.as_tensor(s.joints, dtype=torch.float64).contiguous(),
         "object_scales": torch.as_tensor(s.object_scales, dtype=torch.float64).contiguous(),
         "grasp_index": torch.as_tensor(s.grasp_index, dtype=torch.int64).contiguous(),
     }
+    if (s.root_pose is None) != (s.joints is None):
+        raise DataFormatError(f"{path}: a token shard has both root_pose and joints or neither")
+    if s.joints is not None:
+        t["root_pose"] = torch.as_tensor(s.root_pose, dtype=torch.float64).contiguous()
+        t["joints"] = torch.as_tensor(s.joints, dtype=torch.float64).contiguous()
     meta = {
         "schema": SCHEMA,
         "schema_version": str(SCHEMA_VERSION),
+        "kind": s.kind,
         "representation": s.representation,
         "representation_config": json.dumps(s.representation_config),
         "layout": json.dumps(s.layout),
@@ -78,14 +92,18 @@ def save_tokens(path: str | Path, s: TokenShard) -> Path:
 
 def load_tokens(path: str | Path) -> TokenShard:
     meta, t = read_schema_file(path, SCHEMA, SCHEMA_VERSION, framework="pt", kind="token file", suffix=SUFFIX)
-    for k in ("tokens", "loss", "root_pose", "joints", "object_scales", "grasp_index"):
+    kind = meta.get("kind", "encoded")
+    needed = ["tokens", "loss", "object_scales", "grasp_index"] + (
+        ["root_pose", "joints"] if kind == "encoded" else []
+    )
+    for k in needed:
         if k not in t:
             raise DataFormatError(f"{path}: tensor {k!r} is missing")
     return TokenShard(
         t["tokens"],
         t["loss"],
-        t["root_pose"].numpy(),
-        t["joints"].numpy(),
+        t["root_pose"].numpy() if kind == "encoded" else None,
+        t["joints"].numpy() if kind == "encoded" else None,
         t["object_scales"].numpy(),
         t["grasp_index"].numpy(),
         meta["representation"],

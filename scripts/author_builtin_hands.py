@@ -16,19 +16,28 @@ Geometry is ours: every link is one or a few convex meshes (capsules, rounded bo
 spheres) generated here and written as OBJ files, used for both ``<visual>`` and ``<collision>`` (convex
 parts are exact for physics). ``allegro_left`` is the mirror image of ``allegro`` (data only: ``mirror: y``).
 
-Run ``python scripts/author_builtin_hands.py`` to regenerate; the manifests are then derived with the same
-code ``intermash hand add`` uses, plus the explicit fields set below.
+Run ``python scripts/author_builtin_hands.py`` (with intermash installed) to regenerate; the URDFs are written
+by the hands plugin's URDF writer and the manifests are derived with the same code ``intermash hand add``
+uses. ``--out FOLDER`` writes somewhere else (``tests/hands/test_authoring.py`` checks that the result is
+byte-identical to ``hands/``).
 """
 
 from __future__ import annotations
 
+import argparse
 import math
 import shutil
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import trimesh
+
+from intermash_hands.derive import fill_manifest
+from intermash_hands.description import RobotDescription, load_description
+from intermash_hands.manifest import HandManifest, save_manifest
+from intermash_hands.urdf_write import UrdfJointSpec, UrdfLinkSpec, write_urdf
 
 ROOT = Path(__file__).resolve().parents[1]
 HANDS = ROOT / "hands"
@@ -71,15 +80,17 @@ def cylinder(r, z0, z1, sections=40) -> trimesh.Trimesh:
 
 
 # ------------------------------------------------------------------------------------------------
-# URDF writing
+# a hand being authored: links with meshes, joints as written
 # ------------------------------------------------------------------------------------------------
 class Hand:
+    """Links (name, convex meshes) and joints of one hand, in file order; :meth:`write` makes the folder."""
+
     def __init__(self, name, robot_name, default_effort=10.0, effort=None):
         self.name, self.robot_name = name, robot_name
         #: joint torque limits (N m), the published values of the reference models
         self.default_effort, self.effort = default_effort, dict(effort or {})
         self.links: list[tuple[str, list[trimesh.Trimesh]]] = []
-        self.joints: list[dict] = []
+        self.joints: list[UrdfJointSpec] = []
 
     def link(self, name, *meshes):
         self.links.append((name, list(meshes)))
@@ -87,66 +98,62 @@ class Hand:
     def joint(
         self, name, jtype, parent, child, xyz=(0, 0, 0), rpy=(0, 0, 0), axis=None, limit=None, mimic=None
     ):
+        """``limit``: (lower, upper); ``mimic``: (source joint, multiplier), offset 0."""
+        effort = float(self.effort.get(name, self.default_effort)) if limit is not None else None
         self.joints.append(
-            dict(
-                name=name,
-                type=jtype,
-                parent=parent,
-                child=child,
+            UrdfJointSpec(
+                name,
+                jtype,
+                parent,
+                child,
                 xyz=xyz,
                 rpy=rpy,
                 axis=axis,
                 limit=limit,
-                mimic=mimic,
+                effort=effort,
+                mimic=(mimic[0], float(mimic[1]), 0.0) if mimic is not None else None,
             )
         )
 
-    def write(self, folder: Path, header: str) -> Path:
-        if folder.exists():
-            shutil.rmtree(folder)
-        (folder / "meshes").mkdir(parents=True)
-        out = ['<?xml version="1.0"?>', f"<!-- {header} -->", f'<robot name="{self.robot_name}">']
+    def _export_meshes(self, folder: Path) -> list[UrdfLinkSpec]:
+        """Write each link's meshes as ``meshes/<link>[_k].obj``; returns the links as written."""
+        specs = []
         for lname, meshes in self.links:
-            out.append(f'  <link name="{lname}">')
+            files = []
             for k, m in enumerate(meshes):
                 fn = f"meshes/{lname}{'' if len(meshes) == 1 else f'_{k}'}.obj"
                 m.export(folder / fn)
-                for tag in ("visual", "collision"):
-                    out.append(f'    <{tag}><geometry><mesh filename="{fn}"/></geometry></{tag}>')
-            out.append("  </link>")
-        for j in self.joints:
-            out.append(f'  <joint name="{j["name"]}" type="{j["type"]}">')
-            out.append(f'    <parent link="{j["parent"]}"/>')
-            out.append(f'    <child link="{j["child"]}"/>')
-            out.append(
-                '    <origin xyz="{} {} {}" rpy="{} {} {}"/>'.format(
-                    *[repr(float(v)) for v in (*j["xyz"], *j["rpy"])]
-                )
-            )
-            if j["axis"] is not None:
-                out.append('    <axis xyz="{} {} {}"/>'.format(*[repr(float(v)) for v in j["axis"]]))
-            if j["limit"] is not None:
-                eff = float(self.effort.get(j["name"], self.default_effort))
-                lo, hi = (float(v) for v in j["limit"])
-                out.append(f'    <limit lower="{lo!r}" upper="{hi!r}" effort="{eff!r}" velocity="3"/>')
-            if j["mimic"] is not None:
-                out.append(
-                    '    <mimic joint="{}" multiplier="{!r}" offset="0"/>'.format(
-                        j["mimic"][0], float(j["mimic"][1])
-                    )
-                )
-            out.append("  </joint>")
-        out.append("</robot>")
-        path = folder / f"{self.name}.urdf"
-        path.write_text("\n".join(out) + "\n")
-        return path
+                files.append(fn)
+            specs.append(UrdfLinkSpec(lname, tuple(files)))
+        return specs
+
+    def write(self, folder: Path, header: str) -> Path:
+        """Replace ``folder`` with the hand's meshes and ``<name>.urdf``; returns the URDF path."""
+        if folder.exists():
+            shutil.rmtree(folder)
+        (folder / "meshes").mkdir(parents=True)
+        links = self._export_meshes(folder)
+        return write_urdf(
+            folder / f"{self.name}.urdf", self.robot_name, links, self.joints, header, velocity=3
+        )
 
 
 # ------------------------------------------------------------------------------------------------
 # Allegro (right)
 # ------------------------------------------------------------------------------------------------
-def allegro() -> Hand:
-    h = Hand("allegro", "allegro_hand_right")
+#: the three non-thumb fingers: first joint index, base position and rotation on the palm
+ALLEGRO_FINGERS = [
+    (0, (0, 0.0435, -0.001542), (-0.08726646255, 0, 0)),
+    (4, (0, 0, 0.0007), (0, 0, 0)),
+    (8, (0, -0.0435, -0.001542), (0.08726646255, 0, 0)),
+]
+
+
+def _allegro_tip() -> trimesh.Trimesh:
+    return capsule([0, 0, -0.0160], [0, 0, -0.0118], 0.0118)
+
+
+def _allegro_palm(h: Hand) -> None:
     h.link(
         "base_link",
         rounded_box([-0.0295, -0.0560, -0.046], [0.0113, 0.0560, 0.0015], 0.006),
@@ -156,61 +163,55 @@ def allegro() -> Hand:
     h.link("wrist")
     h.joint("palm_joint", "fixed", "base_link", "palm", xyz=(0, 0, -0.065))
     h.joint("wrist_joint", "fixed", "palm", "wrist", xyz=(0, 0, -0.03))
-    knuckle = lambda: rounded_box([-0.0098, -0.0134, 0.0], [0.0098, 0.0134, 0.0200], 0.004)  # noqa: E731
-    prox = lambda: rounded_box([-0.0098, -0.0134, -0.004], [0.0098, 0.0134, 0.0580], 0.007)  # noqa: E731
-    mid = lambda: rounded_box([-0.0098, -0.0134, -0.003], [0.0098, 0.0134, 0.0420], 0.007)  # noqa: E731
-    dist = lambda: rounded_box([-0.0098, -0.0134, -0.003], [0.0098, 0.0134, 0.0160], 0.006)  # noqa: E731
-    tip = lambda: capsule([0, 0, -0.0160], [0, 0, -0.0118], 0.0118)  # noqa: E731
-    fingers = [
-        (0, (0, 0.0435, -0.001542), (-0.08726646255, 0, 0)),
-        (4, (0, 0, 0.0007), (0, 0, 0)),
-        (8, (0, -0.0435, -0.001542), (0.08726646255, 0, 0)),
-    ]
-    for base, xyz, rpy in fingers:
-        n = [f"{base + k}.0" for k in range(4)]
-        h.link(f"link_{n[0]}", knuckle())
-        h.link(f"link_{n[1]}", prox())
-        h.link(f"link_{n[2]}", mid())
-        h.link(f"link_{n[3]}", dist())
-        h.link(f"link_{n[3]}_tip", tip())
-        h.joint(f"joint_{n[0]}", "revolute", "base_link", f"link_{n[0]}", xyz, rpy, (0, 0, 1), (-0.47, 0.47))
-        h.joint(
-            f"joint_{n[1]}",
-            "revolute",
-            f"link_{n[0]}",
-            f"link_{n[1]}",
-            (0, 0, 0.0164),
-            (0, 0, 0),
-            (0, 1, 0),
-            (-0.196, 1.61),
-        )
-        h.joint(
-            f"joint_{n[2]}",
-            "revolute",
-            f"link_{n[1]}",
-            f"link_{n[2]}",
-            (0, 0, 0.054),
-            (0, 0, 0),
-            (0, 1, 0),
-            (-0.174, 1.709),
-        )
-        h.joint(
-            f"joint_{n[3]}",
-            "revolute",
-            f"link_{n[2]}",
-            f"link_{n[3]}",
-            (0, 0, 0.0384),
-            (0, 0, 0),
-            (0, 1, 0),
-            (-0.227, 1.618),
-        )
-        h.joint(f"joint_{n[3]}_tip", "fixed", f"link_{n[3]}", f"link_{n[3]}_tip", (0, 0, 0.0387))
-    # thumb
+
+
+def _allegro_finger(h: Hand, base: int, xyz, rpy) -> None:
+    n = [f"{base + k}.0" for k in range(4)]
+    h.link(f"link_{n[0]}", rounded_box([-0.0098, -0.0134, 0.0], [0.0098, 0.0134, 0.0200], 0.004))
+    h.link(f"link_{n[1]}", rounded_box([-0.0098, -0.0134, -0.004], [0.0098, 0.0134, 0.0580], 0.007))
+    h.link(f"link_{n[2]}", rounded_box([-0.0098, -0.0134, -0.003], [0.0098, 0.0134, 0.0420], 0.007))
+    h.link(f"link_{n[3]}", rounded_box([-0.0098, -0.0134, -0.003], [0.0098, 0.0134, 0.0160], 0.006))
+    h.link(f"link_{n[3]}_tip", _allegro_tip())
+    h.joint(f"joint_{n[0]}", "revolute", "base_link", f"link_{n[0]}", xyz, rpy, (0, 0, 1), (-0.47, 0.47))
+    h.joint(
+        f"joint_{n[1]}",
+        "revolute",
+        f"link_{n[0]}",
+        f"link_{n[1]}",
+        (0, 0, 0.0164),
+        (0, 0, 0),
+        (0, 1, 0),
+        (-0.196, 1.61),
+    )
+    h.joint(
+        f"joint_{n[2]}",
+        "revolute",
+        f"link_{n[1]}",
+        f"link_{n[2]}",
+        (0, 0, 0.054),
+        (0, 0, 0),
+        (0, 1, 0),
+        (-0.174, 1.709),
+    )
+    h.joint(
+        f"joint_{n[3]}",
+        "revolute",
+        f"link_{n[2]}",
+        f"link_{n[3]}",
+        (0, 0, 0.0384),
+        (0, 0, 0),
+        (0, 1, 0),
+        (-0.227, 1.618),
+    )
+    h.joint(f"joint_{n[3]}_tip", "fixed", f"link_{n[3]}", f"link_{n[3]}_tip", (0, 0, 0.0387))
+
+
+def _allegro_thumb(h: Hand) -> None:
     h.link("link_12.0", rounded_box([-0.0392, -0.0080, -0.0080], [0.0055, 0.0260, 0.0415], 0.008))
     h.link("link_13.0", rounded_box([-0.0098, -0.0134, 0.0], [0.0098, 0.0134, 0.0218], 0.005))
     h.link("link_14.0", rounded_box([-0.0098, -0.0134, -0.004], [0.0098, 0.0134, 0.0540], 0.007))
     h.link("link_15.0", rounded_box([-0.0098, -0.0134, -0.004], [0.0098, 0.0134, 0.0313], 0.007))
-    h.link("link_15.0_tip", tip())
+    h.link("link_15.0_tip", _allegro_tip())
     h.joint(
         "joint_12.0",
         "revolute",
@@ -252,15 +253,28 @@ def allegro() -> Hand:
         (-0.162, 1.719),
     )
     h.joint("joint_15.0_tip", "fixed", "link_15.0", "link_15.0_tip", (0, 0, 0.0543))
+
+
+def allegro() -> Hand:
+    h = Hand("allegro", "allegro_hand_right")
+    _allegro_palm(h)
+    for base, xyz, rpy in ALLEGRO_FINGERS:
+        _allegro_finger(h, base, xyz, rpy)
+    _allegro_thumb(h)
     return h
 
 
 # ------------------------------------------------------------------------------------------------
 # Shadow Hand E3M5 (right)
 # ------------------------------------------------------------------------------------------------
-def shadow() -> Hand:
-    efforts = {"WRJ2": 10.0, "WRJ1": 30.0, "THJ5": 5.0, "THJ4": 3.0, "THJ3": 2.0, "THJ2": 2.0, "THJ1": 1.0}
-    h = Hand("shadow", "shadow_hand_right", default_effort=2.0, effort=efforts)
+SHADOW_EFFORTS = {"WRJ2": 10.0, "WRJ1": 30.0, "THJ5": 5.0, "THJ4": 3.0, "THJ3": 2.0, "THJ2": 2.0, "THJ1": 1.0}
+#: finger joint limits: J3 (MCP flexion), J2/J1 (PIP/DIP), J4 (spread)
+SHADOW_J3 = (-0.261799387799, 1.57079632679)
+SHADOW_J12 = (0.0, 1.57079632679)
+SHADOW_J4 = (-0.349065850399, 0.349065850399)
+
+
+def _shadow_forearm_and_wrist(h: Hand) -> None:
     h.link("world")
     h.link(
         "forearm",
@@ -298,46 +312,51 @@ def shadow() -> Hand:
         (-0.698131700798, 0.488692190558),
     )
     h.joint("palm_to_imu", "fixed", "palm", "imu", (0.01785, 0.00765, 0.049125), (-1.5707963, 3.141592, 0.0))
-    J3 = (-0.261799387799, 1.57079632679)
-    J12 = (0.0, 1.57079632679)
-    J4 = (-0.349065850399, 0.349065850399)
 
-    def finger(prefix, parent, xyz, j4_axis):
-        P = prefix.upper()
-        h.link(f"{prefix}knuckle", hull_of_spheres([[0, 0, 0]], 0.009))
-        h.link(f"{prefix}proximal", capsule([0, 0, 0.0], [0, 0, 0.0440], 0.0095))
-        h.link(f"{prefix}middle", capsule([0, 0, 0.0], [0, 0, 0.0240], 0.0090))
-        h.link(f"{prefix}distal", capsule([0, 0, 0.0085], [0, 0, 0.0240], 0.0085))
-        h.link(f"{prefix}tip")
-        h.joint(f"{P}J4", "revolute", parent, f"{prefix}knuckle", xyz, (0, 0, 0), j4_axis, J4)
-        h.joint(
-            f"{P}J3", "revolute", f"{prefix}knuckle", f"{prefix}proximal", (0, 0, 0), (0, 0, 0), (1, 0, 0), J3
-        )
-        h.joint(
-            f"{P}J2",
-            "revolute",
-            f"{prefix}proximal",
-            f"{prefix}middle",
-            (0, 0, 0.045),
-            (0, 0, 0),
-            (1, 0, 0),
-            J12,
-        )
-        h.joint(
-            f"{P}J1",
-            "revolute",
-            f"{prefix}middle",
-            f"{prefix}distal",
-            (0, 0, 0.025),
-            (0, 0, 0),
-            (1, 0, 0),
-            J12,
-        )
-        h.joint(f"{P}tip", "fixed", f"{prefix}distal", f"{prefix}tip", (0, 0, 0.026))
 
-    finger("ff", "palm", (0.033, 0, 0.095), (0, -1, 0))
-    finger("mf", "palm", (0.011, 0, 0.099), (0, -1, 0))
-    finger("rf", "palm", (-0.011, 0, 0.095), (0, 1, 0))
+def _shadow_finger(h: Hand, prefix: str, parent: str, xyz, j4_axis) -> None:
+    P = prefix.upper()
+    h.link(f"{prefix}knuckle", hull_of_spheres([[0, 0, 0]], 0.009))
+    h.link(f"{prefix}proximal", capsule([0, 0, 0.0], [0, 0, 0.0440], 0.0095))
+    h.link(f"{prefix}middle", capsule([0, 0, 0.0], [0, 0, 0.0240], 0.0090))
+    h.link(f"{prefix}distal", capsule([0, 0, 0.0085], [0, 0, 0.0240], 0.0085))
+    h.link(f"{prefix}tip")
+    h.joint(f"{P}J4", "revolute", parent, f"{prefix}knuckle", xyz, (0, 0, 0), j4_axis, SHADOW_J4)
+    h.joint(
+        f"{P}J3",
+        "revolute",
+        f"{prefix}knuckle",
+        f"{prefix}proximal",
+        (0, 0, 0),
+        (0, 0, 0),
+        (1, 0, 0),
+        SHADOW_J3,
+    )
+    h.joint(
+        f"{P}J2",
+        "revolute",
+        f"{prefix}proximal",
+        f"{prefix}middle",
+        (0, 0, 0.045),
+        (0, 0, 0),
+        (1, 0, 0),
+        SHADOW_J12,
+    )
+    h.joint(
+        f"{P}J1",
+        "revolute",
+        f"{prefix}middle",
+        f"{prefix}distal",
+        (0, 0, 0.025),
+        (0, 0, 0),
+        (1, 0, 0),
+        SHADOW_J12,
+    )
+    h.joint(f"{P}tip", "fixed", f"{prefix}distal", f"{prefix}tip", (0, 0, 0.026))
+
+
+def _shadow_little_finger(h: Hand) -> None:
+    """The little finger hangs off its metacarpal (LFJ5), written link by link in the reference's order."""
     h.link("lfmetacarpal", capsule([0.006, 0, 0.004], [0.050, 0, 0.035], 0.0105))
     h.joint(
         "LFJ5",
@@ -349,7 +368,6 @@ def shadow() -> Hand:
         (1, 0, 0),
         (0.0, 0.785398163397),
     )
-    # the little finger hangs off the metacarpal; reuse the finger builder with the metacarpal as parent
     P = "LF"
     h.link("lfknuckle", hull_of_spheres([[0, 0, 0]], 0.009))
     h.link("lfproximal", capsule([0, 0, 0.0], [0, 0, 0.0440], 0.0095))
@@ -364,13 +382,15 @@ def shadow() -> Hand:
         (0.05397275, 0, 0.03779463),
         (0, 0.9599, 0),
         (0, 1, 0),
-        J4,
+        SHADOW_J4,
     )
-    h.joint(f"{P}J3", "revolute", "lfknuckle", "lfproximal", (0, 0, 0), (0, 0, 0), (1, 0, 0), J3)
-    h.joint(f"{P}J2", "revolute", "lfproximal", "lfmiddle", (0, 0, 0.045), (0, 0, 0), (1, 0, 0), J12)
-    h.joint(f"{P}J1", "revolute", "lfmiddle", "lfdistal", (0, 0, 0.025), (0, 0, 0), (1, 0, 0), J12)
+    h.joint(f"{P}J3", "revolute", "lfknuckle", "lfproximal", (0, 0, 0), (0, 0, 0), (1, 0, 0), SHADOW_J3)
+    h.joint(f"{P}J2", "revolute", "lfproximal", "lfmiddle", (0, 0, 0.045), (0, 0, 0), (1, 0, 0), SHADOW_J12)
+    h.joint(f"{P}J1", "revolute", "lfmiddle", "lfdistal", (0, 0, 0.025), (0, 0, 0), (1, 0, 0), SHADOW_J12)
     h.joint("LFtip", "fixed", "lfdistal", "lftip", (0, 0, 0.026))
-    # thumb
+
+
+def _shadow_thumb(h: Hand) -> None:
     h.link("thbase", hull_of_spheres([[0, 0, 0]], 0.011))
     h.link("thproximal", capsule([0, 0, 0.0], [0, 0, 0.0370], 0.0120))
     h.link("thhub", hull_of_spheres([[0, 0, 0]], 0.010))
@@ -419,34 +439,62 @@ def shadow() -> Hand:
         (-0.261799387799, 1.57079632679),
     )
     h.joint("THtip", "fixed", "thdistal", "thtip", (0, 0, 0.0275))
+
+
+def shadow() -> Hand:
+    h = Hand("shadow", "shadow_hand_right", default_effort=2.0, effort=SHADOW_EFFORTS)
+    _shadow_forearm_and_wrist(h)
+    _shadow_finger(h, "ff", "palm", (0.033, 0, 0.095), (0, -1, 0))
+    _shadow_finger(h, "mf", "palm", (0.011, 0, 0.099), (0, -1, 0))
+    _shadow_finger(h, "rf", "palm", (-0.011, 0, 0.095), (0, 1, 0))
+    _shadow_little_finger(h)
+    _shadow_thumb(h)
     return h
 
 
 # ------------------------------------------------------------------------------------------------
 # Barrett BH8-282
 # ------------------------------------------------------------------------------------------------
-def barrett() -> Hand:
-    h = Hand("barrett", "bhand", default_effort=30.0)
+#: file order of links: the base first for readability
+BARRETT_LINK_ORDER = [
+    "bh_base_link",
+    "bh_finger_31_link",
+    "bh_finger_32_link",
+    "bh_finger_33_link",
+    "bh_finger_11_link",
+    "bh_finger_12_link",
+    "bh_finger_13_link",
+    "bh_finger_21_link",
+    "bh_finger_22_link",
+    "bh_finger_23_link",
+]
+
+
+def _barrett_proximal() -> trimesh.Trimesh:
+    return capsule([-0.0700, 0.0010, 0.0], [0.0, 0.0010, 0.0], 0.0112)
+
+
+def _barrett_distal() -> trimesh.Trimesh:
+    return hull_of_spheres([[0, 0, 0], [-0.0330, 0.0080, 0], [-0.0385, 0.0300, 0]], [0.0095, 0.0100, 0.0090])
+
+
+def _barrett_links(h: Hand) -> None:
     h.link("bh_base_link", cylinder(0.0445, 0.0, 0.0600, sections=48))
     h.link("bh_finger_31_link", rounded_box([-0.0612, -0.0120, 0.0], [-0.0352, 0.0120, 0.0430], 0.006))
     h.joint(
         "bh_j31_joint", "fixed", "bh_base_link", "bh_finger_31_link", (0, 0, 0.0252), (0, 0, -1.570796327)
     )
-    prox = lambda: capsule([-0.0700, 0.0010, 0.0], [0.0, 0.0010, 0.0], 0.0112)  # noqa: E731
-
-    def dist():
-        return hull_of_spheres(
-            [[0, 0, 0], [-0.0330, 0.0080, 0], [-0.0385, 0.0300, 0]], [0.0095, 0.0100, 0.0090]
-        )  # noqa: E731
-
     for f in ("1", "2"):
         h.link(
             f"bh_finger_{f}1_link", rounded_box([-0.0650, -0.0123, -0.0050], [0.0123, 0.0123, 0.0489], 0.008)
         )
     for f in ("3", "1", "2"):
-        h.link(f"bh_finger_{f}2_link", prox())
-        h.link(f"bh_finger_{f}3_link", dist())
-    # joint order follows the reference file: j32, j33, j11, j12, j13, j21, j22, j23
+        h.link(f"bh_finger_{f}2_link", _barrett_proximal())
+        h.link(f"bh_finger_{f}3_link", _barrett_distal())
+
+
+def _barrett_joints(h: Hand) -> None:
+    """Joint order follows the reference file: j32, j33, j11, j12, j13, j21, j22, j23."""
     h.joint(
         "bh_j32_joint",
         "revolute",
@@ -531,20 +579,13 @@ def barrett() -> Hand:
         (0, 0.84),
         mimic=("bh_j22_joint", 0.344262295082),
     )
-    # file order of links: make base first for readability
-    order = [
-        "bh_base_link",
-        "bh_finger_31_link",
-        "bh_finger_32_link",
-        "bh_finger_33_link",
-        "bh_finger_11_link",
-        "bh_finger_12_link",
-        "bh_finger_13_link",
-        "bh_finger_21_link",
-        "bh_finger_22_link",
-        "bh_finger_23_link",
-    ]
-    h.links.sort(key=lambda lk: order.index(lk[0]))
+
+
+def barrett() -> Hand:
+    h = Hand("barrett", "bhand", default_effort=30.0)
+    _barrett_links(h)
+    _barrett_joints(h)
+    h.links.sort(key=lambda lk: BARRETT_LINK_ORDER.index(lk[0]))
     return h
 
 
@@ -580,11 +621,12 @@ RADIUS = {
 }
 #: small splay of each finger's rest direction about the palm normal (rad, + toward the thumb)
 SPLAY = {"index": 0.10, "middle": 0.0, "ring": -0.08, "pinky": -0.18}
+#: finger joint limits (rad): spread, MCP, PIP and DIP flexion
+HUMAN_LIMITS = {"abd": (-0.35, 0.35), "mcp": (-0.30, 1.57), "pip": (0.0, 1.75), "dip": (0.0, 1.40)}
 
 
-def human() -> Hand:
-    h = Hand("human", "human_hand_right", default_effort=2.0)
-    # palm: a smooth slab through the MCP row and the wrist
+def _human_palm(h: Hand) -> None:
+    """The palm: a smooth slab through the MCP row and the wrist."""
     palm_c = [MCP[f] for f in ("index", "middle", "ring", "pinky")]
     centres = [[c[0], 0.0, c[2] - 0.008] for c in palm_c] + [
         [0.026, 0, 0.012],
@@ -593,26 +635,27 @@ def human() -> Hand:
     ]
     radii = [0.0105, 0.011, 0.0105, 0.0095, 0.013, 0.013, 0.013]
     h.link("wrist", hull_of_spheres(centres, radii, n=160))
-    limits = {"abd": (-0.35, 0.35), "mcp": (-0.30, 1.57), "pip": (0.0, 1.75), "dip": (0.0, 1.40)}
-    for f in ("index", "middle", "pinky", "ring"):  # MANO joint order: index, middle, pinky, ring, thumb
-        L = [HL * s for s in PHALANX[f]]
-        R = RADIUS[f]
-        h.link(f"{f}1_abd")
-        h.link(f"{f}1", capsule([0, 0, 0], [0, 0, L[0]], R[0]))
-        h.link(f"{f}2", capsule([0, 0, 0], [0, 0, L[1]], R[1]))
-        h.link(f"{f}3", capsule([0, 0, 0], [0, 0, L[2] - R[2]], R[2]))
-        h.link(f"{f}_tip")
-        h.joint(
-            f"{f}1_abd", "revolute", "wrist", f"{f}1_abd", MCP[f], (0, SPLAY[f], 0), (0, 1, 0), limits["abd"]
-        )
-        h.joint(
-            f"{f}1_flex", "revolute", f"{f}1_abd", f"{f}1", (0, 0, 0), (0, 0, 0), (1, 0, 0), limits["mcp"]
-        )
-        h.joint(f"{f}2", "revolute", f"{f}1", f"{f}2", (0, 0, L[0]), (0, 0, 0), (1, 0, 0), limits["pip"])
-        h.joint(f"{f}3", "revolute", f"{f}2", f"{f}3", (0, 0, L[1]), (0, 0, 0), (1, 0, 0), limits["dip"])
-        h.joint(f"{f}_tip", "fixed", f"{f}3", f"{f}_tip", (0, 0, L[2]))
-    # thumb: CMC with two axes, MCP and IP flexion; the metacarpal points 45 deg toward the thumb side and
-    # is turned 60 deg about its own axis so its flexion closes across the palm
+
+
+def _human_finger(h: Hand, f: str) -> None:
+    L = [HL * s for s in PHALANX[f]]
+    R = RADIUS[f]
+    limits = HUMAN_LIMITS
+    h.link(f"{f}1_abd")
+    h.link(f"{f}1", capsule([0, 0, 0], [0, 0, L[0]], R[0]))
+    h.link(f"{f}2", capsule([0, 0, 0], [0, 0, L[1]], R[1]))
+    h.link(f"{f}3", capsule([0, 0, 0], [0, 0, L[2] - R[2]], R[2]))
+    h.link(f"{f}_tip")
+    h.joint(f"{f}1_abd", "revolute", "wrist", f"{f}1_abd", MCP[f], (0, SPLAY[f], 0), (0, 1, 0), limits["abd"])
+    h.joint(f"{f}1_flex", "revolute", f"{f}1_abd", f"{f}1", (0, 0, 0), (0, 0, 0), (1, 0, 0), limits["mcp"])
+    h.joint(f"{f}2", "revolute", f"{f}1", f"{f}2", (0, 0, L[0]), (0, 0, 0), (1, 0, 0), limits["pip"])
+    h.joint(f"{f}3", "revolute", f"{f}2", f"{f}3", (0, 0, L[1]), (0, 0, 0), (1, 0, 0), limits["dip"])
+    h.joint(f"{f}_tip", "fixed", f"{f}3", f"{f}_tip", (0, 0, L[2]))
+
+
+def _human_thumb(h: Hand) -> None:
+    """CMC with two axes, MCP and IP flexion; the metacarpal points 45 deg toward the thumb side and is turned
+    60 deg about its own axis so its flexion closes across the palm."""
     L = [HL * s for s in PHALANX["thumb"]]
     R = RADIUS["thumb"]
     h.link("thumb1_abd")
@@ -636,9 +679,19 @@ def human() -> Hand:
     h.joint("thumb2", "revolute", "thumb1", "thumb2", (0, 0, L[0]), (0, 0, 0), (1, 0, 0), (-0.20, 1.00))
     h.joint("thumb3", "revolute", "thumb2", "thumb3", (0, 0, L[1]), (0, 0, 0), (1, 0, 0), (-0.30, 1.40))
     h.joint("thumb_tip", "fixed", "thumb3", "thumb_tip", (0, 0, L[2]))
+
+
+def human() -> Hand:
+    h = Hand("human", "human_hand_right", default_effort=2.0)
+    _human_palm(h)
+    for f in ("index", "middle", "pinky", "ring"):  # MANO joint order: index, middle, pinky, ring, thumb
+        _human_finger(h, f)
+    _human_thumb(h)
     return h
 
 
+# ------------------------------------------------------------------------------------------------
+# writing hands/
 # ------------------------------------------------------------------------------------------------
 SOURCES = {
     "allegro": "Allegro Hand v4 (right): kinematics of dex-urdf allegro_hand_right.urdf; intermash geometry",
@@ -658,39 +711,50 @@ EXPLICIT = {
         }
     },
 }
+BUILDERS: tuple[Callable[[], Hand], ...] = (allegro, shadow, barrett, human)
+ALLEGRO_LEFT_MANIFEST = (
+    "# intermash hand manifest (see docs/adding-a-hand.md)\n"
+    "# A left Allegro is the mirror image of the right one: data, not code. Everything else is derived.\n"
+    "schema_version: 1\nname: allegro_left\n"
+    "description: 'Allegro Hand v4 (left): mirror image of the built-in right hand across y = 0'\n"
+    "model: ../allegro/allegro.urdf\nformat: urdf\nmirror: y\n"
+)
 
 
-def main() -> int:
-    sys.path.insert(0, str(ROOT / "plugins"))
-    sys.path.insert(0, str(ROOT))
-    from intermash_hands.derive import fill_manifest
-    from intermash_hands.description import load_description
-    from intermash_hands.manifest import HandManifest, save_manifest
-
-    for build in (allegro, shadow, barrett, human):
-        hand = build()
-        folder = HANDS / hand.name
-        urdf = hand.write(folder, SOURCES[hand.name] + ". Generated by scripts/author_builtin_hands.py")
-        desc = load_description(urdf)
-        m = HandManifest(
-            name=hand.name, model=urdf.name, folder=folder, format="urdf", description=SOURCES[hand.name]
-        )
-        fill_manifest(m, desc)
-        save_manifest(m, folder)
-        print(
-            f"wrote {folder.relative_to(ROOT)}: {len(desc.links)} links, {len(m.joint_names)} joints, "
-            f"fingers {list(m.fingers)}"
-        )
-    left = HANDS / "allegro_left"
-    left.mkdir(exist_ok=True)
-    (left / "hand.yaml").write_text(
-        "# intermash hand manifest (see docs/adding-a-hand.md)\n"
-        "# A left Allegro is the mirror image of the right one: data, not code. Everything else is derived.\n"
-        "schema_version: 1\nname: allegro_left\n"
-        "description: 'Allegro Hand v4 (left): mirror image of the built-in right hand across y = 0'\n"
-        "model: ../allegro/allegro.urdf\nformat: urdf\nmirror: y\n"
+def author_hand(hand: Hand, hands_dir: Path) -> tuple[Path, RobotDescription, HandManifest]:
+    """Write one hand's meshes and URDF into ``hands_dir/<name>`` and derive its manifest there."""
+    folder = hands_dir / hand.name
+    urdf = hand.write(folder, SOURCES[hand.name] + ". Generated by scripts/author_builtin_hands.py")
+    desc = load_description(urdf)
+    m = HandManifest(
+        name=hand.name, model=urdf.name, folder=folder, format="urdf", description=SOURCES[hand.name]
     )
-    print("wrote hands/allegro_left (mirror of allegro)")
+    fill_manifest(m, desc)
+    save_manifest(m, folder)
+    return folder, desc, m
+
+
+def write_allegro_left(hands_dir: Path) -> Path:
+    """``allegro_left``: a manifest only (the mirror of ``allegro``)."""
+    left = hands_dir / "allegro_left"
+    left.mkdir(exist_ok=True)
+    (left / "hand.yaml").write_text(ALLEGRO_LEFT_MANIFEST)
+    return left
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
+    ap.add_argument(
+        "--out", type=Path, default=HANDS, help="folder to write the hands into (default: hands/)"
+    )
+    hands_dir = ap.parse_args(argv).out
+    for build in BUILDERS:
+        folder, desc, m = author_hand(build(), hands_dir)
+        print(
+            f"wrote {folder}: {len(desc.links)} links, {len(m.joint_names)} joints, fingers {list(m.fingers)}"
+        )
+    write_allegro_left(hands_dir)
+    print(f"wrote {hands_dir / 'allegro_left'} (mirror of allegro)")
     return 0
 
 

@@ -3,6 +3,7 @@
 from .embodiment import HandEmbodiment, SurfaceSamples
 from .evaluator import EvalReport, Evaluator
 from .generator import Generator
+from .ik import IKSolver, solve_token_shards
 from .objects import GraspFormat, ObjectSet, object_set_reference, resolve_object_set
 from .representation import DecodedGeometry, EncodedTokens, FeatureGroup, Representation, TokenLayout
 
@@ -15,6 +16,8 @@ __all__ = [
     "EncodedTokens",
     "DecodedGeometry",
     "Generator",
+    "IKSolver",
+    "solve_token_shards",
     "Evaluator",
     "EvalReport",
     "ObjectSet",

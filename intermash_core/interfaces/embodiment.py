@@ -10,18 +10,36 @@ Conventions
 * Poses are (B, 4, 4) homogeneous transforms in metres. ``root_pose`` is the pose of ``base_link`` in the
   world/object frame; ``None`` means identity.
 * Every method is batched, differentiable and follows the embodiment's device and dtype (``.to()``).
+
+Members
+-------
+Every hand has the abstract members of :class:`HandEmbodiment` (joint vectors, kinematics, geometry,
+annotations, device/dtype, ``info()``). What only some hands have is a named *capability*
+(:data:`HAND_CAPABILITIES`): ``hand.capabilities`` lists them and ``hand.require(name, needed_by)`` returns
+the member or raises :class:`~intermash_core.errors.UsageError` saying which hand lacks what, and what
+needs it.
 """
 
 from __future__ import annotations
 
 import abc
 import dataclasses
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
+
+from ..errors import UsageError
 
 if TYPE_CHECKING:  # pragma: no cover
     import torch
 
-__all__ = ["HandEmbodiment", "PosedHand", "SurfaceSamples", "KEYPOINT_NAMES", "FINGER_NAMES"]
+__all__ = [
+    "HandEmbodiment",
+    "PosedHand",
+    "SurfaceSamples",
+    "KEYPOINT_NAMES",
+    "FINGER_NAMES",
+    "HAND_CAPABILITIES",
+    "HAND_INFO_KEYS",
+]
 
 #: Semantic finger names, thumb first (the order of fingers and fingertips everywhere).
 FINGER_NAMES: tuple[str, ...] = ("thumb", "index", "middle", "ring", "little")
@@ -36,6 +54,19 @@ KEYPOINT_NAMES: tuple[str, ...] = (
     "ring_base", "ring_knuckle", "ring_joint", "ring_tip",
     "little_base", "little_knuckle", "little_joint", "little_tip",
 )  # fmt: skip
+
+
+#: Optional capabilities, each named after the member it provides, with what that member is.
+HAND_CAPABILITIES: dict[str, str] = {
+    "description": "the parsed robot description (links, joints, geometry; RobotDescription of the hands plugin)",
+    "manifest": "the hand manifest (fingers, mimic relations, annotations; HandManifest of the hands plugin)",
+    "collision_meshes": "link -> list of collision meshes (trimesh, link frames)",
+    "surface_meshes": "link -> one surface mesh (trimesh, link frame)",
+    "vertices": "vertices(q, root_pose) -> (B, V, 3) skinned mesh vertices, with faces (F, 3)",
+}
+
+#: Keys every :meth:`HandEmbodiment.info` dict has (a hand may add more).
+HAND_INFO_KEYS: tuple[str, ...] = ("name", "dof", "num_joints", "joint_names", "base_link", "fingertips")
 
 
 @dataclasses.dataclass
@@ -105,6 +136,8 @@ class HandEmbodiment(abc.ABC):
     base_link: str
     #: fingertip links, thumb first where the hand has a thumb
     fingertip_links: tuple[str, ...]
+    #: semantic finger names (a subset of :data:`FINGER_NAMES`), in ``fingertip_links`` order
+    finger_names: tuple[str, ...]
     #: True when surface points move rigidly with their link (URDF/MJCF); False for skinned hands (MANO)
     rigid_surface: bool = True
 
@@ -132,6 +165,44 @@ class HandEmbodiment(abc.ABC):
     def template_q(self) -> torch.Tensor:
         """(J,) the canonical template pose (fingers slightly open, inside the limits)."""
 
+    @property
+    @abc.abstractmethod
+    def num_joints(self) -> int:
+        """J, the length of the full joint vector (``len(joint_names)``)."""
+
+    @property
+    @abc.abstractmethod
+    def num_dof(self) -> int:
+        """D, the number of independent DoF (``len(dof_names)``)."""
+
+    @abc.abstractmethod
+    def random_q(self, n: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        """(n, J) random configurations inside ``[lower, upper]``, mimic-consistent, on the hand's device and
+        dtype; the same ``generator`` state gives the same configurations."""
+
+    @abc.abstractmethod
+    def clamp(self, q: torch.Tensor) -> torch.Tensor:
+        """(B, J) -> (B, J) joint vector clamped into ``[lower, upper]`` (idempotent; differentiable inside)."""
+
+    def mimic_residual(self, q: torch.Tensor) -> torch.Tensor:
+        """(B, J - D) how far the joints outside ``dof_names`` are from their mimic relations (0 when
+        consistent; (B, 0) for a hand without mimic joints). Default: ``q - expand(reduce(q))`` on those
+        joints, in ``joint_names`` order."""
+        dof = set(self.dof_names)
+        idx = [i for i, n in enumerate(self.joint_names) if n not in dof]
+        return (q - self.expand(self.reduce(q)))[:, idx]  # (B, J - D)
+
+    # -- device and dtype ---------------------------------------------------------------------------
+    @property
+    @abc.abstractmethod
+    def dtype(self) -> torch.dtype:
+        """Floating dtype of every tensor the hand returns (float32 or float64)."""
+
+    @property
+    @abc.abstractmethod
+    def device(self) -> torch.device:
+        """Device of every tensor the hand returns."""
+
     # -- kinematics ---------------------------------------------------------------------------------
     @abc.abstractmethod
     def link_poses(self, q: torch.Tensor, root_pose: torch.Tensor | None = None) -> torch.Tensor:
@@ -149,6 +220,33 @@ class HandEmbodiment(abc.ABC):
         Tensor
             (B, L, 4, 4) link poses in ``link_names`` order.
         """
+
+    def link_index(self, name: str) -> int:
+        """Index of link ``name`` in :attr:`link_names` (a ``ValueError`` for unknown names)."""
+        return self.link_names.index(name)
+
+    @abc.abstractmethod
+    def joint_frames(self, q: torch.Tensor, root_pose: torch.Tensor | None = None) -> tuple:
+        """Where each joint of the full joint vector is and what it rotates about, in the world frame.
+
+        Parameters
+        ----------
+        q : Tensor
+            (B, J) full joint vector.
+        root_pose : Tensor, optional
+            (B, 4, 4) pose of ``base_link``.
+
+        Returns
+        -------
+        tuple of Tensor
+            ``(positions (B, J, 3), axes (B, J, 3))``: each joint's position (the origin of the link it moves)
+            and its unit axis (rotation axis, or sliding direction for prismatic joints).
+        """
+
+    @property
+    @abc.abstractmethod
+    def palm_normal(self) -> torch.Tensor:
+        """(3,) unit vector in the base-link frame pointing out of the palm (the side the fingers close to)."""
 
     # -- geometry -----------------------------------------------------------------------------------
     @abc.abstractmethod
@@ -196,6 +294,11 @@ class HandEmbodiment(abc.ABC):
 
         return torch.zeros(0, 2, dtype=torch.long)
 
+    @abc.abstractmethod
+    def self_penetration(self, q: torch.Tensor, root_pose: torch.Tensor | None = None) -> torch.Tensor:
+        """(B,) self-penetration depth in metres: the sum over :attr:`proxy_pairs` of
+        ``max(0, r_i + r_j - |c_i - c_j|)`` (0 without pairs)."""
+
     def posed(
         self, q: torch.Tensor, root_pose: torch.Tensor | None = None, samples: SurfaceSamples | None = None
     ) -> PosedHand:
@@ -212,3 +315,31 @@ class HandEmbodiment(abc.ABC):
     @abc.abstractmethod
     def to(self, device=None, dtype=None) -> HandEmbodiment:
         """Return the embodiment on ``device`` / ``dtype`` (float32 or float64)."""
+
+    # -- description and capabilities ---------------------------------------------------------------
+    @abc.abstractmethod
+    def info(self) -> dict:
+        """A JSON-serialisable summary (what ``intermash hand show`` prints), with at least the keys of
+        :data:`HAND_INFO_KEYS`: ``name``, ``dof`` (D), ``num_joints`` (J), ``joint_names``, ``base_link`` and
+        ``fingertips`` (the fingertip links)."""
+
+    @property
+    def capabilities(self) -> frozenset[str]:
+        """The optional members (:data:`HAND_CAPABILITIES`) this hand provides (default: none)."""
+        return frozenset()
+
+    def require(self, capability: str, needed_by: str = "this operation") -> Any:
+        """The member named ``capability``, or a :class:`~intermash_core.errors.UsageError` naming the hand,
+        the missing capability and ``needed_by`` (what needs it, e.g. ``"the SAPIEN evaluator"``)."""
+        if capability not in HAND_CAPABILITIES:
+            raise UsageError(
+                f"{needed_by} asks hands for {capability!r}, which is not a hand capability; "
+                f"known capabilities: {', '.join(HAND_CAPABILITIES)}"
+            )
+        if capability not in self.capabilities:
+            has = ", ".join(sorted(self.capabilities)) or "none"
+            raise UsageError(
+                f"hand {self.name!r} does not provide {capability!r} ({HAND_CAPABILITIES[capability]}), which "
+                f"{needed_by} needs (this hand provides: {has}); use a hand that provides {capability!r}"
+            )
+        return getattr(self, capability)

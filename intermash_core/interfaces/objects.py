@@ -86,8 +86,9 @@ def resolve_object_set(spec: str | None = None, meta: Mapping[str, Any] | None =
     UsageError
         ``spec`` is neither a registered set nor an existing path (the message says which it looked like).
     """
+    from ..config import create
     from ..errors import UsageError
-    from ..registry import create, get_registry
+    from ..registry import get_registry
 
     meta = meta or {}
     stored = meta.get("objects") if isinstance(meta.get("objects"), Mapping) else None

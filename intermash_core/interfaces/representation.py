@@ -82,11 +82,43 @@ class TokenLayout:
         return [i for g in self.by_role(role) for i in range(g.start, g.stop)]
 
     def to_json(self) -> dict:
+        """Everything about the layout as plain JSON (round-trips through :meth:`from_json`)."""
         return {
             "n_tokens": self.n_tokens,
             "dim": self.dim,
             "groups": [dataclasses.asdict(g) for g in self.groups],
+            "positions": [list(p) for p in self.positions],
         }
+
+    @staticmethod
+    def from_json(d: Mapping[str, Any]) -> TokenLayout:
+        """The layout :meth:`to_json` wrote (``positions`` may be absent in files of older versions).
+
+        Raises
+        ------
+        DataFormatError
+            A key is missing or a group does not have the fields of :class:`FeatureGroup`.
+        """
+        from ..errors import DataFormatError
+
+        missing = {"n_tokens", "groups"} - set(d)
+        if missing:
+            raise DataFormatError(f"token layout lacks {sorted(missing)} (has {sorted(d)})")
+        fields = {f.name for f in dataclasses.fields(FeatureGroup)}
+        groups = []
+        for g in d["groups"]:
+            if not {"name", "start", "stop", "unit", "role"} <= set(g):
+                raise DataFormatError(f"token layout group {g!r} lacks one of name, start, stop, unit, role")
+            groups.append(FeatureGroup(**{k: v for k, v in g.items() if k in fields}))
+        positions = tuple(tuple(float(c) for c in p) for p in d.get("positions") or ())
+        lay = TokenLayout(int(d["n_tokens"]), tuple(groups), positions)
+        if "dim" in d and int(d["dim"]) != lay.dim:
+            raise DataFormatError(f"token layout dim {d['dim']} does not match its groups ({lay.dim})")
+        return lay
+
+    def template_groups(self, prefix: str = "hand.") -> tuple[FeatureGroup, ...]:
+        """The generated groups that describe the hand itself (``hand.*``): the template hand's features."""
+        return tuple(g for g in self.by_role("generated") if g.name.startswith(prefix))
 
 
 @dataclasses.dataclass
@@ -165,6 +197,28 @@ class Representation(abc.ABC):
         self, tokens: torch.Tensor, resolution: int = 64, hand: HandEmbodiment | None = None
     ) -> DecodedGeometry:
         """Decode (N, n, D) tokens to per-token point sets with ``resolution`` points per token."""
+
+    @abc.abstractmethod
+    def template_tokens(self, hand: HandEmbodiment) -> torch.Tensor:
+        """The hand's own features at its canonical pose (template joints, centred in the token frame).
+
+        This is the generator's hand condition: a hand it never saw is described by these numbers alone.
+
+        Returns
+        -------
+        Tensor
+            (n, Dt) float64: the layout's :meth:`TokenLayout.template_groups` packed in layout order.
+        """
+
+    @abc.abstractmethod
+    def condition_tokens(self, obj: ObjectMesh, scale: float = 1.0) -> torch.Tensor:
+        """The object's features (what a generator is conditioned on), independent of any hand.
+
+        Returns
+        -------
+        Tensor
+            (n, Dc) float64: the layout's condition groups packed in layout order.
+        """
 
     def floats_per_grasp(self, roles: Sequence[str] = ("generated", "condition")) -> int:
         """Number of floats per grasp in the given roles (for size comparisons)."""

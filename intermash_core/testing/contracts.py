@@ -142,9 +142,185 @@ class EmbodimentContract:
         assert centres.shape[1] == radii.shape[0] == links.shape[0] > 0 and torch.all(radii > 0)
 
     def test_template_has_no_self_penetration(self, hand):
-        if not hasattr(hand, "self_penetration"):
-            pytest.skip("embodiment has no self_penetration")
         assert float(hand.self_penetration(hand.template_q[None])[0]) < 1e-6
+
+    # -- every declared member, with value checks ---------------------------------------------------
+    @staticmethod
+    def _root_poses(n, like):
+        """(n, 4, 4) a fixed rotation about z plus a translation, in ``like``'s dtype and device."""
+        import torch
+
+        root = torch.eye(4, dtype=like.dtype, device=like.device).repeat(n, 1, 1)
+        c, s = 0.6, 0.8
+        root[:, :3, :3] = torch.tensor([[c, -s, 0], [s, c, 0], [0, 0, 1]], dtype=like.dtype)
+        root[:, :3, 3] = torch.tensor([0.1, -0.2, 0.3], dtype=like.dtype)
+        return root
+
+    def test_sizes_device_and_dtype(self, hand):
+        import torch
+
+        assert hand.num_joints == len(hand.joint_names) and hand.num_dof == len(hand.dof_names)
+        assert isinstance(hand.dtype, torch.dtype) and hand.dtype.is_floating_point
+        assert isinstance(hand.device, torch.device)
+        for t in (
+            hand.lower,
+            hand.upper,
+            hand.template_q,
+            hand.palm_normal,
+            hand.link_poses(hand.template_q[None]),
+        ):
+            assert t.dtype == hand.dtype and t.device.type == hand.device.type
+        h32 = hand.to(dtype="float32")
+        assert h32.dtype == torch.float32 and h32.random_q(2).dtype == torch.float32
+        assert h32.link_poses(h32.template_q[None]).dtype == torch.float32
+        assert [hand.link_index(n) for n in hand.link_names] == list(range(len(hand.link_names)))
+
+    def test_random_q_inside_limits_mimic_consistent_and_seeded(self, hand):
+        import torch
+
+        q = hand.random_q(64, generator=torch.Generator().manual_seed(10))
+        assert q.shape == (64, hand.num_joints) and q.dtype == hand.dtype
+        assert torch.all(q >= hand.lower - 1e-9) and torch.all(q <= hand.upper + 1e-9)
+        res = hand.mimic_residual(q)
+        assert res.shape == (64, hand.num_joints - hand.num_dof)
+        assert res.numel() == 0 or float(res.abs().max()) < 1e-9
+        assert torch.equal(q, hand.random_q(64, generator=torch.Generator().manual_seed(10)))
+        assert not torch.equal(q, hand.random_q(64, generator=torch.Generator().manual_seed(11)))
+        assert float(q.std(0).max()) > 0
+
+    def test_clamp_is_idempotent_and_inside_limits(self, hand):
+        import torch
+
+        g = torch.Generator().manual_seed(12)
+        q = hand.random_q(32, generator=g)
+        span = (hand.upper - hand.lower).clamp_max(10.0)
+        noise = (torch.rand(q.shape, generator=g, dtype=torch.float64) - 0.5).to(q)  # (32, J) in [-0.5, 0.5)
+        wild = q + 4 * noise * span
+        c = hand.clamp(wild)
+        assert c.shape == wild.shape and c.dtype == wild.dtype
+        assert torch.all(c >= hand.lower) and torch.all(c <= hand.upper)
+        assert torch.equal(hand.clamp(c), c)
+        inside = (wild >= hand.lower) & (wild <= hand.upper)
+        assert torch.equal(c[inside], wild[inside]) and torch.equal(hand.clamp(q), q)
+
+    def test_joint_frames_unit_axes_at_links_and_root_pose(self, hand):
+        import torch
+
+        q = hand.random_q(4, generator=torch.Generator().manual_seed(13))
+        pos, axes = hand.joint_frames(q)
+        assert pos.shape == axes.shape == (4, hand.num_joints, 3)
+        torch.testing.assert_close(axes.norm(dim=-1), torch.ones_like(axes[..., 0]), rtol=0, atol=1e-9)
+        T = hand.link_poses(q)
+        gap = (pos[:, :, None] - T[:, None, :, :3, 3]).norm(dim=-1).min(-1).values  # (4, J)
+        assert float(gap.max()) < 1e-9, "every joint sits at the origin of a link"
+        root = self._root_poses(4, q)
+        pr, ar = hand.joint_frames(q, root)
+        R, t = root[:, :3, :3], root[:, :3, 3]
+        torch.testing.assert_close(pr, pos @ R.transpose(1, 2) + t[:, None], rtol=0, atol=1e-9)
+        torch.testing.assert_close(ar, axes @ R.transpose(1, 2), rtol=0, atol=1e-9)
+
+    def test_joint_frames_are_the_motion_axes(self, hand):
+        """Moving joint j alone (finite difference at the template) turns links about ``axes[j]`` through
+        ``positions[j]`` or slides them along it; every joint moves some link."""
+        import torch
+
+        J, h, tol = hand.num_joints, 1e-6, 1e-4
+        q = hand.template_q[None].repeat(J + 1, 1)  # (J + 1, J): the template, then one joint moved each
+        q[1:] += h * torch.eye(J, dtype=q.dtype, device=q.device)
+        T = hand.link_poses(q)  # (J + 1, L, 4, 4)
+        pos, axes = hand.joint_frames(q[:1])
+        dR = T[1:, :, :3, :3] @ T[:1, :, :3, :3].transpose(-1, -2)  # (J, L, 3, 3)
+        w = torch.stack(
+            [dR[..., 2, 1] - dR[..., 1, 2], dR[..., 0, 2] - dR[..., 2, 0], dR[..., 1, 0] - dR[..., 0, 1]], -1
+        )
+        w = w / (2 * h)  # (J, L, 3) angular velocity of each link
+        v = (T[1:, :, :3, 3] - T[:1, :, :3, 3]) / h  # (J, L, 3) velocity of each link origin
+        a, r = axes[0][:, None].expand_as(v), T[:1, :, :3, 3] - pos[0][:, None]  # (J, L, 3)
+        turns = ((w - a).norm(dim=-1) < tol) & ((v - torch.linalg.cross(a, r, dim=-1)).norm(dim=-1) < tol)
+        slides = (w.norm(dim=-1) < tol) & ((v - a).norm(dim=-1) < tol)
+        still = (w.norm(dim=-1) < tol) & (v.norm(dim=-1) < tol)
+        bad = ~(turns | slides | still)
+        assert not bad.any(), f"joints {sorted({hand.joint_names[j] for j in bad.nonzero()[:, 0].tolist()})}"
+        idle = ~(turns | slides).any(-1)
+        assert not idle.any(), (
+            f"joints moving no link: {[n for n, i in zip(hand.joint_names, idle.tolist()) if i]}"
+        )
+
+    def test_posed_equals_the_individual_methods(self, hand):
+        import torch
+
+        q = hand.random_q(3, generator=torch.Generator().manual_seed(14))
+        root = self._root_poses(3, q)
+        s = hand.surface_samples(200, seed=1)
+        p = hand.posed(q, root, s)
+        close = dict(rtol=0, atol=1e-12)
+        torch.testing.assert_close(p.link_poses, hand.link_poses(q, root), **close)
+        torch.testing.assert_close(p.surface, hand.surface_points(q, s, root), **close)
+        torch.testing.assert_close(p.contact_candidates, hand.contact_candidates(q, root), **close)
+        c, r, _ = hand.collision_proxies(q, root)
+        torch.testing.assert_close(p.proxy_centres, c, **close)
+        assert torch.equal(p.proxy_radii, r) and hand.posed(q, root).surface is None
+
+    def test_self_penetration_is_the_sum_over_proxy_pairs(self, hand):
+        import torch
+
+        q = hand.random_q(8, generator=torch.Generator().manual_seed(15))
+        sp = hand.self_penetration(q)
+        assert sp.shape == (8,) and torch.isfinite(sp).all() and torch.all(sp >= 0)
+        c, r, _ = hand.collision_proxies(q)
+        pairs = hand.proxy_pairs
+        assert pairs.ndim == 2 and pairs.shape[1] == 2 and pairs.dtype == torch.long
+        if len(pairs) == 0:
+            assert torch.equal(sp, torch.zeros_like(sp))
+            return
+        assert int(pairs.max()) < r.shape[0] and torch.all(pairs[:, 0] != pairs[:, 1])
+        d = (c[:, pairs[:, 0]] - c[:, pairs[:, 1]]).norm(dim=-1)  # (8, P)
+        expected = torch.relu(r[pairs[:, 0]] + r[pairs[:, 1]] - d).sum(-1)
+        torch.testing.assert_close(sp, expected, rtol=0, atol=1e-12)
+
+    def test_fingers_and_palm_normal(self, hand):
+        from intermash_core.interfaces.embodiment import FINGER_NAMES
+
+        assert len(hand.finger_names) == len(hand.fingertip_links) == len(set(hand.finger_names))
+        assert set(hand.finger_names) <= set(FINGER_NAMES) and set(hand.fingertip_links) <= set(
+            hand.link_names
+        )
+        n = hand.palm_normal
+        assert n.shape == (3,) and abs(float(n.norm()) - 1) < 1e-6
+
+    def test_info_has_the_declared_keys(self, hand):
+        import json
+
+        from intermash_core.interfaces.embodiment import HAND_INFO_KEYS
+
+        info = hand.info()
+        assert set(HAND_INFO_KEYS) <= set(info)
+        assert info["name"] == hand.name and info["base_link"] == hand.base_link
+        assert info["dof"] == hand.num_dof and info["num_joints"] == hand.num_joints
+        assert list(info["joint_names"]) == list(hand.joint_names)
+        assert list(info["fingertips"]) == list(hand.fingertip_links)
+        json.dumps(info)
+
+    def test_capabilities_and_require(self, hand):
+        from intermash_core.errors import UsageError
+        from intermash_core.interfaces.embodiment import HAND_CAPABILITIES
+
+        caps = hand.capabilities
+        assert isinstance(caps, frozenset) and caps <= set(HAND_CAPABILITIES)
+        for c in caps:
+            assert hand.require(c, "the embodiment contract") is not None
+        for c in sorted(set(HAND_CAPABILITIES) - caps):
+            with pytest.raises(UsageError) as e:
+                hand.require(c, "the embodiment contract")
+            assert repr(hand.name) in str(e.value) and repr(c) in str(e.value), str(e.value)
+            assert "the embodiment contract" in str(e.value)
+        with pytest.raises(UsageError, match="not a hand capability"):
+            hand.require("no_such_capability", "the embodiment contract")
+        for c in {"surface_meshes", "collision_meshes"} & caps:
+            assert set(hand.require(c)) <= set(hand.link_names)
+        if "vertices" in caps:
+            v = hand.vertices(hand.template_q[None])
+            assert v.ndim == 3 and v.shape[0] == 1 and int(hand.faces.max()) < v.shape[1]
 
     @pytest.mark.gpu
     def test_cuda(self, hand):
@@ -252,8 +428,8 @@ class RepresentationContract:
 class GeneratorContract:
     """What every :class:`~intermash_core.interfaces.Generator` guarantees.
 
-    Provide :meth:`make_generator` (a small trained or untrained instance) and :meth:`make_condition`
-    returning a (B, n, Dc) tensor and the expected ``(n, Dg)``.
+    Provide :meth:`make_generator` (a small trained or untrained instance) and :meth:`make_condition` returning
+    ``(condition (B, n, Dc), hand_condition (n, Dt))`` in raw units for that generator's layout.
     """
 
     def make_generator(self):
@@ -262,15 +438,53 @@ class GeneratorContract:
     def make_condition(self):
         raise NotImplementedError
 
-    def test_sample_shape_and_determinism(self):
+    def _sample(self, gen, seed, s=2):
+        import torch
+
+        cond, tpl = self.make_condition()
+        return cond, gen.sample(cond, tpl, s, generator=torch.Generator().manual_seed(seed))
+
+    def test_sample_layout_determinism_and_seed(self):
         import torch
 
         gen = self.make_generator()
-        cond, (n, dg) = self.make_condition()
-        a = gen.sample(cond, 2, generator=torch.Generator().manual_seed(0))
-        b = gen.sample(cond, 2, generator=torch.Generator().manual_seed(0))
-        assert a.shape == (cond.shape[0], 2, n, dg)
-        assert torch.isfinite(a).all() and torch.equal(a, b)
+        lay = gen.layout
+        cond, a = self._sample(gen, 0)
+        _, b = self._sample(gen, 0)
+        _, c = self._sample(gen, 1)
+        assert a.shape == (cond.shape[0], 2, lay.n_tokens, lay.dim)
+        assert torch.equal(a, b), "equal generator states must give bit-identical samples"
+        gi = lay.indices("generated")
+        assert not torch.allclose(a[..., gi], c[..., gi]), "a different seed must give a different sample"
+        # two samples of one condition differ; the condition groups are the condition, copied
+        assert not torch.allclose(a[:, 0][..., gi], a[:, 1][..., gi])
+        ci = lay.indices("condition")
+        torch.testing.assert_close(a[..., ci], cond[:, None].expand(-1, 2, -1, -1).to(a), rtol=0, atol=1e-5)
+        assert torch.isfinite(a).all()
+
+    def test_checkpoint_round_trip_reproduces_samples(self, tmp_path):
+        import torch
+
+        gen = self.make_generator()
+        path = gen.save(tmp_path / "gen.ckpt")
+        again = type(gen).from_checkpoint(path)
+        _, a = self._sample(gen, 3)
+        _, b = self._sample(again, 3)
+        assert torch.equal(a, b), "a saved and reopened generator must sample bit for bit the same"
+        assert again.layout == gen.layout and again.hands == gen.hands
+
+    def test_damaged_checkpoint_is_a_clear_error(self, tmp_path):
+        import pytest
+
+        from intermash_core.errors import DataFormatError
+
+        gen = self.make_generator()
+        bad = tmp_path / "bad.ckpt"
+        bad.write_bytes(b"not a checkpoint")
+        with pytest.raises(DataFormatError, match="bad.ckpt"):
+            type(gen).from_checkpoint(bad)
+        with pytest.raises(DataFormatError, match="missing.ckpt"):
+            type(gen).from_checkpoint(tmp_path / "missing.ckpt")
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -96,6 +96,22 @@ class BPS(Representation):
                 progress(sl.stop, N)
         return EncodedTokens(tokens, torch.zeros(N, dtype=torch.float64))
 
+    def condition_tokens(self, obj, scale: float = 1.0) -> torch.Tensor:
+        """(n, 3) anchor -> nearest object surface point offsets."""
+        pts, _ = obj.sample_points(self.cfg.object_points, seed=self.cfg.seed, scale=float(scale))
+        return self._nearest(torch.as_tensor(pts, dtype=torch.float64)[None])[0]
+
+    def template_tokens(self, hand) -> torch.Tensor:
+        """(n, 3) anchor -> nearest hand surface point offsets of the template hand at its canonical pose."""
+        from intermash_core.geometry.hand_frame import canonical_pose
+
+        h = hand.to(dtype="float64")
+        T = torch.as_tensor(canonical_pose(h), dtype=torch.float64)[None]
+        s = h.surface_samples(self.cfg.hand_points, seed=self.cfg.seed)
+        with torch.no_grad():
+            pts = h.surface_points(h.template_q[None], s, T)  # (1, P, 3)
+        return self._nearest(pts)[0].double()
+
     def decode(self, tokens: torch.Tensor, resolution: int = 64, hand=None) -> DecodedGeometry:
         a = self.anchors.to(tokens)
         hp = (a + tokens[..., 0:3])[..., None, :]  # (N, n, 1, 3): one point per anchor

@@ -1,1 +1,1 @@
-"""Conditional DiT generator: a token denoiser (``model``) and the diffusion process around it (``diffusion``)."""
+"""The conditional Diffusion Transformer generator: model, diffusion process, Lightning training, sampling."""

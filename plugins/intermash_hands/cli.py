@@ -6,7 +6,12 @@ import json
 import shutil
 from pathlib import Path
 
-from intermash_core.errors import HandAssetError, UsageError
+from intermash_core.errors import HandAssetError, UnknownComponentError, UsageError
+from intermash_core.interfaces.embodiment import KEYPOINT_NAMES
+from intermash_core.registry import get_registry, reset_registry
+
+from .manifest import MANIFEST_NAME, HandManifest, load_manifest, save_manifest
+from .registry import add_hand_dir, scan, user_hands_dir
 
 __all__ = ["add_commands"]
 
@@ -66,13 +71,10 @@ def add_hand(
 
     Nothing is written unless the hand loads completely; the manifest is written atomically.
     """
-    from intermash_core.registry import get_registry, reset_registry
-
+    # imported here, not at module level: the CLI parser is built on every command, and these need torch
     from .derive import fill_manifest
     from .description import load_description, mirror_description
     from .embodiment import Embodiment
-    from .manifest import MANIFEST_NAME, HandManifest, save_manifest
-    from .registry import add_hand_dir, user_hands_dir
 
     path = Path(path).expanduser().resolve()
     if not name or "/" in name or name.startswith("."):
@@ -106,11 +108,8 @@ def add_hand(
     created = not target.exists()
     try:
         target.mkdir(parents=True, exist_ok=True)
-        # validate by building the embodiment before anything is written
-        from .manifest import load_manifest
-
-        tmp = HandManifest(**{**m.__dict__})
-        emb = Embodiment(tmp, dtype="float64")
+        # validate by building the embodiment (from the manifest's own fields) before anything is written
+        emb = Embodiment.from_manifest(m, dtype="float64")
         mp = save_manifest(m, target)
         load_manifest(mp)  # what we wrote reads back
     except BaseException:
@@ -147,8 +146,6 @@ def _cmd_add(args) -> int:
 
 def _resolve_target(target: str):
     """A registered hand name, a manifest (or its folder), or a URDF/MJCF path."""
-    from intermash_core.registry import get_registry
-
     comps = get_registry().components("hands")
     if target in comps:
         return "hand", target
@@ -159,64 +156,47 @@ def _resolve_target(target: str):
         return "manifest", p
     if p.is_file():
         return "model", p
-    from intermash_core.errors import UnknownComponentError
-
     raise UnknownComponentError("hand", target, list(comps))
 
 
 def check_hand(target: str) -> dict:
     """Validate a hand and return the report as a dict (``ok``, ``errors``, ``warnings``, ``info``)."""
-    from intermash_core.registry import get_registry
-
-    from .description import inspect
+    from .checks import inspect
+    from .derive import derive_manifest
+    from .description import load_description
     from .embodiment import Embodiment
-    from .manifest import load_manifest
 
     kind, what = _resolve_target(target)
     manifest = None
     if kind == "hand":
-        desc_str = get_registry().get("hands", what).description
-        from .registry import scan
-
+        get_registry().get("hands", what)  # a registered name: fail early if it cannot be resolved
         for folder, _ in get_registry().hand_dirs():
             for name, mp, _d in scan(folder):
                 if name == what:
                     manifest = mp
         model_path = load_manifest(manifest).model_path if manifest else None
-        _ = desc_str
     elif kind == "manifest":
         manifest = what
         model_path = load_manifest(what).model_path
     else:
         model_path = what
-    rep_dict: dict
     m = load_manifest(manifest) if manifest else None
     _, rep = inspect(model_path, mjcf_root_body=m.mjcf_root_body if m else None)
     if rep.ok:
         try:
             if m is None:
-                from .derive import derive_manifest
-                from .description import load_description
-
                 d = load_description(model_path)
                 m = derive_manifest(d, "check", str(Path(model_path).resolve()), Path(model_path).parent)
-            emb = Embodiment(m, dtype="float64")
+            emb = Embodiment.from_manifest(m, dtype="float64")
             info = emb.info()
             rep.info.append(
                 f"embodiment OK: {info['dof']} DoF, fingers {', '.join(info['fingers'])}, "
                 f"{info['contact_candidates']} contact candidates, {info['collision_proxies']} proxies"
             )
-            missing_kp = [
-                k
-                for k, v in zip(
-                    __import__("intermash_core.interfaces.embodiment", fromlist=["x"]).KEYPOINT_NAMES,
-                    emb.keypoint_mask.tolist(),
-                )
-                if not v
-            ]
+            missing_kp = [k for k, v in zip(KEYPOINT_NAMES, emb.keypoint_mask.tolist()) if not v]
             if missing_kp:
                 rep.info.append(f"keypoints absent (fewer fingers): {', '.join(missing_kp)}")
-            for n in m.notes:
+            for n in emb.manifest.notes:  # the derived manifest's notes (the file's plus derivation notes)
                 rep.info.append(n)
         except HandAssetError as exc:
             rep.errors.append(str(exc))
@@ -284,8 +264,6 @@ def _cmd_show(args) -> int:
 
 
 def _cmd_list(args) -> int:
-    from intermash_core.registry import get_registry
-
     comps = get_registry().components("hands")
     rows = [{"name": c.name, "plugin": c.plugin, "description": c.description} for c in comps.values()]
     if args.json:

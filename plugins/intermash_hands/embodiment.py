@@ -4,6 +4,10 @@ Kinematics come from pytorch-kinematics (batched, differentiable, CPU/CUDA, floa
 which pytorch-kinematics ignores, are handled here: the full joint vector is built from the independent DoF.
 All geometry (surface samples, keypoints, contact candidates, proxies) is stored in link frames, so it
 follows FK exactly at any pose.
+
+Building a hand is two steps: :meth:`Embodiment.from_manifest` (or :func:`load_embodiment`, cached) reads
+the description, mirrors it if the manifest says so and derives the fields the manifest leaves empty; the
+constructor only turns that already-derived data into tensors (no file I/O).
 """
 
 from __future__ import annotations
@@ -14,18 +18,27 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
+import pytorch_kinematics as pk
 import torch
+from pytorch_kinematics import frame as pkf
+from pytorch_kinematics import transforms as tf
 
-from intermash_core.errors import HandAssetError
+from intermash_core.errors import HandAssetError, UsageError
+from intermash_core.files import sha256_file
 from intermash_core.geometry.rigid import invert_rigid, pose_link_points
 from intermash_core.interfaces.embodiment import KEYPOINT_NAMES, HandEmbodiment, PosedHand, SurfaceSamples
 
 from .derive import SPREAD_ALIGNMENT, fill_manifest
-from .description import RobotDescription, load_description, mirror_description
+from .description import load_description
 from .geometry import link_meshes, merge, sample_surface
 from .manifest import HandManifest, load_manifest
+from .mirror import mirror_description
+from .robot_model import RobotDescription
 
 __all__ = ["Embodiment", "load_embodiment"]
+
+#: what every Embodiment offers beyond the required interface (see HAND_CAPABILITIES)
+CAPABILITIES = frozenset({"description", "manifest", "collision_meshes", "surface_meshes"})
 
 
 def _dtype(d) -> torch.dtype:
@@ -43,10 +56,6 @@ def _build_chain(desc: RobotDescription):
     (pytorch-kinematics' own URDF reader parses joint origins in float32, which would cap FK precision at
     ~1e-7 m even in float64.)
     """
-    import pytorch_kinematics as pk
-    from pytorch_kinematics import frame as pkf
-    from pytorch_kinematics import transforms as tf
-
     f64 = torch.float64
 
     def tf_of(T):
@@ -83,33 +92,72 @@ def _build_chain(desc: RobotDescription):
         raise HandAssetError(f"{desc.path}: pytorch-kinematics cannot build the chain: {exc}") from None
 
 
+def _check_derived(manifest: HandManifest) -> None:
+    """The constructor needs a derived manifest; say which field is missing and how to get one."""
+    for field in ("base_link", "joint_names", "fingers", "palm_normal"):
+        if not getattr(manifest, field):
+            raise HandAssetError(
+                f"{manifest.manifest_path}: {field} is not set; build the hand with Embodiment.from_manifest "
+                f"or load_embodiment, which derive the fields a manifest leaves empty"
+            )
+
+
 class Embodiment(HandEmbodiment):
-    """A hand built from a manifest and its robot description.
+    """A hand built from a derived manifest and its robot description.
 
     Parameters
     ----------
     manifest : HandManifest
-        Missing derived fields are filled in (not written back).
+        Every derived field filled (:func:`~.derive.fill_manifest`); kept as ``self.manifest``.
+    description : RobotDescription
+        The loaded (and, if the manifest says so, mirrored) description the manifest refers to.
     device, dtype
         Where tensors live; use :meth:`to` to move.
+
+    Use :meth:`from_manifest` or :func:`load_embodiment` to build one from files.
     """
 
-    def __init__(self, manifest: HandManifest, device="cpu", dtype="float32"):
+    def __init__(self, manifest: HandManifest, description: RobotDescription, device="cpu", dtype="float32"):
+        if not isinstance(description, RobotDescription):
+            raise UsageError(
+                f"Embodiment(manifest, description, ...) needs the loaded RobotDescription, got "
+                f"{type(description).__name__}; use Embodiment.from_manifest(manifest) to load and derive it"
+            )
+        _check_derived(manifest)
         self.manifest = manifest
-        desc = load_description(manifest.model_path, manifest.format, manifest.mjcf_root_body)
-        if manifest.mirror:
-            desc = mirror_description(desc, manifest.mirror)
-        fill_manifest(manifest, desc)
-        self.description = desc
+        self.description = description
         self.name = manifest.name
         self.base_link = manifest.base_link
         self.joint_names = tuple(manifest.joint_names)
-        self.link_names = tuple(desc.dfs_links())
+        self.link_names = tuple(description.dfs_links())
         self._link_idx = {n: i for i, n in enumerate(self.link_names)}
         self.fingertip_links = tuple(f.tip_link for f in manifest.fingers.values())
         self.finger_names = tuple(manifest.fingers)
+        self._init_mimic(manifest)
+        self._init_joints(description)
+        self._init_chain(description)
+        self._init_annotations(manifest)
+        self._palm_normal = torch.tensor(manifest.palm_normal, dtype=torch.float64)
+        self._device = torch.device("cpu")
+        self._dtype = torch.float64
+        self._samples_cache: dict = {}
+        self._to_inplace(torch.device(device), _dtype(dtype))
+        self._proxy_pairs = self._compute_proxy_pairs()
 
-        # joints and mimic relations
+    # -- factories ------------------------------------------------------------------------------------
+    @classmethod
+    def from_manifest(cls, manifest: HandManifest, device="cpu", dtype="float32") -> Embodiment:
+        """Load the manifest's description (mirrored if ``mirror`` is set), derive the fields the manifest
+        leaves empty (on a copy: ``manifest`` is not changed) and build the hand."""
+        desc = load_description(manifest.model_path, manifest.format, manifest.mjcf_root_body)
+        if manifest.mirror:
+            desc = mirror_description(desc, manifest.mirror)
+        derived = fill_manifest(copy.deepcopy(manifest), desc)
+        return cls(derived, desc, device=device, dtype=dtype)
+
+    # -- construction steps (tensors from the derived data) -------------------------------------------
+    def _init_mimic(self, manifest: HandManifest) -> None:
+        """Independent DoF and the mimic relations as index/coefficient tensors."""
         mimic = manifest.mimic
         self.dof_names = tuple(n for n in self.joint_names if n not in mimic)
         jidx = {n: i for i, n in enumerate(self.joint_names)}
@@ -127,6 +175,9 @@ class Embodiment(HandEmbodiment):
         self._mimic_off = torch.tensor(
             [float(md.get("offset", 0.0)) for md in mimic.values()], dtype=torch.float64
         )
+
+    def _init_joints(self, desc: RobotDescription) -> None:
+        """Limits (continuous joints: [-pi, pi]), template pose, and each joint's child link and axis."""
         lo, hi = [], []
         for n in self.joint_names:
             j = desc.joint(n)
@@ -137,14 +188,15 @@ class Embodiment(HandEmbodiment):
         self._lower = torch.tensor(lo, dtype=torch.float64)
         self._upper = torch.tensor(hi, dtype=torch.float64)
         self._template = torch.tensor(
-            [manifest.template_q.get(n, 0.0) for n in self.joint_names], dtype=torch.float64
+            [self.manifest.template_q.get(n, 0.0) for n in self.joint_names], dtype=torch.float64
         )
         self._joint_child = tuple(desc.joint(n).child for n in self.joint_names)
         self._joint_axis = torch.tensor(
             np.stack([desc.joint(n).axis for n in self.joint_names]), dtype=torch.float64
         )
 
-        # kinematics
+    def _init_chain(self, desc: RobotDescription) -> None:
+        """The pytorch-kinematics chain and the map from the full joint vector to its parameters."""
         self._chain = _build_chain(desc)
         pk_names = list(self._chain.get_joint_parameter_names())
         missing = [n for n in self.joint_names if n not in pk_names]
@@ -157,14 +209,22 @@ class Embodiment(HandEmbodiment):
         if absent:
             raise HandAssetError(f"{desc.path}: links {absent[:5]} are not frames of the kinematic chain")
 
-        # annotations in link frames
+    def _link_of(self, manifest: HandManifest, ln: str, field: str) -> int:
+        if ln not in self._link_idx:
+            raise HandAssetError(f"{manifest.manifest_path}: {field} {ln!r}, not a link")
+        return self._link_idx[ln]
+
+    def _init_annotations(self, manifest: HandManifest) -> None:
+        """Keypoints, contact candidates, collision proxies and representation links, in link frames."""
         self._kp_mask = torch.tensor([k in manifest.keypoints for k in KEYPOINT_NAMES])
         kl, kx = [], []
         wrist = manifest.keypoints.get("wrist")
         if wrist is None:
             raise HandAssetError(f"{manifest.manifest_path}: keypoints.wrist is missing")
         for k in KEYPOINT_NAMES:
-            kp = manifest.keypoints.get(k, wrist)
+            kp = manifest.keypoints.get(
+                k, wrist
+            )  # absent keypoints copy the wrist (keypoint_mask says which)
             if kp["link"] not in self._link_idx:
                 raise HandAssetError(
                     f"{manifest.manifest_path}: keypoints.{k}.link {kp['link']!r} is not a link"
@@ -172,42 +232,26 @@ class Embodiment(HandEmbodiment):
             kl.append(self._link_idx[kp["link"]])
             kx.append([float(v) for v in kp["xyz"]])
         self._kp_link = torch.tensor(kl, dtype=torch.long)
-        self._kp_local = torch.tensor(kx, dtype=torch.float64)
+        self._kp_local = torch.tensor(kx, dtype=torch.float64)  # (K, 3)
         cl, cx = [], []
         for ln, pts in manifest.contact_candidates.items():
-            if ln not in self._link_idx:
-                raise HandAssetError(
-                    f"{manifest.manifest_path}: contact_candidates names link {ln!r}, not a link"
-                )
+            idx = self._link_of(manifest, ln, "contact_candidates names link")
             for p in pts:
-                cl.append(self._link_idx[ln])
+                cl.append(idx)
                 cx.append([float(v) for v in p])
         self._cc_link = torch.tensor(cl, dtype=torch.long)
-        self._cc_local = torch.tensor(cx, dtype=torch.float64).reshape(-1, 3)
+        self._cc_local = torch.tensor(cx, dtype=torch.float64).reshape(-1, 3)  # (C, 3)
         pl, px, pr = [], [], []
         for pd in manifest.collision_proxies:
-            if pd["link"] not in self._link_idx:
-                raise HandAssetError(
-                    f"{manifest.manifest_path}: collision_proxies names link {pd['link']!r}, not a link"
-                )
-            pl.append(self._link_idx[pd["link"]])
+            pl.append(self._link_of(manifest, pd["link"], "collision_proxies names link"))
             px.append([float(v) for v in pd["xyz"]])
             pr.append(float(pd["radius"]))
         self._px_link = torch.tensor(pl, dtype=torch.long)
-        self._px_local = torch.tensor(px, dtype=torch.float64).reshape(-1, 3)
-        self._px_radius = torch.tensor(pr, dtype=torch.float64)
+        self._px_local = torch.tensor(px, dtype=torch.float64).reshape(-1, 3)  # (S, 3)
+        self._px_radius = torch.tensor(pr, dtype=torch.float64)  # (S,)
         for ln in manifest.representation_links:
-            if ln not in self._link_idx:
-                raise HandAssetError(
-                    f"{manifest.manifest_path}: representation_links names {ln!r}, not a link"
-                )
+            self._link_of(manifest, ln, "representation_links names")
         self.representation_links = tuple(manifest.representation_links)
-        self.palm_normal = torch.tensor(manifest.palm_normal, dtype=torch.float64)
-        self._device = torch.device("cpu")
-        self._dtype = torch.float64
-        self._samples_cache: dict = {}
-        self._to_inplace(torch.device(device), _dtype(dtype))
-        self._proxy_pairs = self._compute_proxy_pairs()
 
     # -- device / dtype -------------------------------------------------------------------------------
     def _to_inplace(self, device, dtype) -> None:
@@ -236,6 +280,10 @@ class Embodiment(HandEmbodiment):
     def dtype(self) -> torch.dtype:
         return self._dtype
 
+    @property
+    def capabilities(self) -> frozenset[str]:
+        return CAPABILITIES
+
     # -- joint vectors --------------------------------------------------------------------------------
     @property
     def lower(self) -> torch.Tensor:
@@ -257,6 +305,11 @@ class Embodiment(HandEmbodiment):
     def num_dof(self) -> int:
         return len(self.dof_names)
 
+    @property
+    def palm_normal(self) -> torch.Tensor:
+        """(3,) base-frame unit vector out of the palm (the manifest's ``palm_normal``)."""
+        return self._palm_normal
+
     def expand(self, q_dof: torch.Tensor) -> torch.Tensor:
         """(B, D) independent DoF -> (B, J) full joint vector (mimic joints = multiplier * source + offset)."""
         B = q_dof.shape[0]
@@ -272,7 +325,7 @@ class Embodiment(HandEmbodiment):
         return q[:, self._dof_idx]
 
     def mimic_residual(self, q: torch.Tensor) -> torch.Tensor:
-        """(B, M) how far mimic joints are from their relation (0 for a consistent vector)."""
+        """(B, M) how far mimic joints are from their relation (0 for a consistent vector), manifest order."""
         if not len(self._mimic_idx):
             return q.new_zeros(q.shape[0], 0)
         return q[:, self._mimic_idx] - (
@@ -285,7 +338,7 @@ class Embodiment(HandEmbodiment):
 
     def random_q(self, n: int, generator: torch.Generator | None = None) -> torch.Tensor:
         """(n, J) uniform random configurations within the limits, mimic-consistent."""
-        u = torch.rand(n, self.num_dof, generator=generator, dtype=torch.float64)
+        u = torch.rand(n, self.num_dof, generator=generator, dtype=torch.float64)  # (n, D)
         lo, hi = self._lower[self._dof_idx].cpu().double(), self._upper[self._dof_idx].cpu().double()
         q_dof = (lo + u * (hi - lo)).to(device=self._device, dtype=self._dtype)
         return self.expand(q_dof)
@@ -454,14 +507,12 @@ _CACHE: dict = {}
 
 def load_embodiment(path: str | Path, device="cpu", dtype="float32") -> Embodiment:
     """Load a hand from a manifest path or folder (cached per file contents, device and dtype)."""
-    from intermash_core.files import sha256_file
-
     path = Path(path)
     mpath = path / "hand.yaml" if path.is_dir() else path
     key = (str(mpath.resolve()), sha256_file(mpath) if mpath.exists() else "", str(device), str(dtype))
     if key not in _CACHE:
         base_key = (key[0], key[1], "cpu", "float64")
         if base_key not in _CACHE:
-            _CACHE[base_key] = Embodiment(load_manifest(mpath), device="cpu", dtype="float64")
+            _CACHE[base_key] = Embodiment.from_manifest(load_manifest(mpath), device="cpu", dtype="float64")
         _CACHE[key] = _CACHE[base_key].to(device=device, dtype=dtype)
     return _CACHE[key]

@@ -8,7 +8,7 @@ import trimesh
 from intermash_core.errors import HandAssetError
 from intermash_core.geometry.sampling import sample_surface as _sample
 
-from .description import Geometry, RobotDescription
+from .robot_model import Geometry, RobotDescription
 
 __all__ = ["geometry_mesh", "link_meshes", "sample_surface", "merge"]
 

@@ -11,7 +11,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .description import RobotDescription
+from .robot_model import RobotDescription
 
 __all__ = ["joint_motion", "link_transforms_np"]
 

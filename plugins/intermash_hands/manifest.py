@@ -15,6 +15,7 @@ from typing import Any
 import yaml
 
 from intermash_core.errors import HandAssetError, SchemaVersionError
+from intermash_core.files import atomic_write_text
 from intermash_core.interfaces.embodiment import FINGER_NAMES
 
 __all__ = [
@@ -210,8 +211,6 @@ _Dumper.add_representer(list, _repr_list)
 
 def save_manifest(m: HandManifest, folder: str | Path | None = None) -> Path:
     """Write ``hand.yaml`` atomically into ``folder`` (default: the manifest's folder)."""
-    from intermash_core.files import atomic_write_text
-
     folder = Path(folder) if folder is not None else m.folder
     text = "# intermash hand manifest (see docs/adding-a-hand.md)\n" + yaml.dump(
         m.to_yaml_dict(), Dumper=_Dumper, sort_keys=False, width=120

@@ -10,6 +10,7 @@ from pathlib import Path
 import yaml
 
 from intermash_core.errors import ConfigError, HandAssetError
+from intermash_core.files import atomic_write_text
 
 from .manifest import MANIFEST_NAME
 
@@ -76,8 +77,6 @@ def configured_hand_dirs() -> list[Path]:
 
 def add_hand_dir(folder: Path) -> bool:
     """Add ``folder`` to the user config's ``hand_dirs`` (atomically); returns False if already there."""
-    from intermash_core.files import atomic_write_text
-
     p = user_config_path()
     d = {}
     if p.is_file():

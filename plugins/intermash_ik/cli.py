@@ -25,27 +25,25 @@ def add_commands(subparsers) -> None:
 
 
 def _cmd_ik(args) -> int:
-    import dataclasses
-
-    from intermash_core import save_grasps
-    from intermash_core.errors import DataFormatError
+    from intermash_core import create, save_grasps
+    from intermash_core.errors import DataFormatError, UsageError
+    from intermash_core.interfaces import solve_token_shards
     from intermash_core.token_file import SUFFIX, load_tokens
 
-    from .ik import IKConfig, solve_shards
-
+    if args.out.is_dir():
+        raise UsageError(f"--out {args.out} is a folder; give the path of a {'.grasps.safetensors'} file")
+    if not args.tokens.exists():
+        raise DataFormatError(f"{args.tokens} does not exist (a {SUFFIX} file or a folder of them)")
     files = sorted(args.tokens.rglob(f"*{SUFFIX}")) if args.tokens.is_dir() else [args.tokens]
     if not files:
         raise DataFormatError(f"{args.tokens}: no {SUFFIX} files found (write them with `intermash encode`)")
     shards = [load_tokens(f) for f in files]
-    cfg = IKConfig(method=args.method, device=args.device)
-    if args.iterations:
-        cfg = dataclasses.replace(cfg, iterations=args.iterations)
-    hand = None
-    if args.hand:
-        from intermash_core import create
-
-        hand = create("hands", args.hand, {"dtype": cfg.dtype, "device": args.device})
-    batch = solve_shards(shards, hand, cfg, args.batch_size)
+    opts = {"method": args.method, "device": args.device, "batch_size": args.batch_size}
+    if args.iterations is not None:
+        opts["iterations"] = args.iterations
+    hand = create("hands", args.hand, {"device": args.device}) if args.hand else None
+    solver = create("ik_solvers", "patch", opts)  # checks the options before any work
+    batch = solve_token_shards(shards, "patch", solver.cfg, hand)
     save_grasps(args.out, batch)
     r = batch.extras["ik_residual_m"]
     print(

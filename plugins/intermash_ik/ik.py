@@ -15,17 +15,18 @@ points (no correspondence), for comparison.
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 
 import numpy as np
 import torch
 
+from intermash_core.geometry.chamfer import chamfer_l1, chamfer_l1_np
 from intermash_core.geometry.rigid import pose_link_points
 from intermash_core.geometry.rotations import matrix_to_rot6d, rot6d_to_matrix, umeyama
+from intermash_core.interfaces import IKSolver
 from intermash_core.types import GraspBatch
 
-__all__ = ["IKConfig", "PatchIK", "IKResult", "solve_shards"]
+__all__ = ["IKConfig", "PatchIK", "PatchIKSolver", "IKResult"]
 
 
 @dataclasses.dataclass
@@ -44,6 +45,7 @@ class IKConfig:
     device: str = "cpu"
     dtype: str = "float32"
     seed: int = 0
+    batch_size: int = 64  # samples solved together
 
 
 @dataclasses.dataclass
@@ -133,12 +135,12 @@ class PatchIK:
             pts = self.template_patches(q, root)  # (B, n, k, 3)
             if cfg.method == "patch":
                 loss = (
-                    _chamfer(pts.reshape(B * self.n, self.k, 3), target.reshape(B * self.n, -1, 3))
+                    chamfer_l1(pts.reshape(B * self.n, self.k, 3), target.reshape(B * self.n, -1, 3))
                     .reshape(B, self.n)
                     .mean(1)
                 )
             else:
-                loss = _chamfer(pts.reshape(B, -1, 3), tgt_flat)
+                loss = chamfer_l1(pts.reshape(B, -1, 3), tgt_flat)
             loss = loss + cfg.reg * ((qd - self.q0) ** 2).sum(-1)
             loss.sum().backward()
             opt.step()
@@ -175,82 +177,48 @@ class PatchIK:
         )
 
 
-def solve_shards(shards, hand=None, cfg: IKConfig | None = None, batch_size: int = 64, progress=None):
-    """IK for token shards (:class:`intermash_data.token_files.TokenShard`) of one representation.
+class PatchIKSolver(IKSolver):
+    """The ``patch`` IK solver: :class:`PatchIK` behind the core :class:`~intermash_core.interfaces.IKSolver`
+    interface, solving ``batch_size`` samples at a time (one :class:`PatchIK` per hand and representation)."""
 
-    Parameters
-    ----------
-    shards : list of TokenShard
-    hand : HandEmbodiment, optional
-        Default: the shards' hand (built-in or user hand of that name).
-    cfg : IKConfig, optional
-    batch_size : int
-        Samples solved together.
-    progress : callable, optional
-        ``progress(done, total)``.
+    name = "patch"
 
-    Returns
-    -------
-    GraspBatch
-        One grasp per token sample, with extras ``ik_residual_m`` (N,) and ``ik_success`` (N,), and the
-        shards' object set reference in ``meta["objects"]``.
-    """
-    from intermash_core import create
-    from intermash_core.errors import DataFormatError
+    def __init__(self, cfg: IKConfig | None = None):
+        self.cfg = cfg or IKConfig()
+        if self.cfg.batch_size < 1:
+            from intermash_core.errors import ConfigError
 
-    if not shards:
-        raise DataFormatError("no token shards to solve")
-    reps = {(sh.representation, json.dumps(sh.representation_config, sort_keys=True)) for sh in shards}
-    if len(reps) > 1:
-        raise DataFormatError(
-            f"token shards come from {len(reps)} different representation configs; solve them separately"
-        )
-    sh0 = shards[0]
-    rep = create("representations", sh0.representation, dict(sh0.representation_config))
-    cfg = cfg or IKConfig()
-    if hand is None:
-        hand = create("hands", sh0.hand, {"dtype": cfg.dtype, "device": cfg.device})
-    ik = PatchIK(hand, rep, cfg)
-    out = []
-    total = sum(len(sh) for sh in shards)
-    done = 0
-    for sh in shards:
-        for s in range(0, len(sh), batch_size):
-            res = ik.solve(sh.tokens[s : s + batch_size])
+            raise ConfigError(f"ik: batch_size must be >= 1, got {self.cfg.batch_size}")
+        if self.cfg.iterations < 0:
+            from intermash_core.errors import ConfigError
+
+            raise ConfigError(f"ik: iterations must be >= 0, got {self.cfg.iterations}")
+        self._solvers: dict = {}
+
+    def _ik(self, hand, representation) -> PatchIK:
+        key = (id(hand), id(representation))
+        if key not in self._solvers:
+            self._solvers = {key: PatchIK(hand, representation, self.cfg)}  # keep one: callers solve in runs
+        return self._solvers[key]
+
+    def solve(self, hand, representation, tokens, object_ids, object_scales, meta=None, progress=None):
+        ik = self._ik(hand, representation)
+        n, bs = tokens.shape[0], self.cfg.batch_size
+        out = []
+        for s in range(0, n, bs):
+            res = ik.solve(tokens[s : s + bs])
             out.append(
-                ik.to_grasps(
-                    res,
-                    sh.object_ids[s : s + batch_size],
-                    sh.object_scales[s : s + batch_size],
-                    {"source": "intermash ik", "tokens": str(sh.source), "objects": sh.objects},
-                )
+                ik.to_grasps(res, list(object_ids)[s : s + bs], np.asarray(object_scales)[s : s + bs], meta)
             )
-            done += len(res.joints)
             if progress is not None:
-                progress(done, total)
-    return GraspBatch.concatenate(out)
+                progress(min(n, s + bs), n)
+        return GraspBatch.concatenate(out)
 
 
 def _chamfer_nn(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """(B, P, 3), (B, Q, 3) -> (B,) L1 Chamfer for reporting (k-d trees on the CPU, chunked cdist on a GPU)."""
     if a.device.type == "cpu":
-        from scipy.spatial import cKDTree
-
-        out = []
-        for x, y in zip(a.double().numpy(), b.double().numpy()):
-            out.append(cKDTree(y).query(x)[0].mean() + cKDTree(x).query(y)[0].mean())
-        return torch.as_tensor(out, dtype=a.dtype)
-    return torch.cat([_chamfer(a[i : i + 1], b[i : i + 1]) for i in range(a.shape[0])])
-
-
-def _chamfer(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """(M, R, 3), (M, K, 3) -> (M,) L1 Chamfer with the nearest neighbours found without autograd."""
-    with torch.no_grad():
-        d = torch.cdist(a, b)
-        ia = d.argmin(-1)
-        ib = d.transpose(1, 2).contiguous().argmin(-1)
-    nb = torch.gather(b, 1, ia[..., None].expand(-1, -1, 3))
-    na = torch.gather(a, 1, ib[..., None].expand(-1, -1, 3))
-    return ((a - nb) ** 2).sum(-1).add(1e-10).sqrt().mean(-1) + ((b - na) ** 2).sum(-1).add(
-        1e-10
-    ).sqrt().mean(-1)
+        return torch.as_tensor(
+            [chamfer_l1_np(x, y) for x, y in zip(a.double().numpy(), b.double().numpy())], dtype=a.dtype
+        )
+    return torch.cat([chamfer_l1(a[i : i + 1], b[i : i + 1]) for i in range(a.shape[0])])

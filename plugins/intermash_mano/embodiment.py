@@ -4,10 +4,14 @@ Joint vector: 15 joints x 3 axis-angle components (45, radians), named ``<joint>
 order (index1..3, middle1..3, pinky1..3, ring1..3, thumb1..3). Shape: ``betas`` from the config.
 Links are the 16 MANO joints; a link frame sits at its posed joint with the accumulated rotation, so rigid
 annotations (keypoints, proxies) follow FK, and surface points follow linear-blend skinning exactly.
+
+Build one with :meth:`ManoHand.from_model_file`: it reads the model file (:mod:`.model`) and derives the rig
+(:mod:`.rig`); the constructor takes the derived :class:`~.rig.ManoRig` and does no file I/O.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -16,40 +20,24 @@ import torch
 from intermash_core.interfaces.embodiment import KEYPOINT_NAMES, HandEmbodiment, SurfaceSamples
 
 from .model import load_mano_model
+from .rig import FINGER_JOINTS, MANO_JOINTS, MANO_TIPS, ManoRig, build_rig
 
 __all__ = ["ManoHand", "MANO_JOINTS", "MANO_TIPS"]
 
-MANO_JOINTS = (
-    "wrist",
-    "index1",
-    "index2",
-    "index3",
-    "middle1",
-    "middle2",
-    "middle3",
-    "pinky1",
-    "pinky2",
-    "pinky3",
-    "ring1",
-    "ring2",
-    "ring3",
-    "thumb1",
-    "thumb2",
-    "thumb3",
-)
-#: common fingertip vertex ids of the official MANO mesh (thumb, index, middle, ring, pinky)
-MANO_TIPS = {"thumb": 745, "index": 317, "middle": 444, "ring": 556, "little": 673}
-_FINGER_JOINTS = {
-    "thumb": (13, 14, 15),
-    "index": (1, 2, 3),
-    "middle": (4, 5, 6),
-    "ring": (10, 11, 12),
-    "little": (7, 8, 9),
-}
+#: the axis-angle components of each finger joint; ``joint_frames`` axes are these parent-frame unit vectors
+_AXES = "xyz"
+#: random_q draws each axis-angle component uniformly in [-RANDOM_Q_RANGE, RANDOM_Q_RANGE] (rad)
+RANDOM_Q_RANGE = 0.6
+CAPABILITIES = frozenset({"vertices"})
 
 
 def _rodrigues(aa: torch.Tensor) -> torch.Tensor:
-    """(..., 3) axis-angle -> (..., 3, 3)."""
+    """(..., 3) axis-angle -> (..., 3, 3).
+
+    Kept instead of :func:`intermash_core.geometry.rotations.axis_angle_to_matrix`: both agree to 1e-12 for
+    angles >= 1e-8 rad, but the core function returns the identity below 1e-8 rad, so its gradient at the
+    rest pose (q = 0, MANO's template) is zero; this one keeps the exact gradient there (a test checks both).
+    """
     theta = aa.norm(dim=-1, keepdim=True).clamp_min(1e-12)  # (..., 1)
     k = aa / theta
     K = torch.zeros(*aa.shape[:-1], 3, 3, dtype=aa.dtype, device=aa.device)
@@ -60,13 +48,64 @@ def _rodrigues(aa: torch.Tensor) -> torch.Tensor:
     return eye + s * K + (1 - c) * (K @ K)
 
 
+def _torch_dtype(dtype):
+    return {"float32": torch.float32, "float64": torch.float64}.get(str(dtype), dtype)
+
+
 class ManoHand(HandEmbodiment):
-    """Differentiable MANO (pose and shape), batched, CPU/CUDA, float32/float64."""
+    """Differentiable MANO (pose and shape), batched, CPU/CUDA, float32/float64.
+
+    Parameters
+    ----------
+    rig : ManoRig
+        The shaped model and its annotations (:func:`~.rig.build_rig`).
+    name
+        Registered name.
+    model_path
+        The model file the rig came from (reported by :meth:`info`).
+    device, dtype
+        Where tensors live; use :meth:`to` to move.
+    """
 
     rigid_surface = False
 
-    def __init__(
-        self,
+    def __init__(self, rig: ManoRig, name="mano", model_path="", device="cpu", dtype="float32"):
+        f64 = torch.float64
+        self.name = name
+        self.model_path = str(model_path)
+        self.betas = rig.betas
+        self._v_shaped, self._J = rig.v_shaped, rig.J
+        self._posedirs = rig.posedirs  # (135, V*3)
+        self._weights = rig.weights
+        self.faces = rig.faces
+        self._parents = list(rig.parents)
+        self.link_names = MANO_JOINTS
+        self.base_link = "wrist"
+        self.joint_names = tuple(f"{j}_{a}" for j in MANO_JOINTS[1:] for a in _AXES)
+        self.dof_names = self.joint_names
+        self._lower = torch.full((45,), -math.pi, dtype=f64)
+        self._upper = torch.full((45,), math.pi, dtype=f64)
+        self._template = torch.zeros(45, dtype=f64)
+        self._tip_vid = dict(rig.tip_vid)
+        self.fingertip_links = tuple(MANO_JOINTS[FINGER_JOINTS[f][2]] for f in FINGER_JOINTS)
+        self.finger_names = tuple(FINGER_JOINTS)
+        self._palm_normal = rig.palm_normal
+        self._cc_link, self._cc_local = rig.cc_link, rig.cc_local
+        self._px_link, self._px_local, self._px_radius = rig.px_link, rig.px_local, rig.px_radius
+        self._proxy_pairs = rig.proxy_pairs
+        self._kp_link, self._kp_local = rig.kp_link, rig.kp_local
+        self._kp_mask = torch.ones(len(KEYPOINT_NAMES), dtype=torch.bool)
+        # joint j moves link j // 3 + 1 about axis j % 3 of that link's parent frame
+        self._joint_link = torch.arange(45) // 3 + 1
+        self._joint_parent = torch.tensor([self._parents[k] for k in self._joint_link.tolist()])
+        self._joint_axis = torch.arange(45) % 3
+        self._device, self._dtype = torch.device("cpu"), f64
+        self._samples: dict = {}
+        self._move(torch.device(device), _torch_dtype(dtype))
+
+    @classmethod
+    def from_model_file(
+        cls,
         model_path,
         betas=None,
         name="mano",
@@ -74,137 +113,14 @@ class ManoHand(HandEmbodiment):
         device="cpu",
         dtype="float32",
         fingertip_vertices=None,
-    ):
+    ) -> ManoHand:
+        """Read a MANO model file (``.pkl`` or ``.npz``), shape it with ``betas`` and build the hand.
+
+        ``palm_hint`` orients the palm normal; ``fingertip_vertices`` overrides :data:`MANO_TIPS`.
+        """
         arrays = load_mano_model(model_path)
-        self.name = name
-        self.model_path = str(model_path)
-        nj = arrays["kintree_table"].shape[1]
-        if nj != 16:
-            from intermash_core.errors import DataFormatError
-
-            raise DataFormatError(f"{model_path}: MANO has 16 joints, this file has {nj}")
-        V = arrays["v_template"].shape[0]
-        tips = dict(MANO_TIPS if fingertip_vertices is None else fingertip_vertices)
-        if max(tips.values()) >= V:  # a converted or synthetic model: use each finger's farthest vertex
-            tips = {}
-        f64 = torch.float64
-        S = arrays["shapedirs"].shape[2]
-        b = torch.zeros(S, dtype=f64)
-        if betas is not None:
-            bb = torch.as_tensor(list(betas), dtype=f64)[:S]
-            b[: len(bb)] = bb
-        self.betas = b
-        v_shaped = torch.as_tensor(arrays["v_template"]) + torch.einsum(
-            "vcs,s->vc", torch.as_tensor(arrays["shapedirs"]), b
-        )
-        J = torch.as_tensor(arrays["J_regressor"]) @ v_shaped  # (16, 3)
-        self._v_shaped, self._J = v_shaped, J
-        self._posedirs = torch.as_tensor(arrays["posedirs"]).reshape(V * 3, -1).T.contiguous()  # (135, V*3)
-        self._weights = torch.as_tensor(arrays["weights"])
-        self.faces = torch.as_tensor(arrays["f"])
-        parents = arrays["kintree_table"][0].copy()
-        parents[0] = -1
-        self._parents = parents.tolist()
-        self.link_names = MANO_JOINTS
-        self.base_link = "wrist"
-        self.joint_names = tuple(f"{j}_{a}" for j in MANO_JOINTS[1:] for a in "xyz")
-        self.dof_names = self.joint_names
-        self._lower = torch.full((45,), -math.pi, dtype=f64)
-        self._upper = torch.full((45,), math.pi, dtype=f64)
-        self._template = torch.zeros(45, dtype=f64)
-        # tips: given vertex ids, or the vertex farthest from each finger's last joint along its bone
-        v0 = v_shaped.numpy()
-        w_arg = arrays["weights"].argmax(1)
-        if not tips:
-            for fn, (_a, bj, c) in _FINGER_JOINTS.items():
-                d = (J[c] - J[bj]).numpy()
-                cand = np.where(w_arg == c)[0]
-                tips[fn] = (
-                    int(cand[np.argmax((v0[cand] - J[c].numpy()) @ d)])
-                    if len(cand)
-                    else int(np.argmax(v0 @ d))
-                )
-        self._tip_vid = tips
-        self.fingertip_links = tuple(MANO_JOINTS[_FINGER_JOINTS[f][2]] for f in _FINGER_JOINTS)
-        # palm normal: plane of the non-thumb finger joints, oriented toward the hint
-        P = J[[1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12]].numpy()
-        n = np.linalg.svd(P - P.mean(0))[2][2]
-        n = n if n @ np.asarray(palm_hint) >= 0 else -n
-        self.palm_normal = torch.as_tensor(n, dtype=f64)
-        # contact candidates: palmar-facing vertices of finger links (10 per link, farthest-point)
-        import trimesh
-
-        mesh = trimesh.Trimesh(v0, arrays["f"], process=False)
-        vn = mesh.vertex_normals
-        cl, cx = [], []
-        for k in range(1, 16):
-            ids = np.where((w_arg == k) & (vn @ n > 0.5))[0]
-            if len(ids) == 0:
-                continue
-            sel = [ids[0]]
-            d = np.linalg.norm(v0[ids] - v0[ids[0]], axis=1)
-            for _ in range(min(10, len(ids)) - 1):
-                i = int(np.argmax(d))
-                sel.append(ids[i])
-                d = np.minimum(d, np.linalg.norm(v0[ids] - v0[ids[i]], axis=1))
-            for vid in sel:
-                cl.append(k)
-                cx.append(v0[vid] - J[k].numpy())
-        self._cc_link = torch.tensor(cl, dtype=torch.long)
-        self._cc_local = torch.as_tensor(np.array(cx).reshape(-1, 3), dtype=f64)
-        # self-collision spheres: 3 per bone, radius = median vertex distance to the bone
-        pl, px, pr = [], [], []
-        children = {p: i for i, p in enumerate(self._parents) if p >= 0}
-        for k in range(1, 16):
-            a = J[k].numpy()
-            bpt = (
-                J[children[k]].numpy()
-                if k in children
-                else v0[self._tip_vid[[f for f, js in _FINGER_JOINTS.items() if k in js][0]]]
-            )
-            ids = np.where(w_arg == k)[0]
-            seg = bpt - a
-            L2 = max(float(seg @ seg), 1e-12)
-            if len(ids):
-                t = np.clip(((v0[ids] - a) @ seg) / L2, 0, 1)
-                r = float(np.median(np.linalg.norm(v0[ids] - (a + t[:, None] * seg), axis=1)))
-            else:
-                r = 0.008
-            for t in (0.2, 0.5, 0.8):
-                pl.append(k), px.append(a + t * seg - a), pr.append(max(r * 0.9, 1e-3))
-        self._px_link = torch.tensor(pl, dtype=torch.long)
-        self._px_local = torch.as_tensor(np.array(px), dtype=f64)
-        self._px_radius = torch.as_tensor(pr, dtype=f64)
-        ii, jj = torch.triu_indices(len(pl), len(pl), 1)
-        rest = np.array([J[k].numpy() + x for k, x in zip(pl, px)])
-        keep = [
-            (a, b)
-            for a, b in zip(ii.tolist(), jj.tolist())
-            if pl[a] != pl[b]
-            and self._parents[pl[a]] != pl[b]
-            and self._parents[pl[b]] != pl[a]
-            and np.linalg.norm(rest[a] - rest[b]) >= pr[a] + pr[b] + 1e-3
-        ]  # overlapping at rest: structural
-        self._proxy_pairs = torch.tensor(keep, dtype=torch.long).reshape(-1, 2)
-        kl, kx = [], []
-        for name in KEYPOINT_NAMES:
-            if name == "wrist":
-                kl.append(0), kx.append([0.0, 0.0, 0.0])
-                continue
-            fn, part = name.split("_")
-            js = _FINGER_JOINTS[fn]
-            if part == "tip":
-                kl.append(js[2]), kx.append((v0[self._tip_vid[fn]] - J[js[2]].numpy()).tolist())
-            else:
-                kl.append(js[("base", "knuckle", "joint").index(part)]), kx.append([0.0, 0.0, 0.0])
-        self._kp_link = torch.tensor(kl, dtype=torch.long)
-        self._kp_local = torch.tensor(kx, dtype=f64)
-        self._kp_mask = torch.ones(len(KEYPOINT_NAMES), dtype=torch.bool)
-        self._device, self._dtype = torch.device("cpu"), f64
-        self._samples: dict = {}
-        self._move(
-            torch.device(device), {"float32": torch.float32, "float64": torch.float64}.get(str(dtype), dtype)
-        )
+        rig = build_rig(arrays, betas, palm_hint, fingertip_vertices, source=str(model_path))
+        return cls(rig, name=name, model_path=model_path, device=device, dtype=dtype)
 
     def _move(self, device, dtype):
         for k, v in list(vars(self).items()):
@@ -214,13 +130,7 @@ class ManoHand(HandEmbodiment):
         self._samples = {}
 
     def to(self, device=None, dtype=None):
-        import copy
-
-        dt = (
-            {"float32": torch.float32, "float64": torch.float64}.get(str(dtype), dtype)
-            if dtype is not None
-            else self._dtype
-        )
+        dt = _torch_dtype(dtype) if dtype is not None else self._dtype
         dev = torch.device(device) if device is not None else self._device
         new = copy.copy(self)
         new._move(dev, dt)
@@ -230,6 +140,15 @@ class ManoHand(HandEmbodiment):
     def dtype(self):
         return self._dtype
 
+    @property
+    def device(self):
+        return self._device
+
+    @property
+    def capabilities(self) -> frozenset[str]:
+        return CAPABILITIES
+
+    # -- joint vectors --------------------------------------------------------------------------------
     @property
     def lower(self):
         return self._lower
@@ -242,15 +161,35 @@ class ManoHand(HandEmbodiment):
     def template_q(self):
         return self._template
 
+    @property
+    def num_joints(self) -> int:
+        return len(self.joint_names)
+
+    @property
+    def num_dof(self) -> int:
+        return len(self.dof_names)
+
+    @property
+    def palm_normal(self):
+        """(3,) wrist-frame unit normal of the plane of the non-thumb finger joints, on the palm side."""
+        return self._palm_normal
+
     def expand(self, q_dof):
         return q_dof
 
     def reduce(self, q):
         return q
 
+    def clamp(self, q):
+        """(B, 45) clamped to [-pi, pi] per axis-angle component."""
+        return torch.maximum(torch.minimum(q, self._upper.to(q)), self._lower.to(q))
+
     def random_q(self, n, generator=None):
         """(n, 45) random small poses (|axis-angle| <= 0.6 per component), for tests and sampling."""
-        u = torch.rand(n, 45, generator=generator, dtype=torch.float64) * 1.2 - 0.6
+        u = (
+            torch.rand(n, 45, generator=generator, dtype=torch.float64) * (2 * RANDOM_Q_RANGE)
+            - RANDOM_Q_RANGE
+        )
         return u.to(self._device, self._dtype)
 
     # -- skinning -----------------------------------------------------------------------------------
@@ -279,6 +218,15 @@ class ManoHand(HandEmbodiment):
         if root_pose is not None:
             G = root_pose[:, None].to(G) @ G
         return G
+
+    def joint_frames(self, q, root_pose=None):
+        """Positions (B, 45, 3): the posed joint (its link's origin); axes (B, 45, 3): the x/y/z unit vector of
+        the parent link's frame the component rotates about (exact when the joint's other components are 0)."""
+        T = self.link_poses(q, root_pose)  # (B, 16, 4, 4)
+        pos = T[:, self._joint_link, :3, 3]  # (B, 45, 3)
+        Rt = T[:, self._joint_parent, :3, :3].transpose(-1, -2)  # (B, 45, 3, 3): rows = parent frame axes
+        axes = Rt[:, torch.arange(45, device=Rt.device), self._joint_axis]  # (B, 45, 3): column j % 3
+        return pos, axes
 
     def vertices(self, q, root_pose=None):
         """(B, V, 3) skinned vertices (pose blend shapes included)."""

@@ -29,7 +29,7 @@ def make_mano(cfg: ManoConfig):
             "hand 'mano' needs the MANO model file (licensed, not shipped): download MANO_RIGHT.pkl from "
             "https://mano.is.tue.mpg.de and set INTERMASH_MANO_MODEL=/path/MANO_RIGHT.pkl (or option model_path)"
         )
-    return ManoHand(path, betas=cfg.betas, device=cfg.device, dtype=cfg.dtype)
+    return ManoHand.from_model_file(path, betas=cfg.betas, device=cfg.device, dtype=cfg.dtype)
 
 
 @hookimpl

@@ -25,6 +25,7 @@ import torch
 from scipy.optimize import linear_sum_assignment
 
 from intermash_core.files import atomic_write_bytes, cache_dir, sha256_file
+from intermash_core.geometry.hand_frame import canonical_frame
 from intermash_core.geometry.sampling import farthest_point_sampling
 from intermash_core.interfaces.embodiment import FINGER_NAMES, KEYPOINT_NAMES
 
@@ -78,25 +79,6 @@ class Correspondence:
             ids = np.where(self.labels == i)[0]
             out[i] = rng.choice(ids, size=k, replace=len(ids) < k) if len(ids) else 0
         return out
-
-
-def canonical_frame(hand, points: np.ndarray) -> np.ndarray:
-    """(4, 4) base -> canonical: origin at the template surface centroid, z = palm normal, y = wrist -> middle base."""
-    with torch.no_grad():
-        kp = hand.keypoints(hand.template_q[None].to(hand.dtype))[0].double().numpy()
-    z = hand.palm_normal.double().numpy()
-    z = z / np.linalg.norm(z)
-    names = list(KEYPOINT_NAMES)
-    mask = hand.keypoint_mask.numpy()
-    base = next(f"{f}_base" for f in ("middle", "index", "ring", "thumb") if mask[names.index(f"{f}_base")])
-    y = kp[names.index(base)] - kp[0]
-    y = y - (y @ z) * z
-    y = y / max(np.linalg.norm(y), 1e-9)
-    x = np.cross(y, z)
-    T = np.eye(4)
-    T[:3, :3] = np.stack([x, y, z])
-    T[:3, 3] = -T[:3, :3] @ points.mean(0)
-    return T
 
 
 def skeleton_bones(mask: np.ndarray) -> list[tuple[int, int]]:

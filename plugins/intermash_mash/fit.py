@@ -15,10 +15,12 @@ import math
 
 import torch
 
+from intermash_core.geometry.chamfer import chamfer_l1
+
 from .patches import Y00, PatchSpec, boundary, decode_patches, rotation_to_params, sh_angle
 from .sh import fourier, num_sh, real_sh
 
-__all__ = ["FitConfig", "fit_patches", "chamfer_l1"]
+__all__ = ["FitConfig", "fit_patches"]
 
 
 @dataclasses.dataclass
@@ -127,38 +129,6 @@ def init_patches(points, mask, anchors, spec: PatchSpec, cfg: FitConfig, degree:
     C = torch.zeros(*theta.shape[:-1], spec.n_sh, dtype=dt, device=theta.device)
     C[..., : num_sh(L)] = _lstsq(Y, rho, M, cfg.ridge, free=1)
     return torch.cat([rotation_to_params(R, spec), C, V], dim=-1)
-
-
-def chamfer_l1(a: torch.Tensor, b: torch.Tensor, b_mask: torch.Tensor | None = None, eps: float = 1e-8):
-    """Per-set L1 Chamfer (mean NN distance each way, summed): a (..., R, 3), b (..., K, 3) -> (...).
-
-    Nearest neighbours are found without autograd; the distances of the matched pairs carry the gradient (the
-    gradient of a minimum flows through its argmin anyway), which makes the backward pass cheap.
-    """
-    lead = a.shape[:-2]
-    A = a.reshape(-1, *a.shape[-2:])
-    B = b.reshape(-1, *b.shape[-2:])
-    with torch.no_grad():
-        d2 = torch.cdist(A, B)  # (M, R, K)
-        if b_mask is not None:
-            bm = b_mask.reshape(-1, b.shape[-2]).bool()
-            if bm.all():
-                b_mask = None  # nothing to mask (and no per-set weighting needed)
-            else:
-                d2.masked_fill_(~bm[:, None, :], float("inf"))
-        # min(dim).indices is about twice as fast as argmin on CPU, and reducing over dim 1 needs no transpose copy
-        ia = d2.min(-1).indices  # (M, R): nearest b of each a
-        ib = d2.min(1).indices  # (M, K): nearest a of each b
-    nb = torch.gather(B, 1, ia[..., None].expand(-1, -1, 3))  # (M, R, 3)
-    na = torch.gather(A, 1, ib[..., None].expand(-1, -1, 3))  # (M, K, 3)
-    ab = torch.sqrt(((A - nb) ** 2).sum(-1) + eps).mean(-1)
-    ba_all = torch.sqrt(((B - na) ** 2).sum(-1) + eps)
-    if b_mask is not None:
-        m = bm.to(ba_all.dtype)
-        ba = (ba_all * m).sum(-1) / m.sum(-1).clamp_min(1)
-    else:
-        ba = ba_all.mean(-1)
-    return (ab + ba).reshape(lead)
 
 
 def fit_patches(points, mask, anchors, spec: PatchSpec, cfg: FitConfig, dtype=torch.float32):

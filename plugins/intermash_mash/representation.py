@@ -332,6 +332,10 @@ class InterMASH(Representation):
         params, _ = fit_patches(pts, mask, self.anchors, self.spec, self.fit_cfg, dtype=torch.float64)
         return params
 
+    def condition_tokens(self, obj: ObjectMesh, scale: float = 1.0) -> torch.Tensor:
+        """(n, 22) the object's patch parameters (rotation, SH, mask), fitted once per object and cached."""
+        return self.object_patches(obj, float(scale))[2].double()
+
     # -- decode ------------------------------------------------------------------------------------------
     def decode(self, tokens: torch.Tensor, resolution: int = 64, hand=None) -> DecodedGeometry:
         dt = tokens.dtype

@@ -140,12 +140,12 @@ def _stage_encode(cfg: QuickstartConfig, out: Path) -> dict:
 
 def _stage_ik(cfg: QuickstartConfig, out: Path) -> dict:
     from intermash_core import save_grasps
+    from intermash_core.interfaces import solve_token_shards
     from intermash_core.token_file import SUFFIX, load_tokens
-    from intermash_ik.ik import solve_shards
 
     shards = [load_tokens(f) for f in sorted((out / "tokens").rglob(f"*{SUFFIX}"))]
     t = time.perf_counter()
-    batch = solve_shards(shards, batch_size=cfg.ik_batch_size)
+    batch = solve_token_shards(shards, "patch", {"batch_size": cfg.ik_batch_size})
     dt = time.perf_counter() - t
     save_grasps(out / "ik.grasps.safetensors", batch)
     truth = np.concatenate([s.joints for s in shards])

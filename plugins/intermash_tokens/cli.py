@@ -25,7 +25,7 @@ def add_commands(subparsers) -> None:
 
 
 def _cmd_encode(args) -> int:
-    from intermash_core.config import component_config, save_resolved
+    from intermash_core.config import component_config
     from intermash_core.registry import get_registry
 
     from .encode_job import EncodeJob, run_encode
@@ -40,8 +40,10 @@ def _cmd_encode(args) -> int:
     job = EncodeJob(
         args.representation, dataclasses.asdict(cfg) if cfg is not None else {}, args.shard_size, args.objects
     )
-    args.out.mkdir(parents=True, exist_ok=True)
-    save_resolved(job, args.out, "encode_config.yaml")
+    if args.out.exists() and not args.out.is_dir():
+        from intermash_core.errors import UsageError
+
+        raise UsageError(f"--out {args.out} exists and is not a folder")
     if args.devices * args.num_nodes > 1:
         import lightning as L
 

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 from intermash_core.files import atomic_write_json
+from intermash_core.token_data import INDEX_SCHEMA, INDEX_VERSION
 from intermash_core.token_file import SUFFIX, TokenShard, load_tokens, save_tokens
 
 __all__ = ["EncodeJob", "run_encode", "shard_plan"]
@@ -51,13 +52,41 @@ def run_encode(
     """Encode (this rank's part of) ``data`` into ``out``. Rank 0 writes ``index.json`` and ``stats.json`` once
     every shard exists."""
     from intermash_core import create, load_grasps
+    from intermash_core.errors import ConfigError, UsageError
+    from intermash_core.files import sha256_file
     from intermash_core.grasp_file import grasp_files
     from intermash_core.interfaces import object_set_reference, resolve_object_set
 
+    if job.shard_size < 1:
+        raise ConfigError(f"encode: --shard-size must be >= 1, got {job.shard_size}")
     files = grasp_files(data)
     plan = shard_plan(files, job.shard_size)
     rep = create("representations", job.representation, job.representation_options or None)
     rep_cfg = dataclasses.asdict(rep.cfg) if dataclasses.is_dataclass(getattr(rep, "cfg", None)) else {}
+    # the folder's identity: everything that changes the shards; a rerun with other settings is refused
+    ident = {
+        "representation": job.representation,
+        "representation_config": rep_cfg,
+        "shard_size": job.shard_size,
+        "objects": job.objects,
+        "data": {f.name: sha256_file(f) for f in files},
+    }
+    ident = json.loads(json.dumps(ident, default=str))
+    id_path = Path(out) / "job.json"
+    if id_path.is_file():
+        old = json.loads(id_path.read_text())
+        diff = sorted(k for k in set(old) | set(ident) if old.get(k) != ident.get(k))
+        if diff:
+            raise UsageError(
+                f"{out} holds tokens made with other settings ({', '.join(diff)} differ); "
+                f"use another --out folder or delete it"
+            )
+    elif rank == 0:
+        atomic_write_json(id_path, ident)
+    if rank == 0:
+        from intermash_core.config import save_resolved
+
+        save_resolved(job, out, "encode_config.yaml")  # only after the identity check passed
     done = skipped = 0
     failed_total = []
     loaded = (None, None, None, None)  # (file, grasps, hand, objects): the plan is ordered by file
@@ -105,11 +134,16 @@ def run_encode(
             progress(k + 1, len(plan), f"{f.name}[{s}:{e}]")
     summary = {"shards": len(plan), "encoded_now": done, "already_done": skipped, "failed": failed_total}
     if rank == 0 and all(_shard_path(out, f, s).is_file() for f, s, _ in plan):
-        summary.update(_finalise(out, plan))
+        summary.update(_finalise(out, plan, rep))
     return summary
 
 
-def _finalise(out: Path, plan) -> dict:
+def _finalise(out: Path, plan, rep) -> dict:
+    """Write ``stats.json``, ``templates.safetensors`` (each hand's template tokens) and ``index.json``."""
+    from safetensors.torch import save
+
+    from intermash_core import create
+    from intermash_core.files import atomic_write_bytes
     from intermash_core.tokens import TokenStats
 
     shards = [load_tokens(_shard_path(out, f, s)) for f, s, _ in plan]
@@ -120,14 +154,29 @@ def _finalise(out: Path, plan) -> dict:
     per_hand = {}
     for sh in shards:
         per_hand[sh.hand] = per_hand.get(sh.hand, 0) + len(sh)
+    hands = sorted(per_hand)  # the hand vocabulary is keyed by name, never by read order
+    templates = {
+        h: rep.template_tokens(create("hands", h, {"dtype": "float64"})).float().contiguous() for h in hands
+    }
+    atomic_write_bytes(
+        out / "templates.safetensors", save(templates, metadata={"schema": "intermash.templates"})
+    )
     index = {
+        "schema": INDEX_SCHEMA,
+        "schema_version": INDEX_VERSION,
         "shards": [str(_shard_path(out, f, s).relative_to(out)) for f, s, _ in plan],
+        "hands": hands,
         "per_hand": per_hand,
         "tokens": int(len(tokens)),
-        "layout": shards[0].layout if shards else None,
-        "representation": shards[0].representation if shards else None,
+        "layout": rep.layout.to_json(),
+        "template_groups": [g.name for g in rep.layout.template_groups()],
+        "representation": shards[0].representation if shards else rep.name,
+        "representation_config": shards[0].representation_config if shards else {},
+        "objects": sorted({json.dumps(sh.objects, sort_keys=True) for sh in shards}),
+        "templates": "templates.safetensors",
         "failed": sum(len(sh.failed) for sh in shards),
     }
+    index["objects"] = [json.loads(o) for o in index["objects"]]
     atomic_write_json(out / "index.json", index)
     return {"tokens": index["tokens"], "per_hand": per_hand, "failed_left_out": index["failed"]}
 

@@ -8,6 +8,8 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from intermash_core.geometry.chamfer import chamfer_l1
+
 __all__ = ["PatchVAENet", "PatchVAEModule", "save_vae", "load_vae", "patch_chamfer"]
 
 
@@ -53,9 +55,8 @@ class PatchVAENet(nn.Module):
 
 
 def patch_chamfer(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """(B, R, 3), (B, K, 3) -> (B,) L1 Chamfer (mean NN distance each way, summed)."""
-    d = torch.cdist(a, b)
-    return d.min(-1).values.mean(-1) + d.min(-2).values.mean(-1)
+    """(B, R, 3), (B, K, 3) -> (B,) L1 Chamfer (:func:`intermash_core.geometry.chamfer.chamfer_l1`)."""
+    return chamfer_l1(a, b)
 
 
 def _module_base():

@@ -142,12 +142,28 @@ class VAERepresentation(Representation):
             obj_lat[i] = cache[key]
         return EncodedTokens(torch.cat([hand_lat, obj_lat], -1), torch.zeros(N, dtype=torch.float64))
 
+    def condition_tokens(self, obj, scale: float = 1.0) -> torch.Tensor:
+        """(n, latent) latents of the object's patches."""
+        self._require()
+        P, _ = self.patches.object_patch_points(obj, float(scale))
+        return self._encode_sets(self.to_local(P[None].double()))[0]
+
+    def template_tokens(self, hand) -> torch.Tensor:
+        """(n, latent) latents of the template hand's patches at its canonical pose."""
+        self._require()
+        c, _, _ = self.patches.correspondence(hand)
+        h = hand.to(dtype="float64")
+        T = torch.as_tensor(c.canonical, dtype=torch.float64)[None]
+        with torch.no_grad():
+            hp = self.patches.hand_patch_points(h, h.template_q[None], T)  # (1, n, K, 3)
+        return self._encode_sets(self.to_local(hp))[0]
+
     def decode(self, tokens: torch.Tensor, resolution: int = 64, hand=None) -> DecodedGeometry:
         self._require()
         z = self.cfg.latent
-        with torch.no_grad():
-            hl = self.net.decode(tokens[..., :z].float().to(self.cfg.device)).to(tokens)  # (N, n, K, 3)
-            ol = self.net.decode(tokens[..., z:].float().to(self.cfg.device)).to(tokens)
+        # differentiable in the tokens (a generator's physics loss decodes its predictions)
+        hl = self.net.decode(tokens[..., :z].float().to(self.cfg.device)).to(tokens)  # (N, n, K, 3)
+        ol = self.net.decode(tokens[..., z:].float().to(self.cfg.device)).to(tokens)
         hp, op = self.to_world(hl), self.to_world(ol)
         valid = torch.ones(hp.shape[:-1], dtype=torch.bool, device=tokens.device)
         return DecodedGeometry(hp, valid, op, valid.clone(), None)

@@ -75,6 +75,10 @@ def test_hook_register_grasp_formats(plugin_slot):
     _check_component(plugin_slot, "grasp_formats", "register_grasp_formats")
 
 
+def test_hook_register_ik_solvers(plugin_slot):
+    _check_component(plugin_slot, "ik_solvers", "register_ik_solvers")
+
+
 def test_hook_register_hand_dirs(plugin_slot, tmp_path):
     import shutil
 

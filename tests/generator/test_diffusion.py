@@ -12,6 +12,7 @@ import math
 
 import pytest
 import torch
+
 from intermash_dit.diffusion import (
     DDIMScheduler,
     DDPMScheduler,

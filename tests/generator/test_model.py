@@ -8,6 +8,9 @@ import math
 import numpy as np
 import pytest
 import torch
+
+from intermash_core.geometry.sampling import fibonacci_sphere
+from intermash_core.interfaces.representation import FeatureGroup, TokenLayout
 from intermash_dit.model import (
     PRESETS,
     DiTConfig,
@@ -23,9 +26,6 @@ from intermash_dit.model import (
     template_groups,
     template_slices,
 )
-
-from intermash_core.geometry.sampling import fibonacci_sphere
-from intermash_core.interfaces.representation import FeatureGroup, TokenLayout
 
 TINY = PRESETS["tiny"]
 

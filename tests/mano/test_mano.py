@@ -143,11 +143,11 @@ def test_rest_pose_and_shape(model_files):
     from intermash_mano.embodiment import ManoHand
 
     m, pkl, _ = model_files
-    h = ManoHand(pkl, dtype="float64")
+    h = ManoHand.from_model_file(pkl, dtype="float64")
     v = h.vertices(torch.zeros(1, 45, dtype=torch.float64))[0].numpy()
     np.testing.assert_allclose(v, m["v_template"] - m["v_template"][-16], atol=1e-12)
     betas = [0.5] + [0.0] * 9
-    hs = ManoHand(pkl, betas=betas, dtype="float64")
+    hs = ManoHand.from_model_file(pkl, betas=betas, dtype="float64")
     vs = hs.vertices(torch.zeros(1, 45, dtype=torch.float64))[0].numpy()
     expected = m["v_template"] + 0.5 * m["shapedirs"][:, :, 0]
     np.testing.assert_allclose(vs, expected - expected[-16], atol=1e-12)
@@ -157,7 +157,7 @@ def test_skinning_rotates_a_finger_rigidly(model_files):
     from intermash_mano.embodiment import ManoHand
 
     m, pkl, _ = model_files
-    h = ManoHand(pkl, dtype="float64")
+    h = ManoHand.from_model_file(pkl, dtype="float64")
     h._posedirs.zero_()  # pure LBS for this check
     q = torch.zeros(1, 45, dtype=torch.float64)
     q[0, 3 * 2 : 3 * 3] = torch.tensor([0.7, 0.0, 0.0], dtype=torch.float64)  # index3 (joint 3) about x
@@ -176,7 +176,7 @@ def test_gradients_reach_pose(model_files):
     from intermash_mano.embodiment import ManoHand
 
     _, pkl, _ = model_files
-    h = ManoHand(pkl, dtype="float64")
+    h = ManoHand.from_model_file(pkl, dtype="float64")
     q = (torch.rand(2, 45, dtype=torch.float64) * 0.4).requires_grad_(True)
     s = h.surface_samples(300, seed=0)
     h.surface_points(q, s).sum().backward()
@@ -206,3 +206,78 @@ class TestManoContract(EmbodimentContract):
 
     def test_fk_shapes_and_rigidity(self, hand):  # link frames of MANO are rigid too
         super().test_fk_shapes_and_rigidity(hand)
+
+
+def test_constructor_takes_a_derived_rig(model_files):
+    from intermash_mano.embodiment import ManoHand
+    from intermash_mano.model import load_mano_model
+    from intermash_mano.rig import build_rig
+
+    m, pkl, _ = model_files
+    rig = build_rig(load_mano_model(pkl), betas=[0.2], source=str(pkl))
+    a = ManoHand(rig, model_path=pkl, dtype="float64")
+    b = ManoHand.from_model_file(pkl, betas=[0.2], dtype="float64")
+    q = a.random_q(3, generator=torch.Generator().manual_seed(0))
+    torch.testing.assert_close(a.vertices(q), b.vertices(q), rtol=0, atol=0)
+    assert a.info() == b.info()
+
+
+def test_sixteen_joints_are_required(model_files, tmp_path):
+    from intermash_core.errors import DataFormatError
+    from intermash_mano.embodiment import ManoHand
+
+    m = dict(model_files[0])
+    m["kintree_table"] = m["kintree_table"][:, :15]
+    m["weights"], m["J_regressor"] = m["weights"][:, :15], m["J_regressor"][:15]
+    m["posedirs"] = m["posedirs"][:, :, : 9 * 14]
+    np.savez(tmp_path / "m15.npz", **m)
+    with pytest.raises(DataFormatError, match="m15.npz: MANO has 16 joints, this file has 15"):
+        ManoHand.from_model_file(tmp_path / "m15.npz")
+
+
+def test_rodrigues_matches_the_core_rotation_except_near_zero():
+    """MANO keeps its own Rodrigues: equal to the core conversion (1e-12, float64) away from 0, but the core
+    one is the constant identity below 1e-8 rad, so its gradient at the rest pose (MANO's template) is 0."""
+    from intermash_core.geometry.rotations import axis_angle_to_matrix
+    from intermash_mano.embodiment import _rodrigues
+
+    g = torch.Generator().manual_seed(0)
+    d = torch.randn(2000, 3, generator=g, dtype=torch.float64)
+    d = d / d.norm(dim=-1, keepdim=True)
+    for lo, hi in ((2e-8, 1e-6), (1e-6, 1e-3), (1e-3, 1.0), (1.0, 3.1)):
+        theta = lo + (hi - lo) * torch.rand(2000, 1, generator=g, dtype=torch.float64)
+        aa = d * theta
+        torch.testing.assert_close(_rodrigues(aa), axis_angle_to_matrix(aa), rtol=0, atol=1e-12)
+    zero = torch.zeros(1, 3, dtype=torch.float64, requires_grad=True)
+    (ours,) = torch.autograd.grad(_rodrigues(zero)[0, 2, 1], zero)
+    (core,) = torch.autograd.grad(axis_angle_to_matrix(zero)[0, 2, 1], zero)
+    torch.testing.assert_close(
+        ours, torch.tensor([[1.0, 0.0, 0.0]], dtype=torch.float64)
+    )  # d R_21 / d w_x = 1
+    assert float(core.abs().max()) == 0.0
+
+
+def test_joint_frames_axes_are_the_parent_frame_axes(model_files):
+    from intermash_mano.embodiment import ManoHand
+
+    _, pkl, _ = model_files
+    h = ManoHand.from_model_file(pkl, dtype="float64")
+    q = h.random_q(2, generator=torch.Generator().manual_seed(1))
+    pos, axes = h.joint_frames(q)
+    T = h.link_poses(q)
+    for j, name in enumerate(h.joint_names):
+        link = h.link_index(name[:-2])
+        parent = h._parents[link]
+        torch.testing.assert_close(pos[:, j], T[:, link, :3, 3], rtol=0, atol=0)
+        torch.testing.assert_close(axes[:, j], T[:, parent, :3, "xyz".index(name[-1])], rtol=0, atol=0)
+
+
+def test_capabilities(model_files):
+    from intermash_core.errors import UsageError
+    from intermash_mano.embodiment import ManoHand
+
+    _, pkl, _ = model_files
+    h = ManoHand.from_model_file(pkl, dtype="float64")
+    assert h.capabilities == frozenset({"vertices"})
+    with pytest.raises(UsageError, match="hand 'mano' does not provide 'description'.*the SAPIEN scene"):
+        h.require("description", "the SAPIEN scene")

@@ -58,7 +58,8 @@ def test_constant_sh_inverted_patch_is_a_flat_disc():
 
 
 def test_fitting_recovers_a_known_patch():
-    from intermash_mash.fit import FitConfig, chamfer_l1, fit_patches
+    from intermash_core.geometry.chamfer import chamfer_l1
+    from intermash_mash.fit import FitConfig, fit_patches
     from intermash_mash.patches import PatchSpec, decode_patches, patch_grid
 
     spec = PatchSpec()
@@ -91,7 +92,8 @@ def test_fitting_recovers_a_known_patch():
 def test_refinement_beats_the_closed_form_on_shapes_outside_the_model_family():
     import trimesh
 
-    from intermash_mash.fit import FitConfig, chamfer_l1, fit_patches
+    from intermash_core.geometry.chamfer import chamfer_l1
+    from intermash_mash.fit import FitConfig, fit_patches
     from intermash_mash.patches import PatchSpec, decode_patches, patch_grid
 
     spec = PatchSpec()

@@ -1,0 +1,135 @@
+"""``intermash train CONFIG.yaml [key=value ...]`` and ``intermash sample --ckpt CKPT --hand H --objects SET ...``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+__all__ = ["add_commands", "CONFIG_DIR"]
+
+CONFIG_DIR = Path(__file__).parent / "configs"
+
+
+def add_commands(subparsers) -> None:
+    p = subparsers.add_parser("train", help="train the conditional DiT on token folders (Lightning; resumes)")
+    p.add_argument(
+        "config", nargs="?", default=None, help=f"a YAML config, or a preset name ({', '.join(_presets())})"
+    )
+    p.add_argument(
+        "overrides", nargs="*", help="key=value overrides (e.g. data=[tokens/allegro] max_steps=500)"
+    )
+    p.set_defaults(func=_cmd_train)
+
+    p = subparsers.add_parser(
+        "sample", help="sample grasps from a checkpoint: sample -> decode -> IK -> grasp file"
+    )
+    p.add_argument(
+        "--ckpt", type=Path, required=True, help="a model.ckpt (or last.ckpt) of `intermash train`"
+    )
+    p.add_argument("--hand", required=True, help="any registered hand (untrained hands sample zero-shot)")
+    p.add_argument("--objects", default="primitives", help="object set name or mesh file / folder")
+    p.add_argument("--split", default="test", help="train | test | all (objects of the set)")
+    p.add_argument("--num", type=int, default=16, help="grasps per object")
+    p.add_argument("--out", type=Path, required=True, help="output .grasps.safetensors")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--sampler", default=None, help="ddim | ddpm (default: the checkpoint's)")
+    p.add_argument("--steps", type=int, default=None, help="reverse steps (default: the checkpoint's)")
+    p.add_argument("--guidance", choices=["on", "off"], default=None, help="physics-guided sampling")
+    p.add_argument("--eval", default=None, help="evaluate the samples with this protocol (e.g. dro)")
+    p.add_argument("--workers", type=int, default=2, help="simulation workers for --eval")
+    p.set_defaults(func=_cmd_sample)
+
+
+def _presets() -> list[str]:
+    return sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
+
+
+def _cmd_train(args) -> int:
+    from intermash_core.config import load_config
+    from intermash_core.errors import ConfigError
+
+    from .lit import TrainConfig, train
+
+    files = []
+    if args.config:
+        p = Path(args.config)
+        if not p.suffix and (CONFIG_DIR / f"{args.config}.yaml").is_file():
+            p = CONFIG_DIR / f"{args.config}.yaml"
+        if "=" in args.config:
+            args.overrides = [args.config, *args.overrides]
+        elif not p.is_file():
+            raise ConfigError(
+                f"train: config {args.config!r} is neither a file nor a preset ({', '.join(_presets())})"
+            )
+        else:
+            files = [p]
+    cfg, resolved = load_config(TrainConfig, files, args.overrides)
+    res = train(cfg, resolved)
+    print(json.dumps(res, indent=2))
+    return 0
+
+
+def _cmd_sample(args) -> int:
+    import dataclasses
+
+    from intermash_core import create, save_grasps
+    from intermash_core.errors import UsageError
+    from intermash_core.interfaces import resolve_object_set
+
+    from .generator import DiTGenerator
+    from .pipeline import sample_grasps
+
+    if args.out.is_dir():
+        raise UsageError(f"--out {args.out} is a folder; give a .grasps.safetensors file path")
+    if args.split not in ("train", "test", "all"):
+        raise UsageError(f"--split must be train, test or all, got {args.split!r}")
+    gen = DiTGenerator.from_checkpoint(args.ckpt)
+    create("hands", args.hand)  # an unknown hand fails here, listing the known ones, before any work
+    objects = resolve_object_set(args.objects)
+    ids = objects.ids(None if args.split == "all" else args.split)
+    if not ids:
+        raise UsageError(f"object set {args.objects!r} has no {args.split!r} objects")
+    s = gen.sampling
+    over = {}
+    if args.sampler:
+        over["sampler"] = args.sampler
+    if args.steps is not None:
+        over["steps"] = args.steps
+    if args.guidance:
+        over["guidance"] = args.guidance == "on"
+    s = dataclasses.replace(s, **over)
+    res = sample_grasps(gen, args.hand, objects, ids, args.num, args.seed, s)
+    save_grasps(args.out, res.grasps)
+    out = {
+        "grasps": len(res.grasps),
+        "objects": len(ids),
+        "hand": args.hand,
+        "zero_shot": res.zero_shot,
+        "trained_hands": gen.hands,
+        "seconds": res.seconds,
+        "ik_residual_mm_mean": float(res.grasps.extras["ik_residual_m"].mean() * 1000),
+        "out": str(args.out),
+    }
+    if args.eval:
+        hand = create("hands", args.hand, {"dtype": "float64"})
+        with create("evaluators", "sapien", {"protocol": args.eval, "workers": args.workers}) as ev:
+            eval_dir = args.out.with_name(
+                args.out.name.replace(".grasps.safetensors", "") + f".eval_{args.eval}"
+            )
+            rep = ev.evaluate(hand, res.grasps, objects, out_dir=eval_dir)
+        s = rep.summary
+        out["eval"] = {
+            "protocol": args.eval,
+            "success_rate": s.success_rate,
+            "suc6": s.suc6,
+            "suc1": s.suc1,
+            "penetration_mm_mean": s.penetration_mm_mean,
+            "diversity": s.diversity,
+            "results": str(eval_dir),
+        }
+    if res.zero_shot:
+        print(
+            f"note: {args.hand!r} was not in training ({', '.join(gen.hands)}); sampled zero-shot from its template"
+        )
+    print(json.dumps(out, indent=2))
+    return 0

@@ -1,0 +1,336 @@
+"""The ``dit`` generator: a trained :class:`~.model.GraspDiT` with its layout, statistics, hands and templates.
+
+Checkpoint format (``torch.save`` of plain containers and tensors, read with ``weights_only=True``, so loading
+runs no code)::
+
+    {"format": "intermash.dit", "version": 1,
+     "config": {...}          # the resolved training config (model, diffusion, sampling, physics)
+     "layout": {...}          # TokenLayout.to_json() (anchor positions included)
+     "stats": {"mean", "std", "count"},
+     "hands": [names],        # the hand vocabulary (sorted names)
+     "templates": {hand: (n, Dt) tensor},    # raw template tokens of the training hands
+     "representation": name, "representation_config": {...},
+     "weights": state_dict,   # the EMA weights of the denoiser
+     "train": {"step", ...}}
+
+A Lightning checkpoint (``*.ckpt`` of ``intermash train``) carries the same dictionary under ``"intermash"``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import torch
+
+from intermash_core.errors import DataFormatError
+from intermash_core.interfaces import Generator, TokenLayout
+from intermash_core.tokens import TokenStats
+
+from .diffusion import DDIMScheduler, DDPMScheduler, DiffusionConfig, Guidance, NoiseSchedule, sample
+from .model import PRESETS, DiTConfig, GraspDiT
+
+__all__ = ["FORMAT", "TokenCodec", "SamplingConfig", "DiTGenerator", "read_checkpoint"]
+
+FORMAT, VERSION = "intermash.dit", 1
+
+
+@dataclasses.dataclass
+class SamplingConfig:
+    """How the generator samples (stored in the checkpoint; every field can be overridden at sampling time)."""
+
+    sampler: str = "ddim"  # ddim | ddpm
+    steps: int = 50  # reverse steps (ddim); ddpm uses every training step when steps <= 0
+    eta: float = 0.0  # ddim stochasticity
+    guidance: bool = False  # physics-guided sampling
+    guidance_scale: float = 1.0
+    guidance_t_min: int = 0
+    guidance_t_max: int = 400  # guidance acts at low-noise steps only
+
+
+class TokenCodec:
+    """Raw full tokens <-> the network's normalised packed inputs, from a layout and channel statistics.
+
+    ``x`` (…, n, Dg): the generated groups; ``cond`` (…, n, Dc): the condition groups; ``template`` (…, n, Dt):
+    the template groups (a subset of the generated channels, normalised with the same statistics).
+    """
+
+    def __init__(self, layout: TokenLayout, stats: TokenStats):
+        self.layout = layout
+        self.stats = stats
+        self.gen = torch.as_tensor(layout.indices("generated"), dtype=torch.long)
+        self.cond = torch.as_tensor(layout.indices("condition"), dtype=torch.long)
+        self.tpl = torch.as_tensor([i for g in layout.template_groups() for i in range(g.start, g.stop)])
+        self.mean = torch.as_tensor(stats.mean, dtype=torch.float64)
+        self.std = torch.as_tensor(stats.std, dtype=torch.float64)
+        if len(self.mean) != layout.dim:
+            raise DataFormatError(f"statistics have {len(self.mean)} channels, the layout {layout.dim}")
+
+    def _ms(self, idx, like):
+        return self.mean[idx].to(like), self.std[idx].to(like)
+
+    def encode_x(self, tokens: torch.Tensor) -> torch.Tensor:
+        """(…, n, D) raw -> (…, n, Dg) normalised generated features."""
+        m, s = self._ms(self.gen, tokens)
+        return (tokens[..., self.gen.to(tokens.device)] - m) / s
+
+    def encode_cond(self, cond_raw: torch.Tensor) -> torch.Tensor:
+        """(…, n, Dc) raw condition features -> normalised."""
+        m, s = self._ms(self.cond, cond_raw)
+        return (cond_raw - m) / s
+
+    def condition_of(self, tokens: torch.Tensor) -> torch.Tensor:
+        """(…, n, D) raw tokens -> (…, n, Dc) raw condition features."""
+        return tokens[..., self.cond.to(tokens.device)]
+
+    def encode_template(self, tpl_raw: torch.Tensor) -> torch.Tensor:
+        """(…, n, Dt) raw template tokens -> normalised."""
+        m, s = self._ms(self.tpl, tpl_raw)
+        return (tpl_raw - m) / s
+
+    def decode(self, x: torch.Tensor, cond_raw: torch.Tensor) -> torch.Tensor:
+        """Normalised generated (…, n, Dg) and raw condition (…, n, Dc) -> raw full tokens (…, n, D)."""
+        m, s = self._ms(self.gen, x)
+        out = x.new_zeros(*x.shape[:-1], self.layout.dim)
+        out[..., self.gen.to(x.device)] = x * s + m
+        out[..., self.cond.to(x.device)] = cond_raw.to(x)
+        return out
+
+    def template_tokens(self, tpl_raw: torch.Tensor) -> torch.Tensor:
+        """(…, n, Dt) raw template -> (…, n, D) raw full tokens with only the template channels set."""
+        out = tpl_raw.new_zeros(*tpl_raw.shape[:-1], self.layout.dim)
+        out[..., self.tpl.to(tpl_raw.device)] = tpl_raw
+        return out
+
+
+def model_config(cfg: dict) -> DiTConfig:
+    """The denoiser config of a training config: the preset with ``model`` overrides applied."""
+    preset = cfg.get("preset", "cpu")
+    if preset not in PRESETS:
+        raise DataFormatError(f"model preset {preset!r} is not one of {sorted(PRESETS)}")
+    return dataclasses.replace(PRESETS[preset], **(cfg.get("model") or {}))
+
+
+def centres(rep, tokens: torch.Tensor, side: str, resolution: int = 16) -> torch.Tensor:
+    """(…, n, D) raw tokens -> (…, n, 3) decoded patch centres of the ``"hand"`` or ``"object"`` side."""
+    with torch.no_grad():
+        dec = rep.decode(tokens.double(), resolution=resolution)
+        pts = dec.hand_points if side == "hand" else dec.object_points
+        return pts.mean(-2).to(tokens.dtype)
+
+
+def read_checkpoint(path: str | Path) -> dict:
+    """The generator dictionary of a compact or Lightning checkpoint (see the module docstring)."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataFormatError(f"checkpoint {str(path)!r} does not exist")
+    try:
+        obj = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:
+        raise DataFormatError(
+            f"{path}: not a readable checkpoint ({type(exc).__name__}: {str(exc).splitlines()[0][:200]})"
+        ) from None
+    if isinstance(obj, dict) and "intermash" in obj and isinstance(obj["intermash"], dict):
+        obj = obj["intermash"]
+    if not isinstance(obj, dict) or obj.get("format") != FORMAT:
+        got = obj.get("format") if isinstance(obj, dict) else type(obj).__name__
+        raise DataFormatError(
+            f"{path}: field 'format' is {got!r}, expected {FORMAT!r} (not an intermash DiT)"
+        )
+    if obj.get("version") != VERSION:
+        raise DataFormatError(
+            f"{path}: field 'version' is {obj.get('version')!r}; this intermash reads {VERSION}"
+        )
+    for key in ("config", "layout", "stats", "hands", "templates", "representation", "weights"):
+        if key not in obj:
+            raise DataFormatError(f"{path}: field {key!r} is missing")
+    return obj
+
+
+class DiTGenerator(Generator):
+    """The conditional DiT behind the :class:`~intermash_core.interfaces.Generator` interface.
+
+    Parameters
+    ----------
+    layout : TokenLayout
+    stats : TokenStats
+        Channel statistics of the training tokens (raw <-> normalised).
+    config : dict
+        Training config as a plain dict (``preset``, ``model``, ``diffusion``, ``sampling``, ``guidance_physics``).
+    hands, templates
+        The hand vocabulary and its raw template tokens ``{hand: (n, Dt)}``.
+    representation, representation_config
+        The registered representation the tokens belong to (for decoding, physics and NEA centres).
+    weights : dict, optional
+        Denoiser state dict (EMA weights); default: the deterministic initialisation (an untrained model).
+    """
+
+    name = "dit"
+
+    def __init__(
+        self,
+        layout: TokenLayout,
+        stats: TokenStats,
+        config: dict,
+        hands: list[str] | None = None,
+        templates: dict[str, torch.Tensor] | None = None,
+        representation: str = "intermash",
+        representation_config: dict | None = None,
+        weights: dict | None = None,
+        train: dict | None = None,
+    ):
+        self._layout = layout
+        self.stats = stats
+        self.config = dict(config)
+        self._hands = list(hands or [])
+        self.templates = dict(templates or {})
+        self.representation_name = representation
+        self.representation_config = dict(representation_config or {})
+        self.train_info = dict(train or {})
+        self.codec = TokenCodec(layout, stats)
+        self.model = GraspDiT(layout, model_config(self.config), generator=torch.Generator().manual_seed(0))
+        if weights is not None:
+            missing, unexpected = self.model.load_state_dict(weights, strict=False)
+            if missing or unexpected:
+                raise DataFormatError(
+                    f"checkpoint weights do not fit the model: missing {list(missing)[:4]}, unexpected "
+                    f"{list(unexpected)[:4]}"
+                )
+        self.model.eval()
+        self.schedule = NoiseSchedule(DiffusionConfig(**(self.config.get("diffusion") or {})))
+        self.sampling = SamplingConfig(**(self.config.get("sampling") or {}))
+        self._rep = None
+        self.device = torch.device("cpu")
+
+    # -- interface ----------------------------------------------------------------------------------------
+    @property
+    def layout(self) -> TokenLayout:
+        return self._layout
+
+    @property
+    def hands(self) -> list[str]:
+        return list(self._hands)
+
+    @property
+    def representation(self):
+        if self._rep is None:
+            from intermash_core import create
+
+            self._rep = create(
+                "representations", self.representation_name, self.representation_config or None
+            )
+        return self._rep
+
+    def to(self, device) -> DiTGenerator:
+        self.device = torch.device(device)
+        self.model.to(self.device)
+        self.schedule = self.schedule.to(self.device)
+        return self
+
+    def scheduler(self, sampling: SamplingConfig | None = None):
+        s = sampling or self.sampling
+        if s.sampler == "ddpm":
+            sch = DDPMScheduler(self.schedule)
+            sch.set_timesteps(s.steps if s.steps > 0 else self.schedule.num_train_timesteps)
+        elif s.sampler == "ddim":
+            sch = DDIMScheduler(self.schedule, eta=s.eta)
+            sch.set_timesteps(s.steps)
+        else:
+            raise DataFormatError(f"sampling.sampler must be ddim or ddpm, got {s.sampler!r}")
+        return sch
+
+    def sample(
+        self,
+        condition: torch.Tensor,
+        hand_condition: torch.Tensor,
+        num_samples: int,
+        generator: torch.Generator | None = None,
+        *,
+        sampling: SamplingConfig | None = None,
+        guidance_loss=None,
+    ) -> torch.Tensor:
+        """See :meth:`Generator.sample`. ``guidance_loss(raw_tokens (B S, n, D)) -> (B S,)`` switches
+        physics-guided sampling on (with ``sampling.guidance_*``); :meth:`sample_grasps` builds it."""
+        s = sampling or self.sampling
+        gen = generator if generator is not None else torch.Generator().manual_seed(0)
+        dev = self.device
+        cond_raw = condition.to(dev, torch.float32)  # (B, n, Dc)
+        B, n = cond_raw.shape[:2]
+        tpl = hand_condition.to(dev, torch.float32)
+        if tpl.ndim == 2:
+            tpl = tpl[None].expand(B, -1, -1)  # (B, n, Dt)
+        rep = self.representation
+        nea = None
+        if self.model.cfg.nea:
+            cond_full = self.codec.decode(torch.zeros(B, n, len(self.codec.gen), device=dev), cond_raw)
+            nea = [centres(rep, self.codec.template_tokens(tpl), "hand"), centres(rep, cond_full, "object")]
+        with torch.no_grad():
+            ctx = self.model.encode_condition(
+                self.codec.encode_cond(cond_raw), self.codec.encode_template(tpl), nea
+            )
+            ctx = ctx.expand(B * num_samples)
+        cond_rep = cond_raw.repeat_interleave(num_samples, dim=0)  # (B S, n, Dc)
+
+        def model_fn(x_t, t):
+            return self.model(x_t, t, ctx)
+
+        guidance = None
+        if guidance_loss is not None and s.guidance:
+            guidance = Guidance(
+                lambda x0, t: guidance_loss(self.codec.decode(x0, cond_rep)),
+                s.guidance_scale,
+                s.guidance_t_min,
+                s.guidance_t_max,
+            )
+        x = sample(
+            model_fn, (B * num_samples, n, len(self.codec.gen)), self.scheduler(s), gen, guidance, device=dev
+        )
+        return self.codec.decode(x, cond_rep).reshape(B, num_samples, n, self.layout.dim)
+
+    # -- checkpoints --------------------------------------------------------------------------------------
+    def state(self) -> dict:
+        """The checkpoint dictionary (module docstring)."""
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "config": self.config,
+            "layout": self.layout.to_json(),
+            "stats": dataclasses.asdict(self.stats),
+            "hands": self.hands,
+            "templates": {h: t.float().cpu().contiguous() for h, t in self.templates.items()},
+            "representation": self.representation_name,
+            "representation_config": self.representation_config,
+            "weights": {k: v.detach().cpu() for k, v in self.model.state_dict().items()},
+            "train": self.train_info,
+        }
+
+    def save(self, path: str | Path) -> Path:
+        import io
+
+        from intermash_core.files import atomic_write_bytes
+
+        buf = io.BytesIO()
+        torch.save(self.state(), buf)
+        return atomic_write_bytes(path, buf.getvalue())
+
+    @classmethod
+    def from_state(cls, d: dict) -> DiTGenerator:
+        return cls(
+            TokenLayout.from_json(d["layout"]),
+            TokenStats(**d["stats"]),
+            d["config"],
+            d["hands"],
+            d["templates"],
+            d["representation"],
+            d.get("representation_config"),
+            d["weights"],
+            d.get("train"),
+        )
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path) -> DiTGenerator:
+        d = read_checkpoint(path)
+        try:
+            return cls.from_state(d)
+        except DataFormatError as exc:
+            raise DataFormatError(f"{path}: {exc}") from None

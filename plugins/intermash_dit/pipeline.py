@@ -1,0 +1,114 @@
+"""From a checkpoint to grasps: condition tokens -> samples -> IK -> a grasp file (``intermash sample``).
+
+Works for any registered hand: a hand the checkpoint was trained on uses its stored template tokens; any other
+hand is described by template tokens computed on the spot (zero-shot), which the result says.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+import torch
+
+from intermash_core import GraspBatch, create
+from intermash_core.errors import UsageError
+
+from .generator import DiTGenerator, SamplingConfig, centres
+from .physics import ObjectFields, PhysicsConfig, PhysicsLoss
+
+__all__ = ["SampleResult", "sample_grasps", "hand_template"]
+
+
+@dataclasses.dataclass
+class SampleResult:
+    """Sampled grasps (IK applied) and what it took."""
+
+    grasps: GraspBatch
+    tokens: torch.Tensor  # (N, n, D) the sampled raw tokens, object-major
+    zero_shot: bool
+    seconds: dict
+
+
+def hand_template(gen: DiTGenerator, hand) -> tuple[torch.Tensor, bool]:
+    """``((n, Dt) raw template tokens, zero_shot)``: stored for training hands, computed for others."""
+    if hand.name in gen.templates:
+        return gen.templates[hand.name].float(), False
+    return gen.representation.template_tokens(hand.to(dtype="float64")).float(), True
+
+
+def sample_grasps(
+    gen: DiTGenerator,
+    hand_name: str,
+    objects,
+    object_ids: list[str],
+    num: int,
+    seed: int = 0,
+    sampling: SamplingConfig | None = None,
+    ik_config=None,
+    batch_objects: int = 8,
+    progress=None,
+) -> SampleResult:
+    """``num`` grasps of ``hand_name`` per object (sampled, then solved by the ``patch`` IK solver).
+
+    Deterministic for a given ``seed``: object ``k`` draws from a generator seeded with ``(seed, k)``.
+    """
+    if num < 1:
+        raise UsageError(f"sample: --num must be >= 1, got {num}")
+    s = sampling or gen.sampling
+    rep = gen.representation
+    hand = create("hands", hand_name, {"dtype": "float32"})
+    tpl, zero_shot = hand_template(gen, hand)
+    t0 = time.perf_counter()
+    conds = torch.stack([rep.condition_tokens(objects[o], 1.0).float() for o in object_ids])  # (K, n, Dc)
+    t_cond = time.perf_counter() - t0
+    guidance = None
+    fields = None
+    if s.guidance:
+        fields = ObjectFields(
+            objects, object_ids, PhysicsConfig(**gen.config.get("guidance_physics", {})).sdf_resolution
+        )
+        phys = PhysicsLoss(rep, PhysicsConfig(**gen.config.get("guidance_physics", {})))
+        tc = centres(rep, gen.codec.template_tokens(tpl[None]), "hand")  # (1, n, 3)
+    toks = []
+    t1 = time.perf_counter()
+    for a in range(0, len(object_ids), batch_objects):
+        ids = object_ids[a : a + batch_objects]
+        part = []
+        for k, oid in enumerate(ids):
+            g = torch.Generator().manual_seed(int(np.random.SeedSequence([seed, a + k]).generate_state(1)[0]))
+            if s.guidance:
+                sdf = fields.stack([oid] * num, dtype=torch.float64)
+
+                def guidance(raw, _sdf=sdf):
+                    return phys(raw.double(), _sdf, tc.expand(raw.shape[0], -1, -1).double()).float()
+
+            part.append(
+                gen.sample(conds[a + k : a + k + 1], tpl, num, g, sampling=s, guidance_loss=guidance)[0]
+            )
+        toks += part
+        if progress is not None:
+            progress(min(len(object_ids), a + batch_objects), len(object_ids))
+    tokens = torch.cat(toks)  # (K num, n, D)
+    t_sample = time.perf_counter() - t1
+    ik = create("ik_solvers", "patch", ik_config)
+    t2 = time.perf_counter()
+    ids_rep = [o for o in object_ids for _ in range(num)]
+    meta = {
+        "source": "intermash sample",
+        "objects": objects.reference(),
+        "zero_shot": zero_shot,
+        "checkpoint_hands": gen.hands,
+        "seed": seed,
+        "sampling": dataclasses.asdict(s),
+    }
+    grasps = ik.solve(hand, rep, tokens.double(), ids_rep, np.ones(len(ids_rep)), meta)
+    t_ik = time.perf_counter() - t2
+    secs = {
+        "condition": t_cond,
+        "sample": t_sample,
+        "ik": t_ik,
+        "per_grasp": (t_sample + t_ik) / len(ids_rep),
+    }
+    return SampleResult(grasps, tokens, zero_shot, secs)
