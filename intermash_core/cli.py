@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 from .errors import IntermashError, UsageError
 
-__all__ = ["main", "build_parser", "console", "command_group"]
+__all__ = ["main", "run_command", "build_parser", "console", "command_group"]
 
 
 def console():
@@ -116,6 +116,31 @@ def build_parser() -> argparse.ArgumentParser:
 
     get_plugin_manager().hook.register_commands(subparsers=sub)
     return parser
+
+
+def run_command(argv: Sequence[str], quiet: bool = True) -> str:
+    """Run an ``intermash`` command in this process (how pipelines compose commands, which are public).
+
+    Errors propagate as the :class:`IntermashError` the command raised (not an exit code); a non-zero return
+    code raises :class:`IntermashError`. Returns what the command printed to stdout (captured when ``quiet``).
+    """
+    import contextlib
+    import io
+
+    parser = build_parser()
+    try:
+        args = parser.parse_args(list(argv))
+    except SystemExit as exc:  # argparse: a usage error
+        raise UsageError(f"bad arguments for `intermash {' '.join(argv)}` (exit {exc.code})") from None
+    func = getattr(args, "func", None)
+    if func is None:
+        raise UsageError(f"`intermash {' '.join(argv)}` names no command")
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf) if quiet else contextlib.nullcontext():
+        rc = func(args)
+    if rc not in (None, 0):
+        raise IntermashError(f"`intermash {' '.join(argv)}` failed with exit code {rc}")
+    return buf.getvalue()
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -120,11 +120,21 @@ class TokenDataset(torch.utils.data.Dataset):
         Keep the grasps of that object split (:func:`object_split`); ``None`` keeps all.
     hands : list of str, optional
         The hand vocabulary (names; default: the sorted names in the data).
+    holdout : int
+        Without test-split objects in the data, every ``holdout``-th object is the test split (0: none).
 
     Items: ``{"tokens": (n, D), "hand": index into hands, "source": folder index, "object_id": str}``.
     """
 
-    def __init__(self, folders, stats=None, normalize: bool = True, split: str | None = None, hands=None):
+    def __init__(
+        self,
+        folders,
+        stats=None,
+        normalize: bool = True,
+        split: str | None = None,
+        hands=None,
+        holdout: int = 10,
+    ):
         from .tokens import TokenStats
 
         self.folders = [open_token_folder(f) for f in folders]
@@ -148,7 +158,7 @@ class TokenDataset(torch.utils.data.Dataset):
                 objs += list(sh.object_ids)
                 refs += [sh.objects] * len(sh)
         tokens = torch.cat(toks) if toks else torch.zeros(0, self.layout.n_tokens, self.layout.dim)
-        self.split_of = object_split(objs, refs)
+        self.split_of = object_split(objs, refs, holdout)
         keep = [i for i, o in enumerate(objs) if split is None or self.split_of[o] == split]
         self.hands = list(hands) if hands is not None else sorted(set(names))
         unknown = sorted(set(names) - set(self.hands))

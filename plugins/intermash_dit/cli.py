@@ -30,6 +30,9 @@ def add_commands(subparsers) -> None:
     p.add_argument("--objects", default="primitives", help="object set name or mesh file / folder")
     p.add_argument("--split", default="test", help="train | test | all (objects of the set)")
     p.add_argument("--num", type=int, default=16, help="grasps per object")
+    p.add_argument(
+        "--max-objects", type=int, default=0, help="at most this many objects, spread over the split"
+    )
     p.add_argument("--out", type=Path, required=True, help="output .grasps.safetensors")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--sampler", default=None, help="ddim | ddpm (default: the checkpoint's)")
@@ -37,6 +40,12 @@ def add_commands(subparsers) -> None:
     p.add_argument("--guidance", choices=["on", "off"], default=None, help="physics-guided sampling")
     p.add_argument("--eval", default=None, help="evaluate the samples with this protocol (e.g. dro)")
     p.add_argument("--workers", type=int, default=2, help="simulation workers for --eval")
+    p.add_argument(
+        "--tokens",
+        type=Path,
+        default=None,
+        help="also write the sampled tokens as a token shard (for `intermash ik`)",
+    )
     p.set_defaults(func=_cmd_sample)
 
 
@@ -72,6 +81,9 @@ def _cmd_train(args) -> int:
 def _cmd_sample(args) -> int:
     import dataclasses
 
+    import numpy as np
+    import torch
+
     from intermash_core import create, save_grasps
     from intermash_core.errors import UsageError
     from intermash_core.interfaces import resolve_object_set
@@ -89,6 +101,10 @@ def _cmd_sample(args) -> int:
     ids = objects.ids(None if args.split == "all" else args.split)
     if not ids:
         raise UsageError(f"object set {args.objects!r} has no {args.split!r} objects")
+    if args.max_objects < 0:
+        raise UsageError(f"--max-objects must be >= 0, got {args.max_objects}")
+    if args.max_objects and args.max_objects < len(ids):
+        ids = [ids[i] for i in np.linspace(0, len(ids) - 1, args.max_objects).round().astype(int)]
     s = gen.sampling
     over = {}
     if args.sampler:
@@ -100,6 +116,18 @@ def _cmd_sample(args) -> int:
     s = dataclasses.replace(s, **over)
     res = sample_grasps(gen, args.hand, objects, ids, args.num, args.seed, s)
     save_grasps(args.out, res.grasps)
+    if args.tokens is not None:
+        from intermash_core.token_file import TokenShard, save_tokens
+
+        n = len(res.grasps)
+        save_tokens(
+            args.tokens,
+            TokenShard(
+                res.tokens.float(), torch.zeros(n, dtype=torch.float64), None, None, np.ones(n), np.arange(n),
+                gen.representation_name, gen.representation_config, gen.layout.to_json(), args.hand,
+                list(res.grasps.joint_names), list(res.grasps.object_ids), str(args.ckpt), [], objects.reference(),
+            ),
+        )  # fmt: skip
     out = {
         "grasps": len(res.grasps),
         "objects": len(ids),

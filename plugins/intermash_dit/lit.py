@@ -65,7 +65,7 @@ class TrainConfig:
     physics_t_max: int = 400
     physics: PhysicsConfig = dataclasses.field(default_factory=PhysicsConfig)  # training weights
     guidance_physics: PhysicsConfig = dataclasses.field(default_factory=PhysicsConfig)  # sampling weights
-    holdout: int = 10  # every k-th object is validation when the data has no test-split objects
+    holdout: int = 10  # every k-th object is validation when the data has no test-split objects (0: none)
     val_every: int = 250
     checkpoint_every: int = 250
     init_from: str = ""  # a checkpoint to start from (fine-tuning, e.g. the human prior)
@@ -110,15 +110,19 @@ class GraspDataModule(_lightning().LightningDataModule):
         if self.train_set is not None:
             return
         c = self.cfg
-        full = TokenDataset(c.data, stats=self._stats, normalize=False, hands=self._hands)
+        full = TokenDataset(c.data, stats=self._stats, normalize=False, hands=self._hands, holdout=c.holdout)
         self.stats = full.stats
         self.hands = full.hands
         self.layout = full.layout
         self.representation = full.representation
         self.representation_config = full.representation_config
         self.templates = full.templates()
-        self.train_set = TokenDataset(c.data, stats=self.stats, split="train", hands=self.hands)
-        self.val_set = TokenDataset(c.data, stats=self.stats, split="test", hands=self.hands)
+        self.train_set = TokenDataset(
+            c.data, stats=self.stats, split="train", hands=self.hands, holdout=c.holdout
+        )
+        self.val_set = TokenDataset(
+            c.data, stats=self.stats, split="test", hands=self.hands, holdout=c.holdout
+        )
         if len(self.train_set) == 0:
             raise ConfigError(f"train: no training grasps in {c.data} (every object is in the test split)")
 
@@ -194,10 +198,20 @@ class GraspDiffusionModule(_lightning().LightningModule):
         tpl_raw = self.templates_raw[h]  # (B, n, Dt)
         nea = None
         if self.model.cfg.nea:
-            B, n = x0.shape[:2]
-            cond_full = self.codec.decode(torch.zeros(B, n, x0.shape[-1], device=x0.device), cond_raw)
-            nea = [self._template_centres()[h], centres(self._rep(), cond_full, "object")]
+            nea = [self._template_centres()[h], self._object_centres(batch["object_id"], cond_raw)]
         return x0, cond_norm, cond_raw, self.codec.encode_template(tpl_raw), nea, h
+
+    def _object_centres(self, object_ids, cond_raw) -> torch.Tensor:
+        """(B, n, 3) object patch centres, decoded once per object (objects repeat across batches)."""
+        if not hasattr(self, "_obj_centres"):
+            self._obj_centres = {}
+        todo = [i for i, o in enumerate(object_ids) if o not in self._obj_centres]
+        if todo:
+            sub = cond_raw[todo]
+            full = self.codec.decode(torch.zeros(*sub.shape[:2], len(self.codec.gen), device=sub.device), sub)
+            for i, c in zip(todo, centres(self._rep(), full, "object")):
+                self._obj_centres[object_ids[i]] = c
+        return torch.stack([self._obj_centres[o] for o in object_ids]).to(cond_raw)
 
     def _physics_fn(self, cond_raw, object_ids, h):
         if self._physics is None:
@@ -313,6 +327,23 @@ class GraspDiffusionModule(_lightning().LightningModule):
             self.generator_.model = self.model
         d["train"] = {"step": int(self.global_step), "max_steps": int(self.cfg.max_steps)}
         return d
+
+    def on_train_end(self):
+        """Record this rank's weights hash (``ranks/rank<r>.json``): DDP ranks must end identical."""
+        import hashlib
+
+        from intermash_core.files import atomic_write_json
+
+        h = hashlib.sha256()
+        for m in (self.model, self.ema):
+            for k, v in sorted(m.state_dict().items()):
+                h.update(k.encode())
+                h.update(v.detach().cpu().contiguous().numpy().tobytes())
+        out = Path(self.cfg.out) / "ranks"
+        atomic_write_json(
+            out / f"rank{self.global_rank}.json",
+            {"step": int(self.global_step), "weights_sha256": h.hexdigest()},
+        )
 
     def on_save_checkpoint(self, checkpoint):
         checkpoint["intermash"] = self.generator_state()

@@ -104,10 +104,10 @@ class DiTConfig:
         Template groups = generated groups whose name starts with this prefix.
     """
 
-    hidden: int = 144
+    hidden: int = 96
     depth: int = 4
     heads: int = 4
-    mlp_ratio: float = 4.0
+    mlp_ratio: float = 2.0
     cond_layers: int = 1
     dropout: float = 0.0
     rope: bool = True
@@ -119,15 +119,16 @@ class DiTConfig:
     nea_form: Literal["learned", "constant"] = "learned"
     nea_init: float = 1.0
     nea_graphs: int = 2
-    nea_cross: bool = True
+    nea_cross: bool = False
     template_prefix: str = "hand."
 
 
 PRESETS: dict[str, DiTConfig] = {
     # tests and smoke runs: seconds on a CPU; head size 24 = 3 axes x 4 rotary pairs
-    "tiny": DiTConfig(hidden=48, depth=2, heads=2, mlp_ratio=2.0, cond_layers=1),
-    # the 2-core CPU budget (~d=128, <= 4 layers for 0.25 s/grasp at 50 DDIM steps); 144 = 4 heads x 36
-    "cpu": DiTConfig(hidden=144, depth=4, heads=4),
+    "tiny": DiTConfig(hidden=48, depth=2, heads=2, mlp_ratio=2.0, cond_layers=1, nea_cross=False),
+    # the 2-core CPU budget (docs/generator.md: trains in < 1 h, DDIM sample + IK <= 0.25 s per grasp at
+    # batch 64): head size 24; NEA on self-attention only (on cross-attention it doubles a CPU forward pass)
+    "cpu": DiTConfig(hidden=96, depth=4, heads=4, mlp_ratio=2.0, nea_cross=False),
     # GPU runs: DiT-S width (384) at 8 blocks; 8 heads of 48 (DiT-S's 6 x 64 is not divisible by 6)
     "base": DiTConfig(hidden=384, depth=8, heads=8),
 }
@@ -401,6 +402,23 @@ class Mlp(nn.Sequential):
 Rope = tuple[torch.Tensor, torch.Tensor, torch.Tensor | None] | None
 
 
+def attention(q, k, v, bias: torch.Tensor | None, dropout_p: float = 0.0) -> torch.Tensor:
+    """Scaled dot-product attention (B, H, Lq, h_d) x (B, H, Lk, h_d) -> (B, H, Lq, h_d), with an optional
+    additive logit bias (B or 1, H, Lq, Lk).
+
+    Without a bias this is ``F.scaled_dot_product_attention`` (its fused CPU/GPU kernels). With one, the logits
+    are formed explicitly: on CPU, SDPA's float-mask path adds masked-row checks that cost more than the
+    attention itself (measured 3x slower for 128 x 384 logits); the bias here is finite, so none are needed.
+    """
+    if bias is None:
+        return F.scaled_dot_product_attention(q, k, v, dropout_p=dropout_p)
+    logits = torch.matmul(q, k.transpose(-1, -2)) * (q.shape[-1] ** -0.5) + bias  # (B, H, Lq, Lk)
+    w = torch.softmax(logits, dim=-1)
+    if dropout_p > 0:
+        w = F.dropout(w, p=dropout_p)
+    return torch.matmul(w, v)  # (B, H, Lq, h_d)
+
+
 def _heads(x: torch.Tensor, heads: int) -> torch.Tensor:
     """(B, L, D) -> (B, H, L, h_d)."""
     return x.unflatten(-1, (heads, -1)).transpose(1, 2)
@@ -429,9 +447,7 @@ class SelfAttention(nn.Module):
         """(B, L, D) tokens, rope tables (L, h_d/2), bias (B, H, L, L) -> (B, L, D)."""
         q, k, v = (_heads(y, self.heads) for y in self.qkv(x).chunk(3, dim=-1))  # (B, H, L, h_d) each
         q, k = _rope(q, rope), _rope(k, rope)
-        y = F.scaled_dot_product_attention(
-            q, k, v, attn_mask=bias, dropout_p=self.dropout if self.training else 0.0
-        )  # (B, H, L, h_d)
+        y = attention(q, k, v, bias, self.dropout if self.training else 0.0)  # (B, H, L, h_d)
         return self.out(y.transpose(1, 2).flatten(-2))  # (B, L, D)
 
 
@@ -460,9 +476,7 @@ class CrossAttention(nn.Module):
     ) -> torch.Tensor:
         """(B, L, D) queries, keys/values (B, H, M, h_d), rope (L, h_d/2), bias (B, H, L, M) -> (B, L, D)."""
         q = _rope(_heads(self.q(x), self.heads), rope)  # (B, H, L, h_d)
-        y = F.scaled_dot_product_attention(
-            q, k, v, attn_mask=bias, dropout_p=self.dropout if self.training else 0.0
-        )  # (B, H, L, h_d)
+        y = attention(q, k, v, bias, self.dropout if self.training else 0.0)  # (B, H, L, h_d)
         return self.out(y.transpose(1, 2).flatten(-2))  # (B, L, D)
 
 

@@ -46,6 +46,8 @@ class IKConfig:
     dtype: str = "float32"
     seed: int = 0
     batch_size: int = 64  # samples solved together
+    patchless_points: int = 512  # surface points for representations without a patch correspondence (BPS)
+    patchless_rotations: int = 16  # initial root rotations tried for them
 
 
 @dataclasses.dataclass
@@ -73,17 +75,26 @@ class PatchIK:
         self.dtype = {"float32": torch.float32, "float64": torch.float64}[cfg.dtype]
         self.hand = hand.to(device=self.device, dtype=self.dtype)
         self.rep = representation
-        c, s, idx = representation.correspondence(self.hand)
-        g = np.random.default_rng(cfg.seed)
-        k = cfg.template_points
-        ids = np.zeros((len(c.centres), k), dtype=np.int64)
-        for i in range(len(c.centres)):
-            pool = np.where(c.labels == i)[0]
-            ids[i] = g.choice(pool, size=k, replace=len(pool) < k)
-        flat = torch.as_tensor(ids.reshape(-1))
-        self._link = s.link_index[flat].to(self.device)
-        self._local = s.local[flat].to(self.device, self.dtype)
-        self.n, self.k = len(c.centres), k
+        # representations without a hand-patch correspondence (BPS-like: points anywhere on the hand) are
+        # solved point-wise: decoded points -> nearest posed surface point, root from several rotations
+        self.patchless = not hasattr(representation, "correspondence")
+        if self.patchless:
+            s = self.hand.surface_samples(cfg.patchless_points, seed=cfg.seed + 5)
+            self._link = s.link_index.to(self.device)
+            self._local = s.local.to(self.device, self.dtype)
+            self.n, self.k = 1, cfg.patchless_points
+        else:
+            c, s, idx = representation.correspondence(self.hand)
+            g = np.random.default_rng(cfg.seed)
+            k = cfg.template_points
+            ids = np.zeros((len(c.centres), k), dtype=np.int64)
+            for i in range(len(c.centres)):
+                pool = np.where(c.labels == i)[0]
+                ids[i] = g.choice(pool, size=k, replace=len(pool) < k)
+            flat = torch.as_tensor(ids.reshape(-1))
+            self._link = s.link_index[flat].to(self.device)
+            self._local = s.local[flat].to(self.device, self.dtype)
+            self.n, self.k = len(c.centres), k
         h = self.hand
         self.lo = h.reduce(h.lower[None].to(self.device, self.dtype))[0]  # (D,) limits of the independent DoF
         self.hi = h.reduce(h.upper[None].to(self.device, self.dtype))[0]
@@ -93,6 +104,35 @@ class PatchIK:
             self._template_centres = self.template_patches(
                 self.hand.template_q[None].to(self.device, self.dtype), None
             )[0].mean(1)  # (n, 3)
+
+    def _best_rotation(self, target: torch.Tensor):
+        """(B, P, 3) decoded points -> root (R (B, 3, 3), t (B, 3)): the best of ``patchless_rotations`` fixed
+        rotations (centroids aligned), by the one-sided distance of the decoded points to the template surface."""
+        from intermash_core.geometry.rotations import rot6d_to_matrix
+
+        B = target.shape[0]
+        K = self.cfg.patchless_rotations
+        g = torch.Generator().manual_seed(self.cfg.seed)
+        Rk = rot6d_to_matrix(torch.randn(K, 6, generator=g, dtype=torch.float64)).to(self.device)  # (K, 3, 3)
+        Rk[0] = torch.eye(3, dtype=torch.float64)
+        surf = self.template_patches(self.hand.template_q[None].to(self.device, self.dtype), None)[
+            0, 0
+        ].double()
+        c_s = surf.mean(0)  # (3,)
+        c_t = target.double().mean(1)  # (B, 3)
+        best, R0, t0 = None, None, None
+        for k in range(K):
+            t = c_t - (Rk[k] @ c_s)[None]  # (B, 3)
+            posed = surf @ Rk[k].T + t[:, None]  # (B, P, 3)
+            d = _one_sided(target.double(), posed)
+            if best is None:
+                best, R0, t0 = d, Rk[k].expand(B, 3, 3).clone(), t
+            else:
+                better = d < best
+                best = torch.where(better, d, best)
+                R0 = torch.where(better[:, None, None], Rk[k].expand(B, 3, 3), R0)
+                t0 = torch.where(better[:, None], t, t0)
+        return R0, t0
 
     def template_patches(self, q: torch.Tensor, root: torch.Tensor) -> torch.Tensor:
         """(B, n, k, 3) template patch points at joints q (B, J) and root (B, 4, 4)."""
@@ -111,9 +151,12 @@ class PatchIK:
             target = target[:, :, (torch.arange(cfg.decoded_points) * step).long()]
         # closed-form root: template patch centres (template pose, base frame) -> decoded patch centres
         with torch.no_grad():
-            src = self._template_centres[None].expand(B, -1, -1)
-            dst = target.mean(2)
-            R0, t0_ = umeyama(src.double(), dst.double())
+            if self.patchless:
+                R0, t0_ = self._best_rotation(target.reshape(B, -1, 3))
+            else:
+                src = self._template_centres[None].expand(B, -1, -1)
+                dst = target.mean(2)
+                R0, t0_ = umeyama(src.double(), dst.double())
         r6 = matrix_to_rot6d(R0.to(self.dtype)).clone().requires_grad_(True)
         t = t0_.to(self.dtype).clone().requires_grad_(True)
         z = (
@@ -133,7 +176,9 @@ class PatchIK:
             root[:, :3, :3] = rot6d_to_matrix(r6)
             root[:, :3, 3] = t
             pts = self.template_patches(q, root)  # (B, n, k, 3)
-            if cfg.method == "patch":
+            if self.patchless:
+                loss = _one_sided(tgt_flat, pts.reshape(B, -1, 3))
+            elif cfg.method == "patch":
                 loss = (
                     chamfer_l1(pts.reshape(B * self.n, self.k, 3), target.reshape(B * self.n, -1, 3))
                     .reshape(B, self.n)
@@ -213,6 +258,15 @@ class PatchIKSolver(IKSolver):
             if progress is not None:
                 progress(min(n, s + bs), n)
         return GraspBatch.concatenate(out)
+
+
+def _one_sided(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """(B, P, 3), (B, Q, 3) -> (B,) mean distance from each point of ``a`` to its nearest point of ``b``
+    (neighbours found without autograd; the matched pairs carry the gradient)."""
+    with torch.no_grad():
+        idx = torch.cdist(a, b).min(-1).indices  # (B, P)
+    nb = torch.gather(b, 1, idx[..., None].expand(-1, -1, 3))
+    return ((a - nb) ** 2).sum(-1).add(1e-10).sqrt().mean(-1)
 
 
 def _chamfer_nn(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:

@@ -19,6 +19,7 @@ import dataclasses
 import hashlib
 import io
 import json
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -161,13 +162,22 @@ def _hand_key(hand, n, n_samples, seed, anchors, normal_weight) -> str:
         repr(normal_weight),
         hashlib.sha256(np.ascontiguousarray(anchors, dtype=np.float64).tobytes()).hexdigest(),
     ]
+    parts += _files_digest(hand)
+    # every correspondence goes through the reference hand: editing its files must invalidate the cache too
+    if hand.name != REFERENCE_HAND:
+        from intermash_core import create
+
+        parts += _files_digest(create("hands", REFERENCE_HAND, {"dtype": "float64"}))
+    return hashlib.sha256("|".join(parts).encode()).hexdigest()[:24]
+
+
+def _files_digest(hand) -> list[str]:
+    """sha256 of the files a hand is made from (manifest and model; MANO: its model file)."""
     m = getattr(hand, "manifest", None)
     if m is not None:
-        parts.append(sha256_file(m.manifest_path))
-        parts.append(sha256_file(m.model_path))
-    else:
-        parts.append(getattr(hand, "model_path", ""))
-    return hashlib.sha256("|".join(parts).encode()).hexdigest()[:24]
+        return [sha256_file(m.manifest_path), sha256_file(m.model_path)]
+    path = getattr(hand, "model_path", "")
+    return [sha256_file(path) if path and Path(path).is_file() else str(path)]
 
 
 def _load(path):

@@ -20,8 +20,34 @@ def _cmd_quickstart(args) -> int:
     return 0
 
 
+def _cmd_experiment(args) -> int:
+    from pathlib import Path
+
+    from .experiments import run_experiment
+
+    out = Path(args.out or f"runs/experiments/{args.name}-{args.preset}")
+    rows = run_experiment(args.name, args.preset, out, progress=lambda m: print(m, flush=True))
+    print((out / "table.md").read_text())
+    print(f"table: {out / 'table.md'} ({len(rows)} rows), {out / 'table.json'}")
+    return 0
+
+
 @hookimpl
 def register_commands(subparsers):
+    from .experiments import EXPERIMENTS, PRESETS
+
+    p = subparsers.add_parser(
+        "experiment", help="run one of the paper's experiments (train, sample, IK, dro)"
+    )
+    p.add_argument("name", choices=sorted(EXPERIMENTS), help="the experiment design")
+    p.add_argument(
+        "--preset", default="tiny", choices=sorted(PRESETS), help="tiny (CI), cpu (~1 h), paper (GPUs)"
+    )
+    p.add_argument(
+        "--out", default=None, help="output folder (default runs/experiments/NAME-PRESET); resumes"
+    )
+    p.set_defaults(func=_cmd_experiment)
+
     p = subparsers.add_parser("quickstart", help="run the main job on the built-in defaults (small, CPU)")
     p.add_argument("--out", default=None, help="output folder (default runs/quickstart)")
     p.add_argument("--config", action="append", help="YAML config file(s)")

@@ -1,200 +1,218 @@
-"""``intermash quickstart``: the main job on the built-in defaults, small enough for a laptop CPU.
+"""``intermash quickstart``: the framework generating grasps, from the shipped dataset and checkpoint, on a CPU.
 
-Stages (each uses registered components only; results go to ``--out``: ``report.json`` plus each stage's files;
-a rerun resumes finished stages, and the synthesis and encoding stages resume inside themselves):
+Stages (each composed from public commands; finished stages are skipped on a rerun, ``report.json`` is
+written after each):
 
-1. ``hands``: every built-in hand loads and poses (FK + surface points).
-2. ``synth``: grasps for one hand on a few built-in objects, optimised and filtered in SAPIEN.
-3. ``encode``: the accepted grasps as InterMASH tokens (token shards + statistics), with the decoded hand
-   surface's L1 Chamfer distance to the real one.
-4. ``ik``: the tokens decoded and solved back to joint angles (patch-wise IK).
-5. ``eval_ik``: the IK grasps evaluated in SAPIEN again (does geometry -> joints keep the grasp?).
-
-The generator stage joins when the generator lands.
+1. ``tokens``: a few hundred of each hand's grasps from the shipped dataset (``data/intermash-synth-v1``),
+   encoded as InterMASH tokens (``intermash encode``).
+2. ``finetune``: the shipped checkpoint (``data/checkpoints/intermash-dit-cpu/model.ckpt``) fine-tuned briefly
+   on those tokens (``intermash train cpu init_from=...``).
+3. ``sample``: per hand, grasps sampled on the held-out test objects, solved by IK and simulated under ``dro``
+   (``intermash sample --eval dro``).
+4. ``pictures``: the best and the failed samples of each hand, rendered offscreen from three views (PNG).
+5. ``report``: ``report.md`` and ``report.html``: the metrics table, each stage's time, the pictures.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import html
 import json
 import time
 from pathlib import Path
 
 import numpy as np
 
-from intermash_core.files import atomic_write_json
-from intermash_synth.job import SynthJobConfig
-from intermash_synth.synthesis import SynthesisConfig
+from intermash_core.cli import run_command
+from intermash_core.files import atomic_write_json, atomic_write_text
 
-__all__ = ["QuickstartConfig", "run_quickstart"]
+__all__ = ["QuickstartConfig", "run_quickstart", "default_checkpoint"]
 
 
-def _small_synth() -> SynthJobConfig:
-    return SynthJobConfig(
-        hand="allegro", per_object=8, max_objects=4, workers=2, synthesis=SynthesisConfig(iterations=800)
-    )
+def default_checkpoint() -> Path:
+    """The checkpoint shipped with the repository (``INTERMASH_CHECKPOINT`` overrides)."""
+    import os
+
+    env = os.environ.get("INTERMASH_CHECKPOINT")
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[2] / "data" / "checkpoints" / "intermash-dit-cpu" / "model.ckpt"
 
 
 @dataclasses.dataclass
 class QuickstartConfig:
-    """The quickstart run (``intermash quickstart key=value ...``, e.g. ``synth.hand=shadow``)."""
+    """The quickstart run (``intermash quickstart key=value ...``)."""
 
     out: str = "runs/quickstart"
-    hands: list[str] = dataclasses.field(default_factory=lambda: ["allegro", "barrett", "shadow", "human"])
+    hands: list[str] = dataclasses.field(default_factory=lambda: ["allegro", "barrett"])
+    checkpoint: str = ""  # default: the shipped checkpoint
+    grasps_per_hand: int = 256  # tokens for fine-tuning, spread over the train objects
+    finetune_steps: int = 150
+    samples: int = 16  # grasps per test object and hand
+    test_objects: int = 0  # 0: every object of the test split (11 built-in objects)
+    sample_steps: int = 25
+    workers: int = 2
     seed: int = 0
-    synth: SynthJobConfig = dataclasses.field(default_factory=_small_synth)
-    representation: str = "intermash"
-    ik_batch_size: int = 64
 
 
-def _stage_hands(cfg: QuickstartConfig, out: Path) -> dict:
-    import torch
-
-    from intermash_core import create
-
-    rows = {}
-    for name in cfg.hands:
-        h = create("hands", name, {"dtype": "float32"})
-        q = h.random_q(256, generator=torch.Generator().manual_seed(cfg.seed))
-        s = h.surface_samples(2048, seed=cfg.seed)
-        t = time.perf_counter()
-        pts = h.surface_points(q, s)
-        dt = time.perf_counter() - t
-        rows[name] = {
-            "dof": h.num_dof,
-            "joints": h.num_joints,
-            "links": len(h.link_names),
-            "fingers": list(getattr(h, "finger_names", ())),
-            "fk_plus_2048_points_ms_per_256_configs": round(dt * 1000, 2),
-            "extent_cm": round(float((pts.amax(1) - pts.amin(1)).norm(dim=-1).mean()) * 100, 1),
-        }
-    return rows
-
-
-def _stage_synth(cfg: QuickstartConfig, out: Path) -> dict:
-    from intermash_synth.job import run_synthesis
-
-    s = dataclasses.replace(cfg.synth, seed=cfg.seed)
-    summary = run_synthesis(s, out / "synth")
-    keys = ("hand", "objects", "candidates", "accepted", "success_before", "success_after")
-    return {**{k: summary[k] for k in keys}, "penetration_mm_mean": summary["penetration_mm_mean"]}
-
-
-def _grasps_to_encode(out: Path) -> Path:
-    merged = out / "synth" / "grasps.grasps.safetensors"
-    if merged.is_file():
-        return merged
-    from intermash_core.errors import DataFormatError
-
-    raise DataFormatError(
-        f"{out / 'synth'}: no grasp passed the SAPIEN filter, so there is nothing to encode; "
-        "raise synth.per_object or synth.synthesis.iterations and rerun"
-    )
-
-
-def _stage_encode(cfg: QuickstartConfig, out: Path) -> dict:
-    import torch
-
-    from intermash_core import create, load_grasps
-    from intermash_core.interfaces import resolve_object_set
-    from intermash_core.token_file import SUFFIX, load_tokens
-    from intermash_tokens.encode_job import EncodeJob, run_encode
-
-    src = _grasps_to_encode(out)
-    t = time.perf_counter()
-    summary = run_encode(EncodeJob(representation=cfg.representation), src, out / "tokens")
-    dt = time.perf_counter() - t
-    shards = [load_tokens(f) for f in sorted((out / "tokens").rglob(f"*{SUFFIX}"))]
-    g = load_grasps(src)
-    rep = create("representations", cfg.representation)
-    h = create("hands", g.hand, {"dtype": "float64"})
-    samples = h.surface_samples(20_000, seed=cfg.seed)
-    objects = resolve_object_set(None, g.meta)
-    object_gt = {}  # (object id, scale) -> ground-truth object points, shared by the grasps on one object
-    hand_cd, obj_cd = [], []
-    from scipy.spatial import cKDTree
-
-    for sh in shards:
-        dec = rep.decode(sh.tokens.double(), resolution=160)
-        with torch.no_grad():
-            gt = h.surface_points(torch.as_tensor(sh.joints), samples, torch.as_tensor(sh.root_pose)).numpy()
-        for i in range(len(sh)):
-            p = dec.hand_points[i].reshape(-1, 3).numpy()
-            hand_cd.append(cKDTree(gt[i]).query(p)[0].mean() + cKDTree(p).query(gt[i])[0].mean())
-            o = dec.object_points[i].reshape(-1, 3).numpy()
-            key = (sh.object_ids[i], float(sh.object_scales[i]))
-            if key not in object_gt:
-                object_gt[key] = objects[key[0]].sample_points(20_000, seed=cfg.seed, scale=key[1])[0]
-            og = object_gt[key]
-            obj_cd.append(cKDTree(og).query(o)[0].mean() + cKDTree(o).query(og)[0].mean())
-    return {
-        "grasps": len(g),
-        "tokens": int(summary.get("tokens", sum(len(s) for s in shards))),
-        "failed_left_out": summary.get("failed_left_out", len(summary["failed"])),
-        "seconds": round(dt, 2),
-        "hand_cd_l1_mm": round(float(np.mean(hand_cd)) * 1000, 3) if hand_cd else None,
-        "object_cd_l1_mm": round(float(np.mean(obj_cd)) * 1000, 3) if obj_cd else None,
-        "floats_per_grasp": rep.floats_per_grasp(),
-    }
-
-
-def _stage_ik(cfg: QuickstartConfig, out: Path) -> dict:
+def _subset(dataset, hand: str, n: int, path: Path) -> Path:
     from intermash_core import save_grasps
-    from intermash_core.interfaces import solve_token_shards
-    from intermash_core.token_file import SUFFIX, load_tokens
 
-    shards = [load_tokens(f) for f in sorted((out / "tokens").rglob(f"*{SUFFIX}"))]
-    t = time.perf_counter()
-    batch = solve_token_shards(shards, "patch", {"batch_size": cfg.ik_batch_size})
-    dt = time.perf_counter() - t
-    save_grasps(out / "ik.grasps.safetensors", batch)
-    truth = np.concatenate([s.joints for s in shards])
-    return {
-        "grasps": len(batch),
-        "residual_mm_mean": round(float(batch.extras["ik_residual_m"].mean()) * 1000, 3),
-        "success_rate": float(batch.extras["ik_success"].mean()),
-        "joint_err_rad_mean": round(float(np.abs(batch.joints - truth).mean()), 4),
-        "seconds_per_sample": round(dt / max(1, len(batch)), 4),
-    }
+    if path.is_file():
+        return path
+    g = dataset.load(hand)
+    if n and n < len(g):
+        idx = (
+            np.linspace(0, len(g) - 1, n).round().astype(int)
+        )  # spread over objects (the file is object-major)
+        g = g.select(np.unique(idx))
+    save_grasps(path, g)
+    return path
 
 
-def _stage_eval_ik(cfg: QuickstartConfig, out: Path) -> dict:
+def _stage_tokens(cfg: QuickstartConfig, out: Path) -> dict:
+    from intermash_core.dataset import default_dataset, open_dataset
+
+    ds = open_dataset(default_dataset())
+    res = {}
+    for h in cfg.hands:
+        folder = out / "tokens" / h
+        if not (folder / "index.json").is_file():
+            data = _subset(ds, h, cfg.grasps_per_hand, out / "data" / f"{h}.grasps.safetensors")
+            run_command(["encode", "--data", str(data), "--out", str(folder)])
+        res[h] = json.loads((folder / "index.json").read_text())["tokens"]
+    return {"tokens": res, "dataset": str(ds.root)}
+
+
+def _stage_finetune(cfg: QuickstartConfig, out: Path) -> dict:
+    ck = Path(cfg.checkpoint) if cfg.checkpoint else default_checkpoint()
+    run = out / "finetune"
+    folders = ",".join(str(out / "tokens" / h) for h in cfg.hands)
+    run_command(
+        [
+            "train", "cpu", f"data=[{folders}]", f"out={run}", f"init_from={ck}",
+            f"max_steps={cfg.finetune_steps}", "warmup_steps=10", "lr=3e-4", "muon_lr=0.005",
+            f"checkpoint_every={cfg.finetune_steps}", f"val_every={cfg.finetune_steps}", "progress=false",
+            f"seed={cfg.seed}",
+        ]
+    )  # fmt: skip
+    return {"from": str(ck), "checkpoint": str(run / "model.ckpt"), "steps": cfg.finetune_steps}
+
+
+def _stage_sample(cfg: QuickstartConfig, out: Path) -> dict:
+    res = {}
+    for h in cfg.hands:
+        argv = [
+            "sample", "--ckpt", str(out / "finetune" / "model.ckpt"), "--hand", h, "--num", str(cfg.samples),
+            "--out", str(out / "samples" / f"{h}.grasps.safetensors"), "--eval", "dro", "--workers",
+            str(cfg.workers), "--steps", str(cfg.sample_steps), "--seed", str(cfg.seed),
+        ]  # fmt: skip
+        if cfg.test_objects:
+            argv += ["--max-objects", str(cfg.test_objects)]
+        printed = run_command(argv)
+        res[h] = json.loads(printed[printed.index("{") :])
+    return res
+
+
+def _stage_pictures(cfg: QuickstartConfig, out: Path) -> dict:
     from intermash_core import create, load_grasps
+    from intermash_core.files import read_jsonl
     from intermash_core.interfaces import resolve_object_set
 
-    g = load_grasps(out / "ik.grasps.safetensors")
-    ev = create(
-        "evaluators",
-        "sapien",
-        {"protocol": cfg.synth.protocol, "workers": cfg.synth.workers, "seed": cfg.seed},
+    from .render import render_grasps
+
+    pics = {}
+    for h in cfg.hands:
+        g = load_grasps(out / "samples" / f"{h}.grasps.safetensors")
+        rows = {r["index"]: r for r in read_jsonl(out / "samples" / f"{h}.eval_dro" / "results.jsonl")}
+        hand = create("hands", h, {"dtype": "float64"})
+        objects = resolve_object_set(None, g.meta)
+        ok = [i for i in range(len(g)) if rows.get(i, {}).get("success")]
+        bad = [i for i in range(len(g)) if not rows.get(i, {}).get("success")]
+        # the best: successes with the least displacement; the failed: the first few failures
+        ok.sort(key=lambda i: sum(rows[i]["displacement_m"]) if rows[i]["displacement_m"] else 1e9)
+        for kind, idx in (("best", ok[:3]), ("failed", bad[:3])):
+            if not idx:
+                continue
+            items = [
+                {
+                    "hand": hand,
+                    "q": g.joints[i],
+                    "root_pose": g.root_pose[i],
+                    "object": objects[g.object_ids[i]],
+                    "title": f"{h} on {g.object_ids[i]}: {'success' if rows[i]['success'] else 'failed'}, "
+                    f"pen. {rows[i]['penetration_mm']:.1f} mm",
+                }
+                for i in idx
+            ]
+            path = out / "pictures" / f"{h}_{kind}.png"
+            render_grasps(items, path)
+            pics[f"{h}_{kind}"] = str(path.relative_to(out))
+    return pics
+
+
+def _report(cfg: QuickstartConfig, out: Path, report: dict) -> None:
+    st = report["stages"]
+    lines = [
+        "# intermash quickstart",
+        "",
+        "Sampled grasps on the held-out test objects, simulated under `dro`:",
+        "",
+    ]
+    cols = ["hand", "grasps", "success", "Suc.6", "Suc.1", "penetration (mm)", "diversity", "s / grasp"]
+    lines += ["| " + " | ".join(cols) + " |", "| " + " | ".join("---" for _ in cols) + " |"]
+    rows_html = []
+    for h, r in st.get("sample", {}).get("result", {}).items():
+        e = r["eval"]
+        vals = [
+            h, str(r["grasps"]), f"{e['success_rate']:.1%}", f"{e['suc6']:.1%}", f"{e['suc1']:.1%}",
+            f"{e['penetration_mm_mean']:.2f}", f"{e['diversity']:.3f}", f"{r['seconds']['per_grasp']:.3f}",
+        ]  # fmt: skip
+        lines.append("| " + " | ".join(vals) + " |")
+        rows_html.append("<tr>" + "".join(f"<td>{html.escape(v)}</td>" for v in vals) + "</tr>")
+    lines += ["", "Stage times:", ""]
+    for name, s in st.items():
+        lines.append(f"- {name}: {s['seconds']:.1f} s")
+    pics = st.get("pictures", {}).get("result", {})
+    lines += ["", "Pictures (three views each):", ""]
+    for k, p in pics.items():
+        lines += [f"**{k.replace('_', ' ')}**", "", f"![{k}]({p})", ""]
+    atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
+    import base64
+
+    imgs = "".join(
+        f"<h3>{html.escape(k.replace('_', ' '))}</h3><img src='data:image/png;base64,"
+        f"{base64.b64encode((out / p).read_bytes()).decode()}'/>"
+        for k, p in pics.items()
     )
-    hand = create("hands", g.hand, {"dtype": "float64"})
-    rep = ev.evaluate(hand, g, resolve_object_set(None, g.meta), out_dir=out / "eval_ik")
-    s = rep.summary
-    return {
-        "protocol": cfg.synth.protocol,
-        "grasps": len(g),
-        "success_rate": s.success_rate,
-        "penetration_mm_mean": s.penetration_mm_mean,
-        "note": "the encoded grasps all passed this protocol before encoding",
-    }
+    times = "".join(f"<li>{html.escape(n)}: {s['seconds']:.1f} s</li>" for n, s in st.items())
+    page = (
+        "<!doctype html><meta charset='utf-8'><title>intermash quickstart</title>"
+        "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}td,th{padding:4px 10px;"
+        "border-bottom:1px solid #ddd}img{max-width:100%}</style><h1>intermash quickstart</h1>"
+        "<p>Sampled grasps on the held-out test objects, simulated under <code>dro</code>.</p><table><tr>"
+        + "".join(f"<th>{html.escape(c)}</th>" for c in cols)
+        + "</tr>"
+        + "".join(rows_html)
+        + f"</table><h2>Stage times</h2><ul>{times}</ul><h2>Pictures</h2>{imgs}"
+    )
+    atomic_write_text(out / "report.html", page)
 
 
 def run_quickstart(cfg: QuickstartConfig, progress=print) -> dict:
-    """Run every available stage; returns the report (also written to ``out/report.json``)."""
+    """Run every stage; returns the report (also ``out/report.json``, ``report.md``, ``report.html``)."""
     from intermash_core.config import save_resolved
 
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     save_resolved(cfg, out)
-    report_path = out / "report.json"
-    report = json.loads(report_path.read_text()) if report_path.is_file() else {"stages": {}}
+    path = out / "report.json"
+    report = json.loads(path.read_text()) if path.is_file() else {"stages": {}}
     stages = [
-        ("hands", _stage_hands),
-        ("synth", _stage_synth),
-        ("encode", _stage_encode),
-        ("ik", _stage_ik),
-        ("eval_ik", _stage_eval_ik),
+        ("tokens", _stage_tokens),
+        ("finetune", _stage_finetune),
+        ("sample", _stage_sample),
+        ("pictures", _stage_pictures),
     ]
     for name, fn in stages:
         if name in report["stages"]:
@@ -203,5 +221,6 @@ def run_quickstart(cfg: QuickstartConfig, progress=print) -> dict:
         progress(f"[{name}] running")
         t = time.perf_counter()
         report["stages"][name] = {"result": fn(cfg, out), "seconds": round(time.perf_counter() - t, 2)}
-        atomic_write_json(report_path, report)
+        atomic_write_json(path, report)
+    _report(cfg, out, report)
     return report

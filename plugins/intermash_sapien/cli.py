@@ -22,6 +22,10 @@ def add_commands(subparsers) -> None:
     p.add_argument("--hand", default=None, help="hand name (default: from the grasp file)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--devices", type=int, default=1, help="processes on this machine (Lightning Fabric)")
+    p.add_argument(
+        "--num-nodes", type=int, default=1, help="machines (Lightning Fabric; see docs/evaluation.md)"
+    )
     p.set_defaults(func=_cmd_eval)
 
 
@@ -42,6 +46,31 @@ def _cmd_eval(args) -> int:
         ev = create(
             "evaluators", "sapien", {"protocol": args.protocol, "workers": args.workers, "seed": args.seed}
         )
+    if args.out.exists() and not args.out.is_dir():
+        from intermash_core.errors import UsageError
+
+        raise UsageError(f"--out {args.out} exists and is not a folder")
+    if args.devices * args.num_nodes > 1:
+        import lightning as L
+
+        from .eval_job import _fabric_main
+
+        name = "geometric" if args.protocol == "geometric" else "sapien"
+        opts = (
+            {"seed": args.seed}
+            if name == "geometric"
+            else {"protocol": args.protocol, "workers": args.workers, "seed": args.seed}
+        )
+        fabric = L.Fabric(accelerator="cpu", devices=args.devices, num_nodes=args.num_nodes, strategy="ddp")
+        fabric.launch(
+            _fabric_main,
+            {"name": name, "options": opts},
+            hand.name,
+            str(args.grasps),
+            args.objects,
+            str(args.out),
+        )
+        return 0
     args.out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(
         args.out / "eval_config.json",

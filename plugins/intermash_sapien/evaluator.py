@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
-import json
 import multiprocessing as mp
 import os
 from collections.abc import Callable, Mapping
@@ -14,11 +14,12 @@ from pathlib import Path
 import numpy as np
 
 from intermash_core.errors import ConfigError, EvaluationError
-from intermash_core.files import append_jsonl, atomic_write_json, read_jsonl
+from intermash_core.files import append_jsonl, atomic_write_json, folder_lock
 from intermash_core.interfaces import EvalReport, Evaluator
 from intermash_core.types import GraspBatch, GraspResult, ObjectMesh
 
 from .metrics import summarize
+from .run_folder import check_joints, check_run, grasps_hash, load_results, run_identity, write_run
 from .spec import load_spec, spec_hash
 
 __all__ = ["SapienConfig", "SapienEvaluator", "inputs_hash"]
@@ -38,12 +39,8 @@ class SapienConfig:
 
 
 def inputs_hash(hand_name: str, grasps: GraspBatch) -> str:
-    h = hashlib.sha256()
-    h.update(hand_name.encode())
-    for a in (grasps.joints, grasps.root_pose, grasps.object_scales):
-        h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
-    h.update(json.dumps(grasps.object_ids).encode())
-    return h.hexdigest()[:16]
+    """Hash of the hand name and the grasps (kept for callers; ``run.json`` records the full run identity)."""
+    return hashlib.sha256((hand_name + grasps_hash(grasps)).encode()).hexdigest()[:16]
 
 
 class _Evaluation:
@@ -92,7 +89,12 @@ class _Evaluation:
 
 
 def _worker_main(conn, hand, spec, seed):
+    import signal
+
     import torch
+
+    # Ctrl-C reaches the whole process group: the parent stops the workers, they must not print tracebacks
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     torch.set_num_threads(1)  # one core per worker: the workers are the parallelism
     ev = _Evaluation(hand, spec, seed)
@@ -107,11 +109,28 @@ def _worker_main(conn, hand, spec, seed):
             conn.send(("result", ev.run(*msg[1:])))
 
 
+@contextlib.contextmanager
+def _sigint_ignored():
+    """Ignore SIGINT in this process while a worker starts (the main thread only; elsewhere a no-op)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    prev = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, prev)
+
+
 class _Worker:
     def __init__(self, ctx, hand, spec, seed):
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_worker_main, args=(child, hand, spec, seed), daemon=True)
-        self.proc.start()
+        with _sigint_ignored():  # inherited by the spawned interpreter: ignored from its first instruction on
+            self.proc.start()
         child.close()
         self.objects: set[str] = set()
         self.inflight: int | None = None
@@ -125,6 +144,12 @@ class _Worker:
             ) from None
         if msg[0] != "ready":  # pragma: no cover
             raise EvaluationError(f"evaluation worker failed to start: {msg}")
+
+    def kill(self):
+        """Stop at once (an interrupted run: the grasp in flight is not needed)."""
+        if self.proc.is_alive():
+            self.proc.kill()
+        self.proc.join(timeout=5)
 
     def stop(self):
         try:
@@ -152,6 +177,11 @@ class _Pool:
     def close(self) -> None:
         for w in self.workers:
             w.stop()
+        self.workers = []
+
+    def kill(self) -> None:
+        for w in self.workers:
+            w.kill()
         self.workers = []
 
 
@@ -195,48 +225,41 @@ class SapienEvaluator(Evaluator):
         progress: Callable[[int, int], None] | None = None,
         indices=None,
     ) -> EvalReport:
-        from intermash_core.geometry.convex import convex_parts
-
-        if grasps.joint_names != tuple(hand.joint_names):
-            raise EvaluationError(
-                f"grasps are for joints {list(grasps.joint_names)[:4]}..., hand {hand.name!r} has "
-                f"{list(hand.joint_names)[:4]}...; convert them to the hand's joint order first"
-            )
+        check_joints(hand, grasps)
         n = len(grasps)
         wanted = list(range(n)) if indices is None else sorted({int(i) for i in indices})
         if wanted and (wanted[0] < 0 or wanted[-1] >= n):
             raise EvaluationError(f"indices must lie in [0, {n}), got {wanted[0]}..{wanted[-1]}")
-        done: dict[int, GraspResult] = {}
-        results_path = None
-        if out_dir is not None:
-            out = Path(out_dir)
-            out.mkdir(parents=True, exist_ok=True)
-            results_path = out / "results.jsonl"
-            run = {
-                "protocol": self.spec["protocol"],
-                "spec_hash": self.spec_hash,
-                "hand": hand.name,
-                "inputs_hash": inputs_hash(hand.name, grasps),
-                "n": n,
-                "seed": self.cfg.seed,
-            }
-            run_path = out / "run.json"
-            if run_path.is_file():
-                old = json.loads(run_path.read_text())
-                diff = [k for k in run if old.get(k) != run[k]]
-                if diff:
-                    raise EvaluationError(
-                        f"{out} holds results of a different run ({', '.join(diff)} differ); use another --out folder"
-                    )
-            else:
-                atomic_write_json(run_path, run)
-            for row in read_jsonl(results_path):
-                r = GraspResult.from_json(row)
-                if 0 <= r.index < n:
-                    done[r.index] = r
         missing = [oid for oid in set(grasps.object_ids) if oid not in objects]
         if missing:
             raise EvaluationError(f"grasps refer to objects not in the object set: {sorted(missing)[:5]}")
+        if out_dir is None:
+            return self._evaluate(hand, grasps, objects, None, progress, indices, wanted, {})
+        out = Path(out_dir)
+        ident = self.run_identity(hand, grasps, objects)
+        check_run(out, ident)  # before anything is written
+        with folder_lock(out, "an evaluation"):
+            write_run(out, ident)
+            done = load_results(out / "results.jsonl", n)
+            return self._evaluate(hand, grasps, objects, out, progress, indices, wanted, done)
+
+    def run_identity(self, hand, grasps: GraspBatch, objects) -> dict:
+        """What ``run.json`` records: everything that changes a result of this evaluator (see run_folder)."""
+        return run_identity(
+            self.name,
+            self.spec["protocol"],
+            self.spec_hash,
+            {"coacd_threshold": self.cfg.coacd_threshold},
+            hand,
+            grasps,
+            objects,
+            self.cfg.seed,
+        )
+
+    def _evaluate(self, hand, grasps, objects, out, progress, indices, wanted, done) -> EvalReport:
+        from intermash_core.geometry.convex import convex_parts
+
+        results_path = None if out is None else out / "results.jsonl"
         pending = [i for i in wanted if i not in done]
         # group by object (and scale) so worker caches stay warm
         pending.sort(key=lambda i: (grasps.object_ids[i], grasps.object_scales[i], i))
@@ -297,8 +320,8 @@ class SapienEvaluator(Evaluator):
             else results
         )
         summary = summarize(local, sub, self.spec["protocol"], self.spec_hash)
-        if out_dir is not None and indices is None:
-            atomic_write_json(Path(out_dir) / "summary.json", summary.to_json())
+        if out is not None and indices is None:
+            atomic_write_json(out / "summary.json", summary.to_json())
         return EvalReport(results, summary)
 
     def _pool_for(self, hand, n_workers: int) -> _Pool:
@@ -355,7 +378,10 @@ class SapienEvaluator(Evaluator):
                     record(msg[1])
                     dispatch(w)
         except BaseException:
-            self.close()  # workers may hold unanswered requests: never reuse them
+            # workers may hold unanswered requests: never reuse them (an interrupt stops them at once)
+            if self._pool is not None:
+                self._pool.kill()
+            self.close()
             raise
 
 

@@ -121,6 +121,7 @@ def _check_identity(out: Path, ident: dict) -> None:
     path = out / "job.json"
     if path.is_file():
         old = json.loads(path.read_text())
+        old.pop("code_version", None)  # recorded, not part of the identity
         diff = sorted(k for k in set(old) | set(ident) if old.get(k) != ident.get(k))
         if diff:
             raise UsageError(
@@ -128,7 +129,9 @@ def _check_identity(out: Path, ident: dict) -> None:
                 f"use another --out folder or delete it"
             )
     else:
-        atomic_write_json(path, ident)
+        from .pack import code_version
+
+        atomic_write_json(path, {**ident, "code_version": code_version()})
 
 
 def _object_generator(seed: int, index: int) -> torch.Generator:

@@ -62,8 +62,13 @@ def _candidates(run: Path):
     return GraspBatch.concatenate(parts)
 
 
-def pack_dataset(runs: list[Path], out: Path, name: str, version: int = 1) -> dict:
+def pack_dataset(
+    runs: list[Path], out: Path, name: str, version: int = 1, synthesis_commit: str | None = None
+) -> dict:
     """Pack finished synthesis runs into the dataset folder ``out`` (replaced atomically at the end).
+
+    The manifest's ``code_version`` is the packing code's; ``synthesis_code`` is the commit the runs were made
+    with (each run's ``job.json``, or ``synthesis_commit`` for runs that do not record it).
 
     Returns the manifest's ``hands`` entry.
     """
@@ -75,7 +80,7 @@ def pack_dataset(runs: list[Path], out: Path, name: str, version: int = 1) -> di
     if tmp.exists():
         shutil.rmtree(tmp)
     (tmp / "configs").mkdir(parents=True)
-    hands, objects_ref, protocol = {}, None, None
+    hands, objects_ref, protocol, synth_code = {}, None, None, set()
     for run in map(Path, runs):
         s_path = run / "summary.json"
         if not s_path.is_file():
@@ -92,6 +97,9 @@ def pack_dataset(runs: list[Path], out: Path, name: str, version: int = 1) -> di
         save_grasps(tmp / hand / "grasps.grasps.safetensors", accepted)
         save_grasps(tmp / hand / "candidates.grasps.safetensors", cands)
         shutil.copyfile(run / "config.yaml", tmp / "configs" / f"{hand}.yaml")
+        shutil.copyfile(s_path, tmp / hand / "summary.json")
+        job = json.loads((run / "job.json").read_text()) if (run / "job.json").is_file() else {}
+        synth_code.add(str(job.get("code_version", {}).get("commit") or synthesis_commit))
         ref = accepted.meta.get("objects")
         if objects_ref is not None and ref != objects_ref:
             raise UsageError(f"{run}: made on another object set ({ref}) than the other runs ({objects_ref})")
@@ -114,6 +122,7 @@ def pack_dataset(runs: list[Path], out: Path, name: str, version: int = 1) -> di
             "files": {
                 "grasps": f"{hand}/grasps.grasps.safetensors",
                 "candidates": f"{hand}/candidates.grasps.safetensors",
+                "summary": f"{hand}/summary.json",
             },
             "run": str(run),
         }
@@ -126,6 +135,7 @@ def pack_dataset(runs: list[Path], out: Path, name: str, version: int = 1) -> di
             "version": version,
             "created": datetime.date.today().isoformat(),
             "code_version": code_version(),
+            "synthesis_code": sorted(synth_code),
             "objects": objects_ref,
             "protocol": protocol,
             "recipe": "make data (Makefile): intermash data synth --config configs/<hand>.yaml per hand, then "

@@ -60,16 +60,19 @@ class VAERepresentation(Representation):
     name = "vae"
 
     def __init__(self, cfg: VAEConfig | None = None):
-        from intermash_mash.representation import InterMASH, InterMASHConfig
+        from intermash_core import create
 
         self.cfg = cfg = cfg or VAEConfig()
-        self.patches = InterMASH(
-            InterMASHConfig(
-                n_anchors=cfg.n_anchors,
-                radius=cfg.radius,
-                points_per_patch=cfg.points_per_patch,
-                seed=cfg.seed,
-            )
+        # the patches are InterMASH's (anchors, correspondence, object patches), through the registry
+        self.patches = create(
+            "representations",
+            "intermash",
+            {
+                "n_anchors": cfg.n_anchors,
+                "radius": cfg.radius,
+                "points_per_patch": cfg.points_per_patch,
+                "seed": cfg.seed,
+            },
         )
         self.anchors = self.patches.anchors
         self.frames = anchor_frames(self.anchors)

@@ -187,9 +187,11 @@ def _cmd_view(args) -> int:
         print(f"wrote {args.screenshot}")
         return 0
     viewer = build_viewer(args)
-    print(f"intermash view: {viewer.url}  (listening on {viewer.server.get_host()}; Ctrl+C stops)")
+    print(
+        f"intermash view: {viewer.url}  (listening on {viewer.server.get_host()}; Ctrl+C stops)", flush=True
+    )
     if args.hand is None:
-        print(viewer.builder.source.describe())
+        print(viewer.builder.source.describe(), flush=True)
     try:
         while True:
             time.sleep(3600)

@@ -34,12 +34,13 @@ def _captioned(scene: Scene) -> Scene:
 
 
 def _framing(scenes: list[Scene]) -> Scene:
-    """A sphere around every scene's framing sphere and caption (the camera does not move between grasps)."""
+    """One camera for all grasps (it does not move between them): the first grasp's view, at the median of the
+    grasps' framing radii, a little higher so the captions fit."""
     import numpy as np
 
-    c = np.mean([sc.centre for sc in scenes], axis=0)
-    r = max(float(np.linalg.norm(np.asarray(sc.centre) - c)) + sc.radius for sc in scenes)
-    return Scene([], centre=tuple(c + np.array([0.0, 0.0, 0.25 * r])), radius=1.1 * r, view=scenes[0].view)
+    r = float(np.median([sc.radius for sc in scenes]))
+    c = np.asarray(scenes[0].centre, dtype=np.float64) + np.array([0.0, 0.0, 0.2 * r])
+    return Scene([], centre=tuple(c), radius=1.1 * r, view=scenes[0].view)
 
 
 def scene_html(scenes: list[Scene], title: str = "intermash view", seconds: float = 3.0, visible=None) -> str:

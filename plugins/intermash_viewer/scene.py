@@ -521,7 +521,8 @@ class SceneBuilder:
         src = self.source
         rec = src.record(position)
         hand = self.hand(rec.hand)
-        if tuple(rec.joint_names) != tuple(hand.joint_names):
+        posed = rec.joints is not None  # sampled tokens have no ground-truth pose: only their decoded patches
+        if posed and tuple(rec.joint_names) != tuple(hand.joint_names):
             from intermash_core.errors import DataFormatError
 
             raise DataFormatError(
@@ -537,9 +538,10 @@ class SceneBuilder:
                 np.asarray(obj.vertices, float),
                 faces=np.asarray(obj.faces),
                 color=OBJECT_COLOUR,
-            ),
-            _hand_mesh_layer(hand, rec.joints, rec.root_pose, self._link_meshes[rec.hand]),
+            )
         ]
+        if posed:
+            layers.append(_hand_mesh_layer(hand, rec.joints, rec.root_pose, self._link_meshes[rec.hand]))
         dec = self.decoded(rec)
         if dec is not None and dec.contact is not None and dec.object_points is not None:
             valid = (
@@ -550,7 +552,7 @@ class SceneBuilder:
             pts = dec.object_points[0].double().numpy()[valid]
             val = dec.contact[0].double().numpy()[valid]
             contact_source = "decoded"
-        else:
+        elif posed:
             pts, nrm = self._object_surface(rec, obj)
             hand_pts = hand_surface_points(hand, rec.joints, rec.root_pose)
             from scipy.spatial import cKDTree
@@ -559,6 +561,8 @@ class SceneBuilder:
             val = contact_kernel(d, self.contact_sharpness)
             pts = pts + 0.0007 * nrm  # just above the surface, so the object mesh does not hide it
             contact_source = "geometry"
+        else:
+            pts, val, contact_source = np.zeros((0, 3)), np.zeros(0), "none"
         keep = val >= CONTACT_MIN
         layers.append(
             Layer("contact", "points", "contact", pts[keep], colors=contact_colours(val[keep]), size=0.0025)
@@ -600,6 +604,8 @@ class SceneBuilder:
                         )
                     )
         caption = grasp_caption(src, rec)
+        if not posed:
+            caption += "  \nsampled tokens (no ground-truth pose): the hand is its decoded patches"
         scene = Scene(
             layers,
             caption=caption,
@@ -613,7 +619,10 @@ class SceneBuilder:
             },
         )
         # frame on the object and the part of the hand near it (not the anchor sphere, not a forearm)
-        ov, hv = layers[0].positions, layers[1].positions
+        names = [la.name for la in layers]
+        ov = layers[0].positions
+        hand_layer = "hand" if "hand" in names else "hand_patches" if "hand_patches" in names else None
+        hv = layers[names.index(hand_layer)].positions if hand_layer else ov
         oc = (ov.min(0) + ov.max(0)) / 2
         reach = float(np.linalg.norm(ov - oc, axis=1).max()) + 0.06
         near = hv[np.linalg.norm(hv - oc, axis=1) < reach]
@@ -621,5 +630,6 @@ class SceneBuilder:
         lo, hi = pts.min(0), pts.max(0)
         scene.centre = tuple(float(x) for x in (lo + hi) / 2)
         scene.radius = float(max(np.linalg.norm(hi - lo) / 2, 0.03))
-        scene.view = _side_view(np.asarray(rec.root_pose)[:3, 3] - oc)  # across the approach direction
+        base = np.asarray(rec.root_pose)[:3, 3] if posed else hv.mean(0)
+        scene.view = _side_view(base - oc)  # across the approach direction
         return scene

@@ -110,9 +110,18 @@ def draw_scene(
     visible = dict(GROUPS if visible is None else visible)
     handles = {}
     sc = server.scene
+    drawn = drawn or {}
     for la in scene.layers:
         name = f"{prefix}/{la.name}"
         show = visible.get(la.group, True)
+        key = _digest(la)
+        old = drawn.get(la.name)
+        if (
+            old is not None and len(old) > 2 and old[2] == key
+        ):  # unchanged (anchors, the same object): keep it
+            old[0].visible = show
+            handles[la.name] = old
+            continue
         if la.kind == "mesh":
             h = sc.add_mesh_simple(
                 name,
@@ -120,7 +129,7 @@ def draw_scene(
                 np.asarray(la.faces, np.uint32),
                 color=la.color,
                 opacity=la.opacity,
-                side="double",
+                side="double" if la.opacity is None else "front",  # a see-through mesh: one layer, not two
                 cast_shadow=False,
                 receive_shadow=False,
                 visible=show,
@@ -159,11 +168,24 @@ def draw_scene(
             h = sc.add_label(name, la.text, position=tuple(float(x) for x in la.positions[0]), visible=show)
         else:  # pragma: no cover - the scene module only makes the kinds above
             raise ValueError(f"unknown layer kind {la.kind!r}")
-        handles[la.name] = (h, la.group)
-    for old, (h, _) in (drawn or {}).items():
-        if old not in handles:
-            h.remove()
+        handles[la.name] = (h, la.group, key)
+    for name, entry in drawn.items():
+        if name not in handles:
+            entry[0].remove()
     return handles
+
+
+def _digest(la) -> str:
+    """What a layer draws, as a hash (equal layers are not sent again)."""
+    import hashlib
+
+    h = hashlib.sha1(f"{la.kind}|{la.group}|{la.color}|{la.size}|{la.opacity}|{la.text}".encode())
+    for a in (la.positions, la.faces, la.colors, la.radii):
+        if a is not None:
+            a = np.ascontiguousarray(a)
+            h.update(f"{a.dtype}{a.shape}".encode())
+            h.update(a.tobytes())
+    return h.hexdigest()
 
 
 class _Viewer:
@@ -195,7 +217,7 @@ class _Viewer:
                 @cb.on_update
                 def _(event, g=g, cb=cb):
                     self.visible[g] = bool(cb.value)
-                    for h, grp in self._drawn.values():
+                    for h, grp, *_ in self._drawn.values():
                         if grp == g:
                             h.visible = bool(cb.value)
 

@@ -136,7 +136,13 @@ def screenshot(
         )
     udd = tempfile.mkdtemp(prefix="intermash-chromium-")
     log = open(os.path.join(udd, "chromium.log"), "w")
-    proc = subprocess.Popen([exe, *chromium_flags(udd, size), url], stdout=subprocess.DEVNULL, stderr=log)
+    env = {
+        **os.environ,
+        "TMPDIR": udd,
+    }  # chromium's own temporary folders go (and are removed) with the profile
+    proc = subprocess.Popen(
+        [exe, *chromium_flags(udd, size), url], stdout=subprocess.DEVNULL, stderr=log, env=env
+    )
     cdp = None
     try:
         port_file = Path(udd) / "DevToolsActivePort"

@@ -60,10 +60,10 @@ class GraspRecord:
     joint_names : tuple of str
     object_id : str
     object_scale : float
-    root_pose : ndarray
-        (4, 4) base-link pose in the object frame.
-    joints : ndarray
-        (J,) joint vector in ``joint_names`` order.
+    root_pose : ndarray or None
+        (4, 4) base-link pose in the object frame (None for sampled tokens).
+    joints : ndarray or None
+        (J,) joint vector in ``joint_names`` order (None for sampled tokens).
     result : dict or None
         The evaluation row (``results.jsonl``) for evaluation folders.
     tokens : Tensor or None
@@ -321,8 +321,8 @@ class TokenFolderSource(ViewSource):
             tuple(s.joint_names),
             s.object_ids[j],
             float(s.object_scales[j]),
-            s.root_pose[j],
-            s.joints[j],
+            None if s.root_pose is None else s.root_pose[j],
+            None if s.joints is None else s.joints[j],
             tokens=s.tokens[j],
             objects_ref=s.objects,
         )
@@ -384,12 +384,18 @@ def _find_grasps(folder: Path, stored: str) -> Path:
 
 
 def _token_shards(folder: Path) -> list[Path]:
+    """The shards ``index.json`` lists (checked by the core's reader when it has a schema), else every
+    ``*.tokens.safetensors`` below ``folder`` (an unfinished encode, or a folder of sampled shards)."""
     index = folder / "index.json"
     if index.is_file():
         try:
             data = json.loads(index.read_text())
         except json.JSONDecodeError as exc:
             raise DataFormatError(f"{index}: not valid JSON ({exc})") from exc
+        if isinstance(data, Mapping) and "schema" in data:
+            from intermash_core.token_data import open_token_folder
+
+            data = open_token_folder(folder).index
         shards = [folder / s for s in data.get("shards", [])] if isinstance(data, Mapping) else []
         missing = [s for s in shards if not s.is_file()]
         if missing:

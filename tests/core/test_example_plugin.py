@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from intermash_core.testing import ObjectSetContract
+from intermash_core.testing import ObjectSetContract, RepresentationContract
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "docs" / "examples" / "intermash-example-plugin"
 
@@ -56,6 +56,8 @@ def test_example_plugin_appears_in_intermash_plugins(installed_example):
     rows = json.loads(out)["object_sets"]
     row = next(r for r in rows if r["name"] == "example_cubes")
     assert row["plugin"] == "example" and row["distribution"] == "intermash-example-plugin"
+    rep = next(r for r in json.loads(out)["representations"] if r["name"] == "example_centroids")
+    assert rep["plugin"] == "example" and rep["distribution"] == "intermash-example-plugin"
 
 
 class TestExampleCubes(ObjectSetContract):
@@ -67,3 +69,40 @@ class TestExampleCubes(ObjectSetContract):
         from intermash_core import create
 
         return create("object_sets", "example_cubes")
+
+
+def _example_grasps(n=3):
+    """(hand, grasps, objects): the allegro template hand 8-10 cm from the example cubes, palm toward them."""
+    import numpy as np
+
+    from intermash_core import GraspBatch, create
+
+    hand = create("hands", "allegro", {"dtype": "float64"})
+    objects = create("object_sets", "example_cubes")
+    pose = np.tile(np.eye(4), (n, 1, 1))
+    pose[:, :3, 3] = [[-0.08, 0.0, -0.06], [-0.09, 0.01, -0.06], [-0.10, 0.0, -0.05]][:n]
+    q = np.tile(hand.template_q.numpy(), (n, 1))
+    return hand, GraspBatch("allegro", hand.joint_names, objects.ids()[:n], np.ones(n), pose, q), objects
+
+
+class TestExampleCentroids(RepresentationContract):
+    """The example's representation passes the same contract as the built-in ones."""
+
+    round_trip_tol_m = 0.05  # one decoded point per anchor (about 0.022 m on these inputs)
+
+    @pytest.fixture(scope="class")
+    @classmethod
+    def encoded(cls, installed_example):  # the contract's class-scoped fixture, after the install
+        rep = cls.make_representation()
+        hand, grasps, objects = cls.make_inputs()
+        return rep, hand, grasps, objects, rep.encode(hand, grasps, objects)
+
+    @classmethod
+    def make_representation(cls, device="cpu", dtype="float32"):
+        from intermash_core import create
+
+        return create("representations", "example_centroids", {"device": device, "dtype": dtype})
+
+    @classmethod
+    def make_inputs(cls):
+        return _example_grasps()

@@ -180,7 +180,13 @@ def token_folder(grasps, hand, tmp_path_factory) -> Path:
     )  # fmt: skip
     rel = "small/shard_0000000.tokens.safetensors"
     save_tokens(out / rel, shard)
-    atomic_write_json(
-        out / "index.json", {"shards": [rel], "per_hand": {part.hand: len(part)}, "tokens": len(part)}
-    )
+    from intermash_core.token_data import INDEX_SCHEMA, INDEX_VERSION
+
+    index = {
+        "schema": INDEX_SCHEMA, "schema_version": INDEX_VERSION, "shards": [rel], "hands": [part.hand],
+        "per_hand": {part.hand: len(part)}, "tokens": len(part), "layout": rep.layout.to_json(),
+        "representation": "intermash", "representation_config": dataclasses.asdict(rep.cfg),
+        "templates": "templates.safetensors", "failed": 0,
+    }  # fmt: skip
+    atomic_write_json(out / "index.json", index)  # as `intermash encode` writes it (templates left out)
     return out

@@ -38,9 +38,8 @@ def test_open_source_kinds(grasp_file, eval_folder, token_folder, grasps):
 
 
 def test_bad_inputs_name_the_path(tmp_path, grasp_file):
-    from intermash_viewer.sources import open_source
-
     from intermash_core.errors import DataFormatError, UsageError
+    from intermash_viewer.sources import open_source
 
     missing = tmp_path / "nothing.grasps.safetensors"
     with pytest.raises(UsageError, match=re.escape(str(missing)) + ".*does not exist.*grasp file"):
@@ -94,9 +93,8 @@ def test_binds_to_localhost_by_default():
 
 # -- filters --------------------------------------------------------------------------------------------------
 def test_filters_select_the_right_grasps(eval_folder, grasps):
-    from intermash_viewer.sources import open_source
-
     from intermash_core.errors import UsageError
+    from intermash_viewer.sources import open_source
 
     s = open_source(eval_folder)
     # the last results.jsonl row of an index wins (a rerun appended grasp 1 as a success)
@@ -138,9 +136,8 @@ def test_eval_caption_shows_the_result(eval_folder, hand):
 
 def test_eval_folder_without_eval_config_takes_grasps(eval_folder, grasp_file, tmp_path):
     """Evaluations inside other jobs write results.jsonl and run.json but no eval_config.json."""
-    from intermash_viewer.sources import open_source
-
     from intermash_core.errors import DataFormatError
+    from intermash_viewer.sources import open_source
 
     bare = tmp_path / "eval_in_a_job"
     bare.mkdir()
@@ -153,10 +150,9 @@ def test_eval_folder_without_eval_config_takes_grasps(eval_folder, grasp_file, t
 
 
 def test_token_folders_keep_their_representation(token_folder, hand):
+    from intermash_core.errors import UsageError
     from intermash_viewer.scene import SceneBuilder
     from intermash_viewer.sources import open_source
-
-    from intermash_core.errors import UsageError
 
     with pytest.raises(UsageError, match="fitted with representation 'intermash'"):
         SceneBuilder(open_source(token_folder), representation_options={"n_anchors": 8})
@@ -249,9 +245,10 @@ def test_anchor_colour_rule():
 
 
 def test_token_scene_shows_patches_coloured_by_anchor(token_folder, hand):
+    from scipy.spatial import cKDTree
+
     from intermash_viewer.scene import SceneBuilder, anchor_colours
     from intermash_viewer.sources import open_source
-    from scipy.spatial import cKDTree
 
     b = SceneBuilder(open_source(token_folder), hands={hand.name: hand}, resolution=8)
     scene = b.grasp_scene(0)
@@ -267,8 +264,28 @@ def test_token_scene_shows_patches_coloured_by_anchor(token_folder, hand):
     assert np.median(d) < 0.02
 
 
+def test_sampled_tokens_show_their_decoded_hand(token_folder, hand, tmp_path):
+    """Generated shards (kind "sampled") have no ground-truth pose: no hand mesh, the decoded patches instead."""
+    import dataclasses
+
+    from intermash_core.token_file import load_tokens, save_tokens
+    from intermash_viewer.scene import SceneBuilder
+    from intermash_viewer.sources import open_source
+
+    shard = load_tokens(next(token_folder.rglob("*.tokens.safetensors")))
+    sampled = dataclasses.replace(shard, root_pose=None, joints=None, source="a checkpoint")
+    assert sampled.kind == "sampled"
+    save_tokens(tmp_path / "samples" / "shard_0000000.tokens.safetensors", sampled)
+    src = open_source(tmp_path / "samples")
+    assert (src.kind, len(src)) == ("tokens", len(shard))
+    scene = SceneBuilder(src, hands={hand.name: hand}, resolution=8).grasp_scene(0)
+    assert "hand" not in scene.names() and len(scene.layer("hand_patches").positions) > 0
+    assert scene.info["contact"] == "decoded" and "sampled tokens" in scene.caption
+
+
 def test_hand_scene(hand):
     import torch
+
     from intermash_viewer.scene import hand_scene
 
     q = (0.3 * hand.lower + 0.7 * hand.upper).numpy()
@@ -314,15 +331,26 @@ def _colour_fraction(img: np.ndarray, rgb, tol: float = 0.08) -> float:
     return float((np.abs(chroma - target).max(1) < tol).sum() / len(x))
 
 
-def test_live_viewer_in_headless_chromium(builder, tmp_path):
+@pytest.fixture(
+    scope="session"
+)  # session scope: set up (and skipping) before the module-scoped scene builder
+def chromium():
+    """The Chromium executable; the test is skipped where there is none."""
+    from intermash_viewer.snapshot import find_chromium
+
+    exe = find_chromium()
+    if exe is None:
+        pytest.skip("Chromium not found (apt-get install chromium, or set INTERMASH_CHROMIUM)")
+    return exe
+
+
+def test_live_viewer_in_headless_chromium(chromium, builder, tmp_path):
     import time
 
     from intermash_viewer.scene import HAND_COLOUR, OBJECT_COLOUR
     from intermash_viewer.server import GraspViewer
-    from intermash_viewer.snapshot import find_chromium, is_blank, screenshot
+    from intermash_viewer.snapshot import is_blank, screenshot
 
-    if find_chromium() is None:
-        pytest.skip("Chromium not found (apt-get install chromium, or set INTERMASH_CHROMIUM)")
     t0 = time.monotonic()
     viewer = GraspViewer(builder, "127.0.0.1", 0, visible={"anchors": False, "contact": False})
     assert viewer.server.get_host() == "127.0.0.1"
@@ -338,7 +366,14 @@ def test_live_viewer_in_headless_chromium(builder, tmp_path):
                 _colour_fraction(left, HAND_COLOUR) > 0.02 and _colour_fraction(left, OBJECT_COLOUR) > 0.003
             )
 
-        img = screenshot(viewer.url, tmp_path / "live.png", size=(width, 700), timeout=35, ready=shows_scene)
+        img = screenshot(
+            viewer.url,
+            tmp_path / "live.png",
+            size=(width, 700),
+            timeout=35,
+            ready=shows_scene,
+            chromium=chromium,
+        )
     finally:
         viewer.stop()
     assert not is_blank(img)
@@ -348,12 +383,10 @@ def test_live_viewer_in_headless_chromium(builder, tmp_path):
     assert time.monotonic() - t0 < 60
 
 
-def test_exported_page_opens_offline_in_headless_chromium(cli, grasp_file, tmp_path):
+def test_exported_page_opens_offline_in_headless_chromium(chromium, cli, grasp_file, tmp_path):
     from intermash_viewer.scene import HAND_COLOUR, OBJECT_COLOUR
-    from intermash_viewer.snapshot import find_chromium, screenshot
+    from intermash_viewer.snapshot import screenshot
 
-    if find_chromium() is None:
-        pytest.skip("Chromium not found (apt-get install chromium, or set INTERMASH_CHROMIUM)")
     page = tmp_path / "page.html"
     assert cli("view", grasp_file, "--export", page, "--max-grasps", 1) == 0
 
@@ -361,6 +394,11 @@ def test_exported_page_opens_offline_in_headless_chromium(cli, grasp_file, tmp_p
         return _colour_fraction(img, HAND_COLOUR) > 0.02 and _colour_fraction(img, OBJECT_COLOUR) > 0.002
 
     img = screenshot(
-        page.resolve().as_uri(), tmp_path / "page.png", size=(900, 600), timeout=35, ready=shows_scene
+        page.resolve().as_uri(),
+        tmp_path / "page.png",
+        size=(900, 600),
+        timeout=35,
+        ready=shows_scene,
+        chromium=chromium,
     )
     assert shows_scene(img), "the exported page, opened from disk, does not show the hand and the object"

@@ -1,4 +1,4 @@
-"""Registers the object set ``example_cubes``: cubes with edges of 4 to 8 cm."""
+"""hookimpls of the example plugin: the object set ``example_cubes`` and the representation ``example_centroids``."""
 
 from __future__ import annotations
 
@@ -44,3 +44,21 @@ class Cubes(ObjectSet):
 @hookimpl
 def register_object_sets(register):
     register("example_cubes", Cubes, config=CubesConfig, description="cubes of 4-8 cm (example plugin)")
+
+
+def _make_centroids(cfg):
+    from .centroids import Centroids
+
+    return Centroids(cfg)
+
+
+@hookimpl
+def register_representations(register):
+    from .centroids import CentroidsConfig  # imported here: loading the plugin does not import torch
+
+    register(
+        "example_centroids",
+        _make_centroids,
+        config=CentroidsConfig,
+        description="per anchor: centroids of the nearest hand and object points (example plugin)",
+    )

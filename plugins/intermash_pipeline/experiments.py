@@ -1,0 +1,368 @@
+"""``intermash experiment NAME --preset tiny|cpu|paper``: the paper's experiment designs as commands.
+
+Every experiment is a list of *arms* (a training run and the hands it is evaluated on). An arm trains the DiT
+(``intermash train``) on token folders encoded from the shipped dataset (``intermash encode``), then for each
+evaluation hand samples grasps on the object set's test objects, solves IK and simulates them under ``dro``
+(``intermash sample --eval dro``). Everything is composed from the public commands, resumes (finished steps are
+skipped: each writes its outputs atomically) and writes ``OUT/table.md``, ``OUT/table.json`` and the configs it
+ran (``OUT/arms/<arm>/train/config.yaml``).
+
+Presets: ``tiny`` runs in CI time (a few grasps, a handful of steps, two test objects); ``cpu`` is sized to about
+an hour on 2 cores per experiment; ``paper`` is the paper's scale for GPUs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from intermash_core.cli import run_command
+from intermash_core.errors import UnknownComponentError, UsageError
+from intermash_core.files import atomic_write_json, atomic_write_text
+
+__all__ = ["Preset", "Arm", "PRESETS", "EXPERIMENTS", "run_experiment", "PAPER"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Preset:
+    """Sizes of an experiment run."""
+
+    model: str  # DiT preset
+    steps: int  # training steps per arm (before the per-experiment factor)
+    batch_size: int
+    grasps_per_hand: int  # token data per hand (0: every accepted grasp of the dataset)
+    samples: int  # samples per test object and hand
+    test_objects: int  # test objects (0: the whole test split)
+    sample_steps: int  # DDIM steps
+    eval_workers: int
+    vae_steps: int
+
+
+PRESETS = {
+    "tiny": Preset("tiny", 20, 8, 24, 2, 2, 4, 0, 30),
+    "cpu": Preset("cpu", 1500, 64, 0, 64, 0, 25, 2, 1500),
+    "paper": Preset("paper", 200_000, 256, 0, 64, 0, 50, 8, 20_000),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Arm:
+    """One trained model of an experiment and what it is evaluated on."""
+
+    name: str
+    hands: tuple[str, ...]  # training hands (token folders)
+    eval_hands: tuple[str, ...]
+    ratios: tuple[float, ...] = ()
+    representation: str = "intermash"
+    train: tuple[tuple[str, str], ...] = ()  # extra `intermash train` overrides (key, value)
+    guidance: bool = False  # physics-guided sampling at evaluation
+    init_from: str = ""  # another arm whose checkpoint this one fine-tunes
+    steps_factor: float = 1.0
+
+
+ROBOTS = ("allegro", "barrett", "shadow")
+EXPERIMENTS: dict[str, tuple[str, list[Arm], float]] = {
+    "single-hand": (
+        "per hand, one model trained on that hand alone (paper Table 1 layout)",
+        [Arm(h, (h,), (h,)) for h in ("allegro", "barrett", "shadow", "human")],
+        0.5,
+    ),
+    "cross-embodiment": (
+        "Shadow alone vs Shadow + Barrett (+ Allegro) joint training, evaluated on Shadow (and Barrett)",
+        [
+            Arm("shadow", ("shadow",), ("shadow",)),
+            Arm("shadow+barrett", ("shadow", "barrett"), ("shadow", "barrett")),
+            Arm("shadow+barrett+allegro", ("shadow", "barrett", "allegro"), ("shadow", "barrett")),
+        ],
+        0.6,
+    ),
+    "human-prior": (
+        "robot only vs robot + human data 1:1 fine-tuning (from the robot model), evaluated on the robot",
+        [
+            Arm("shadow", ("shadow",), ("shadow",)),
+            Arm(
+                "shadow+human 1:1 fine-tune",
+                ("shadow", "human"),
+                ("shadow",),
+                (1.0, 1.0),
+                init_from="shadow",
+                steps_factor=0.5,
+            ),
+        ],  # fmt: skip
+        1.0,
+    ),
+    "representation": (
+        "InterMASH vs BPS vs VAE tokens at 128 anchors, same model and budget (no physics, no NEA)",
+        [
+            Arm(f"{r}", ROBOTS, ROBOTS, representation=r, train=(("model.nea", "false"),))
+            for r in ("intermash", "bps", "vae")
+        ],
+        0.6,
+    ),
+    "components": (
+        "physics-guided training, physics-guided sampling, NEA switched on one at a time",
+        [
+            Arm("none", ("barrett", "shadow"), ("barrett", "shadow"), train=(("model.nea", "false"),)),
+            Arm(
+                "+phys-train",
+                ("barrett", "shadow"),
+                ("barrett", "shadow"),
+                train=(("model.nea", "false"), ("physics_train", "true")),
+            ),
+            Arm(
+                "+phys-sample",
+                ("barrett", "shadow"),
+                ("barrett", "shadow"),
+                train=(("model.nea", "false"),),
+                guidance=True,
+                init_from="none",
+                steps_factor=0.0,
+            ),
+            Arm("+NEA", ("barrett", "shadow"), ("barrett", "shadow"), train=(("model.nea", "true"),)),
+        ],  # fmt: skip
+        0.5,
+    ),
+    "zero-shot": (
+        "train without hand X, sample X from its template tokens alone (X: a mirrored hand, a hand with a "
+        "finger removed, a real hand that is not built in)",
+        [Arm("robots", ROBOTS, ("allegro_left", "allegro_3f", "asset_shadow_sr"))],
+        1.0,
+    ),
+}
+
+#: the paper's figures of each design (method notes section 5), for the results page
+PAPER = {
+    "single-hand": "Shadow (DexGraspNet): InterMASH Suc.6 53.5 / Suc.1 91.9 / Pen 16.2 mm / Div 0.14",
+    "cross-embodiment": "Shadow alone 57.62 %; Shadow+Barrett: Barrett 90.30 %, Shadow 64.15 %",
+    "human-prior": "Suc.6 25.8 -> 29.0, Suc.1 64.2 -> 65.9, Pen 14.9 -> 18.6 mm, Div 0.450 -> 0.500",
+    "representation": "success Barrett / Allegro / Shadow: BPS 4.5/3.9/5.4, VAE 24.8/11.1/10.4, InterMASH 52.7/15.9/20.0",
+    "components": "Barrett / Shadow: none 80.17/51.06, +phys-train 86.10/59.50, +phys-sample 85.20/61.20, +NEA 90.30/64.15",
+    "zero-shot": "not in the paper; D(R,O) 53 % and T(R,O) 20 % reported on finger-removed hands (unverified)",
+}
+
+
+def _data_subset(dataset, hand: str, n: int, out: Path) -> Path:
+    """The hand's accepted grasps (``n`` spread round-robin over objects; 0: all) as one grasp file."""
+    from intermash_core import save_grasps
+
+    path = out / "data" / f"{hand}.grasps.safetensors"
+    if path.is_file():
+        return path
+    g = dataset.load(hand)
+    if n and n < len(g):
+        by = {}
+        for i, o in enumerate(g.object_ids):
+            by.setdefault(o, []).append(i)
+        order = [ids for _, ids in sorted(by.items())]
+        pick, k = [], 0
+        while len(pick) < n:
+            for ids in order:
+                if k < len(ids) and len(pick) < n:
+                    pick.append(ids[k])
+            k += 1
+        g = g.select(sorted(pick))
+    save_grasps(path, g)
+    return path
+
+
+def _tokens(dataset, hand: str, rep: str, preset: Preset, out: Path, rep_opts: list[str]) -> Path:
+    folder = out / "tokens" / rep / hand
+    if not (folder / "index.json").is_file():
+        data = _data_subset(dataset, hand, preset.grasps_per_hand, out)
+        run_command(["encode", "--representation", rep, "--data", str(data), "--out", str(folder), *rep_opts])
+    return folder
+
+
+def _vae_weights(dataset, preset: Preset, out: Path) -> Path:
+    w = out / "vae" / "vae.safetensors"
+    if not w.is_file():
+        files = [str(_data_subset(dataset, h, preset.grasps_per_hand, out)) for h in ROBOTS]
+        run_command(
+            ["vae", "train", *files, "--out", str(w), "--steps", str(preset.vae_steps), "--max-grasps", "256"]
+        )
+    return w
+
+
+def _extra_hands(out: Path) -> None:
+    """The zero-shot hands made as data: ``allegro_3f`` (the built-in Allegro without its ring finger) and
+    ``asset_shadow_sr`` (the sr_grasp Shadow URDF of ../shared/assets, not built in); ``allegro_left`` is built in."""
+    import xml.etree.ElementTree as ET
+
+    from intermash_core import create
+    from intermash_core.registry import get_registry
+
+    names = get_registry().names("hands")
+    hands_dir = out / "hands"
+    if "allegro_3f" not in names:
+        src = Path(create("hands", "allegro").require("manifest", "the zero-shot experiment").model_path)
+        tree = ET.parse(src)
+        root = tree.getroot()
+        ring_links = {"link_8.0", "link_9.0", "link_10.0", "link_11.0", "link_11.0_tip"}
+        for el in list(root):
+            if el.tag == "link" and el.get("name") in ring_links:
+                root.remove(el)
+            elif (
+                el.tag == "joint"
+                and el.find("child") is not None
+                and el.find("child").get("link") in ring_links
+            ):
+                root.remove(el)
+        for mesh in root.iter("mesh"):  # meshes stay in the built-in folder
+            fn = mesh.get("filename")
+            if fn and not fn.startswith(("/", "package://")):
+                mesh.set("filename", str((src.parent / fn).resolve()))
+        (hands_dir / "src").mkdir(parents=True, exist_ok=True)
+        urdf = hands_dir / "src" / "allegro_3f.urdf"
+        tree.write(urdf)
+        run_command(["hand", "add", str(urdf), "--name", "allegro_3f", "--force"])
+    if "asset_shadow_sr" not in names:
+        import os
+
+        assets = Path(
+            os.environ.get(
+                "INTERMASH_SHARED_ASSETS", Path(__file__).resolve().parents[3] / "shared" / "assets"
+            )
+        )
+        asset = assets / "hands" / "shadowhand_sr_grasp"
+        urdf = asset / "urdf" / "shadowhand_relpath.urdf"
+        if not urdf.is_file():
+            raise UsageError(f"zero-shot: the asset hand {urdf} is not there (../shared/assets)")
+        run_command(["hand", "add", str(urdf), "--name", "asset_shadow_sr", "--force"])
+    from intermash_core.plugins import reset_plugin_manager
+
+    reset_plugin_manager()
+
+
+def _arm_steps(preset: Preset, factor: float, arm: Arm) -> int:
+    return max(1, int(round(preset.steps * factor * arm.steps_factor))) if arm.steps_factor > 0 else 0
+
+
+def _train(arm: Arm, preset: Preset, steps: int, folders: list[Path], out: Path, init: Path | None) -> Path:
+    run = out / "arms" / _slug(arm.name) / "train"
+    ck = run / "model.ckpt"
+    if ck.is_file() and (run / "done.json").is_file():
+        return ck
+    ov = [
+        f"data=[{','.join(str(f) for f in folders)}]",
+        f"out={run}",
+        f"max_steps={steps}",
+        f"batch_size={preset.batch_size}",
+        f"checkpoint_every={max(1, steps // 4)}",
+        f"val_every={max(1, steps // 4)}",
+        f"sampling.steps={preset.sample_steps}",
+        "progress=false",
+    ]
+    if arm.ratios:
+        ov.append(f"ratios=[{','.join(str(r) for r in arm.ratios)}]")
+    if init is not None:
+        ov.append(f"init_from={init}")
+    ov += [f"{k}={v}" for k, v in arm.train]
+    t = time.perf_counter()
+    run_command(["train", preset.model, *ov])
+    atomic_write_json(run / "done.json", {"seconds": time.perf_counter() - t, "steps": steps})
+    return ck
+
+
+def _evaluate(arm: Arm, hand: str, ck: Path, preset: Preset, out: Path, test_ids_arg: list[str]) -> dict:
+    res_dir = out / "arms" / _slug(arm.name) / "eval"
+    grasps = res_dir / f"{hand}.grasps.safetensors"
+    report = res_dir / f"{hand}.json"
+    if report.is_file():
+        return json.loads(report.read_text())
+    argv = [
+        "sample", "--ckpt", str(ck), "--hand", hand, "--num", str(preset.samples), "--out", str(grasps),
+        "--eval", "dro", "--workers", str(preset.eval_workers), "--guidance", "on" if arm.guidance else "off",
+        "--steps", str(preset.sample_steps), *test_ids_arg,
+    ]  # fmt: skip
+    t = time.perf_counter()
+    printed = run_command(argv)
+    res = json.loads(printed[printed.index("{") :])
+    res["wall_s"] = time.perf_counter() - t
+    atomic_write_json(report, res)
+    return res
+
+
+def _slug(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
+
+
+def run_experiment(name: str, preset_name: str, out: Path, progress=print) -> list[dict]:
+    """Run (or resume) an experiment; returns its table rows (also ``out/table.json`` and ``out/table.md``)."""
+    from intermash_core.dataset import default_dataset, open_dataset
+
+    if name not in EXPERIMENTS:
+        raise UnknownComponentError("experiment", name, list(EXPERIMENTS))
+    if preset_name not in PRESETS:
+        raise UnknownComponentError("experiment preset", preset_name, list(PRESETS))
+    preset = PRESETS[preset_name]
+    what, arms, factor = EXPERIMENTS[name]
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    dataset = open_dataset(default_dataset())
+    if name == "zero-shot":
+        _extra_hands(out)
+    test_ids_arg = []
+    if preset.test_objects:
+        test_ids_arg = ["--max-objects", str(preset.test_objects)]
+    rows, ckpts = [], {}
+    for arm in arms:
+        rep_opts = []
+        if arm.representation == "vae":
+            rep_opts = [f"weights={_vae_weights(dataset, preset, out)}"]
+        folders = [_tokens(dataset, h, arm.representation, preset, out, rep_opts) for h in arm.hands]
+        steps = _arm_steps(preset, factor, arm)
+        init = ckpts.get(arm.init_from)
+        progress(f"[{name}] arm {arm.name}: {steps} steps on {', '.join(arm.hands)}")
+        ck = _train(arm, preset, steps, folders, out, init) if steps else init
+        ckpts[arm.name] = ck
+        for h in arm.eval_hands:
+            progress(f"[{name}] arm {arm.name}: evaluating {h}")
+            r = _evaluate(arm, h, ck, preset, out, test_ids_arg)
+            e = r["eval"]
+            rows.append(
+                {
+                    "arm": arm.name,
+                    "hand": h,
+                    "zero_shot": r["zero_shot"],
+                    "grasps": r["grasps"],
+                    "success": e["success_rate"],
+                    "suc6": e["suc6"],
+                    "suc1": e["suc1"],
+                    "penetration_mm": e["penetration_mm_mean"],
+                    "diversity": e["diversity"],
+                    "seconds_per_grasp": r["seconds"]["per_grasp"],
+                    "train_steps": steps,
+                }
+            )
+    doc = {"experiment": name, "preset": preset_name, "what": what, "paper": PAPER[name],
+           "preset_sizes": dataclasses.asdict(preset), "rows": rows}  # fmt: skip
+    atomic_write_json(out / "table.json", doc)
+    atomic_write_text(out / "table.md", table_markdown(doc))
+    return rows
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return "nan" if not np.isfinite(v) else f"{v:.3g}"
+    return str(v)
+
+
+def table_markdown(doc: dict) -> str:
+    cols = ["arm", "hand", "success", "suc6", "suc1", "penetration_mm", "diversity", "grasps", "train_steps"]
+    lines = [
+        f"# {doc['experiment']} ({doc['preset']} preset)",
+        "",
+        doc["what"] + ".",
+        "",
+        "| " + " | ".join(cols) + " |",
+        "| " + " | ".join("---" for _ in cols) + " |",
+    ]
+    for r in doc["rows"]:
+        hand = r["hand"] + (" (zero-shot)" if r.get("zero_shot") else "")
+        lines.append("| " + " | ".join(_fmt(hand if c == "hand" else r[c]) for c in cols) + " |")
+    lines += ["", f"Paper: {doc['paper']}.", ""]
+    return "\n".join(lines)

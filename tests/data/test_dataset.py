@@ -1,0 +1,103 @@
+"""Versioned datasets: pack synthesis runs, verify checksums, describe them; and the shipped dataset."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from intermash_core import load_grasps
+
+
+@pytest.fixture(scope="module")
+def packed(tmp_path_factory):
+    from intermash_synth.job import SynthJobConfig, run_synthesis
+    from intermash_synth.pack import pack_dataset
+    from intermash_synth.synthesis import SynthesisConfig
+
+    root = tmp_path_factory.mktemp("ds")
+    runs = []
+    for hand in ("barrett", "allegro"):
+        cfg = SynthJobConfig(
+            hand=hand, per_object=3, max_objects=2, workers=0, batch_objects=2, recheck=False,
+            synthesis=SynthesisConfig(iterations=40),
+        )  # fmt: skip
+        run_synthesis(cfg, root / "runs" / hand)
+        runs.append(root / "runs" / hand)
+    pack_dataset(runs, root / "toy-v1", "toy-v1")
+    return root / "toy-v1", runs
+
+
+@pytest.mark.sapien
+def test_pack_counts_checksums_and_candidates(packed):
+    from intermash_core.dataset import open_dataset
+
+    path, runs = packed
+    ds = open_dataset(path)
+    assert ds.name == "toy-v1" and ds.hands == ["allegro", "barrett"]
+    for hand, run in zip(("barrett", "allegro"), runs):
+        e = ds.manifest["hands"][hand]
+        cands = ds.load(hand, "candidates")
+        acc = ds.load(hand)
+        summary = json.loads((run / "summary.json").read_text())
+        assert e["candidates"] == len(cands) == summary["candidates"] == 6
+        assert e["accepted"] == len(acc) == int(cands.extras["success"].sum()) == summary["accepted"]
+        assert sum(e["per_object"].values()) == e["accepted"]
+        # the accepted file holds exactly the candidates the simulator kept, in order
+        np.testing.assert_array_equal(acc.joints, cands.joints[cands.extras["success"].astype(bool)])
+        assert (path / e["config"]).read_text() == (run / "config.yaml").read_text()
+    for rel, f in ds.manifest["files"].items():
+        assert (path / rel).stat().st_size == f["bytes"]
+
+
+@pytest.mark.sapien
+def test_a_changed_file_is_an_error_naming_it(packed, tmp_path):
+    import shutil
+
+    from intermash_core.dataset import open_dataset
+    from intermash_core.errors import DataFormatError
+
+    path, _ = packed
+    copy = tmp_path / "copy"
+    shutil.copytree(path, copy)
+    target = copy / "barrett" / "grasps.grasps.safetensors"
+    data = bytearray(target.read_bytes())
+    data[-1] ^= 0xFF  # one flipped byte, same size
+    target.write_bytes(bytes(data))
+    with pytest.raises(DataFormatError, match="barrett/grasps.grasps.safetensors: checksum mismatch"):
+        open_dataset(copy)
+    target.unlink()
+    with pytest.raises(DataFormatError, match="missing"):
+        open_dataset(copy)
+
+
+@pytest.mark.sapien
+def test_data_info_describes_a_dataset(packed, capsys):
+    from intermash_core.cli import main
+
+    path, _ = packed
+    assert main(["data", "info", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "toy-v1" in out and "checksums verified" in out and "barrett: " in out and "allegro: " in out
+    assert main(["data", "info", str(path), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["hands"]["barrett"]["candidates"] == 6
+
+
+def test_the_shipped_dataset_is_complete_and_verified():
+    """data/intermash-synth-v1: at least 1000 accepted grasps for allegro, barrett and shadow, 500 for human,
+    spread over all 55 train objects, checksums verified, under 25 MB."""
+    from intermash_core.dataset import default_dataset, open_dataset
+
+    path = default_dataset()
+    if not (path / "manifest.json").is_file():
+        pytest.skip(f"{path} is not built yet (make data)")
+    ds = open_dataset(path)
+    need = {"allegro": 1000, "barrett": 1000, "shadow": 1000, "human": 500}
+    for hand, n in need.items():
+        e = ds.manifest["hands"][hand]
+        assert e["accepted"] >= n, (hand, e["accepted"])
+        assert e["objects"] == 55 and e["objects_with_grasps"] >= 50, (hand, e["objects_with_grasps"])
+        assert len(load_grasps(ds.grasp_file(hand))) == e["accepted"]
+    assert ds.info()["bytes"] < 25e6

@@ -1,0 +1,208 @@
+"""The ``dit`` generator: the generator contract, Lightning training (overfit, DDP), physics, sampling CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from intermash_core import create, save_grasps
+from intermash_core.testing import GeneratorContract
+
+
+def _grasps(n_sets: int = 8):
+    """32 grasp-like poses (4 objects x 8 seeds) of allegro."""
+    from intermash_core import GraspBatch
+
+    from ..representation.conftest import grasp_like
+
+    parts = []
+    for seed in range(n_sets):
+        _, g, _ = grasp_like("allegro", 4, seed=seed)
+        parts.append(g)
+    return GraspBatch.concatenate(parts)
+
+
+@pytest.fixture(scope="session")
+def token_folder(tmp_path_factory):
+    """An ``intermash encode`` folder of 32 allegro grasps (InterMASH tokens)."""
+    from intermash_core.cli import main
+
+    d = tmp_path_factory.mktemp("dit")
+    save_grasps(d / "allegro.grasps.safetensors", _grasps())
+    assert main(["encode", "--data", str(d / "allegro.grasps.safetensors"), "--out", str(d / "tok")]) == 0
+    return d / "tok"
+
+
+def _generator(token_folder, **config):
+    from intermash_core.token_data import TokenDataset
+    from intermash_dit.generator import DiTGenerator
+
+    ds = TokenDataset([token_folder], holdout=0)
+    cfg = {"preset": "tiny", "sampling": {"steps": 4}, **config}
+    return DiTGenerator(
+        ds.layout, ds.stats, cfg, ds.hands, ds.templates(), ds.representation, ds.representation_config
+    )
+
+
+class TestDiTContract(GeneratorContract):
+    @pytest.fixture(autouse=True)
+    def _folder(self, token_folder):
+        self.folder = token_folder
+
+    def make_generator(self):
+        gen = _generator(self.folder)
+        g = torch.Generator().manual_seed(7)
+        with torch.no_grad():  # an untrained DiT predicts exactly 0 (adaLN-Zero): perturb it so it computes
+            for p in gen.model.parameters():
+                p.add_(0.02 * torch.randn(p.shape, generator=g))
+        return gen
+
+    def make_condition(self):
+        from intermash_core.token_data import TokenDataset
+
+        ds = TokenDataset([self.folder], holdout=0, normalize=False)
+        cond = ds.raw[:2][..., ds.layout.indices("condition")]  # (2, n, Dc): two objects' tokens
+        return cond.float(), ds.templates()["allegro"]
+
+
+def test_tiny_preset_overfits_32_grasps(token_folder, tmp_path):
+    """Lightning training of the tiny preset on 32 grasps lowers the epsilon loss on a fixed evaluation set
+    (fixed timesteps and noise) at least 10x."""
+    from intermash_core.token_data import TokenDataset
+    from intermash_dit.diffusion import training_loss
+    from intermash_dit.generator import DiTGenerator
+    from intermash_dit.lit import TrainConfig, train
+
+    cfg = TrainConfig(
+        data=[str(token_folder)], out=str(tmp_path / "run"), preset="tiny", batch_size=32, max_steps=600,
+        lr=3e-3, muon_lr=0.02, warmup_steps=20, holdout=0, checkpoint_every=0, val_every=10_000,
+        progress=False, threads=1,
+    )  # fmt: skip
+    torch.manual_seed(0)
+
+    def eval_loss(gen):
+        ds = TokenDataset([token_folder], stats=gen.stats, holdout=0)
+        x0 = ds.tokens[..., gen.codec.gen]
+        cond = ds.tokens[..., gen.codec.cond]
+        tpl = gen.codec.encode_template(ds.templates()["allegro"].float())[None].expand(len(ds), -1, -1)
+        from intermash_dit.generator import centres
+
+        nea = None
+        if gen.model.cfg.nea:
+            raw = ds.raw.float()
+            nea = [
+                centres(
+                    gen.representation,
+                    gen.codec.template_tokens(ds.templates()["allegro"].float()[None]),
+                    "hand",
+                ).expand(len(ds), -1, -1),
+                centres(gen.representation, raw, "object"),
+            ]
+        ctx = gen.model.encode_condition(cond, tpl, nea)
+        t = torch.linspace(20, 900, len(ds)).long()
+        g = torch.Generator().manual_seed(3)
+        with torch.no_grad():
+            return float(
+                training_loss(
+                    lambda x, tt: gen.model(x, tt, ctx), gen.schedule, x0, t, generator=g
+                ).mse.mean()
+            )
+
+    before = eval_loss(_generator(token_folder))
+    res = train(cfg)
+    after = eval_loss(DiTGenerator.from_checkpoint(res["checkpoint"]))
+    assert res["steps"] == 600
+    assert after < before / 10, (before, after)
+    rows = (tmp_path / "run" / "logs" / "metrics.csv").read_text().splitlines()
+    assert rows[0].split(",")[0] == "epoch" and len(rows) > 10  # CSV log written
+
+
+@pytest.mark.slow
+def test_ddp_two_cpu_processes_end_with_identical_weights(token_folder, tmp_path):
+    out = tmp_path / "ddp"
+    cmd = [
+        sys.executable, "-m", "intermash_core.cli", "train", "tiny", f"data=[{token_folder}]", f"out={out}",
+        "devices=2", "accelerator=cpu", "max_steps=6", "batch_size=8", "holdout=0", "checkpoint_every=0",
+        "progress=false", "threads=1",
+    ]  # fmt: skip
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    ranks = [json.loads((out / "ranks" / f"rank{k}.json").read_text()) for k in (0, 1)]
+    assert ranks[0]["step"] == ranks[1]["step"] == 6
+    assert ranks[0]["weights_sha256"] == ranks[1]["weights_sha256"]
+
+
+def test_physics_loss_lowers_penetration_on_a_constructed_case():
+    """A hand pushed 1.5 cm into a box: gradient steps on its hand tokens along -grad L_phys lower the
+    penetration term by a large factor (the loss is differentiable through the InterMASH decode)."""
+    from intermash_core.geometry.sdf_grid import SdfStack, build_sdf_grid
+    from intermash_dit.physics import PhysicsConfig, PhysicsLoss
+
+    from ..representation.conftest import grasp_like
+
+    hand, g, objects = grasp_like("allegro", 3)
+    g = g.select([2])  # box_02
+    g.root_pose[0, :3, 3] -= 0.045 * g.root_pose[0, :3, :3] @ hand.palm_normal.numpy()  # push into the box
+    rep = create("representations", "intermash")
+    tok = rep.encode(hand, g, objects).tokens.double()  # (1, n, D)
+    o = objects["box_02"]
+    sdf = SdfStack.stack([build_sdf_grid(o.vertices, o.faces, resolution=32)]).to(dtype=torch.float64)
+    phys = PhysicsLoss(rep, PhysicsConfig(contact=0.0, self=0.0))
+    x = tok.clone().requires_grad_(True)
+    start = float(phys.terms(x, sdf)["penetration"])
+    assert start > 0.005  # the constructed grasp really penetrates (> 5 mm)
+    opt = torch.optim.Adam([x], lr=2e-3)
+    for _ in range(40):
+        opt.zero_grad()
+        phys(x, sdf).sum().backward()
+        opt.step()
+    end = float(phys.terms(x.detach(), sdf)["penetration"])
+    assert end < 0.3 * start, (start, end)
+
+
+def test_sample_cli_errors_name_the_problem(token_folder, tmp_path, capsys):
+    from intermash_core.cli import main
+
+    gen = _generator(token_folder)
+    ck = gen.save(tmp_path / "model.ckpt")
+    out = tmp_path / "s.grasps.safetensors"
+    assert (
+        main(["sample", "--ckpt", str(tmp_path / "nope.ckpt"), "--hand", "allegro", "--out", str(out)]) == 2
+    )
+    assert "nope.ckpt" in capsys.readouterr().err
+    assert main(["sample", "--ckpt", str(ck), "--hand", "no_such_hand", "--out", str(out)]) == 2
+    assert "no_such_hand" in capsys.readouterr().err
+    assert (
+        main(
+            [
+                "sample",
+                "--ckpt",
+                str(ck),
+                "--hand",
+                "allegro",
+                "--objects",
+                "/no/such/meshes",
+                "--out",
+                str(out),
+            ]
+        )
+        == 2
+    )
+    assert "/no/such/meshes" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_sampling_a_hand_never_trained_on_is_zero_shot(token_folder):
+    from intermash_dit.pipeline import hand_template
+
+    gen = _generator(token_folder)
+    tpl, zs = hand_template(gen, create("hands", "barrett", {"dtype": "float64"}))
+    assert zs and tpl.shape == gen.templates["allegro"].shape
+    _, zs_allegro = hand_template(gen, create("hands", "allegro", {"dtype": "float64"}))
+    assert not zs_allegro
+    assert not np.allclose(tpl.numpy(), gen.templates["allegro"].numpy())
