@@ -15,7 +15,41 @@ from .errors import DataFormatError
 if TYPE_CHECKING:  # pragma: no cover
     import numpy as np
 
-__all__ = ["GraspBatch", "ObjectMesh", "GraspResult", "EvalSummary"]
+__all__ = ["GraspBatch", "ObjectMesh", "GraspResult", "EvalSummary", "check_rigid_poses", "ROTATION_TOL"]
+
+#: largest deviation of ``R^T R`` from the identity (and of the bottom row from ``[0, 0, 0, 1]``) accepted in a
+#: pose; float32 round trips stay below 1e-5, a zero, scaled or sheared matrix is far above it
+ROTATION_TOL = 1e-3
+
+
+def check_rigid_poses(poses: np.ndarray, what: str = "root_pose") -> None:
+    """Raise :class:`DataFormatError` unless every (4, 4) pose is rigid: an orthonormal rotation block with
+    determinant +1 and the bottom row ``[0, 0, 0, 1]``. The message names the rows and what is wrong."""
+    import numpy as np
+
+    T = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
+    if len(T) == 0:
+        return
+    R = T[:, :3, :3]
+    ortho = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max(axis=(1, 2))
+    det = np.linalg.det(R)
+    bottom = np.abs(T[:, 3] - np.array([0.0, 0.0, 0.0, 1.0])).max(axis=1)
+    bad = np.where((ortho > ROTATION_TOL) | (det < 0) | (bottom > ROTATION_TOL))[0]
+    if len(bad) == 0:
+        return
+    i = int(bad[0])
+    if bottom[i] > ROTATION_TOL:
+        why = f"its bottom row is {T[i, 3].tolist()}, not [0, 0, 0, 1]"
+    elif not np.any(R[i]):
+        why = "its rotation block is all zeros (e.g. a zero 6-D rotation)"
+    elif det[i] < 0:
+        why = f"its rotation block is a reflection (determinant {det[i]:.3g})"
+    else:
+        why = f"its rotation block is not a rotation (R^T R differs from the identity by {ortho[i]:.3g})"
+    raise DataFormatError(
+        f"{what}[{i}]: {why}; {len(bad)} row(s) are not rigid poses (rows {bad[:10].tolist()}). "
+        f"Fix the source data or leave those grasps out"
+    )
 
 
 @dataclasses.dataclass
@@ -84,6 +118,13 @@ class GraspBatch:
                 ~np.isfinite(self.joints).all(1) | ~np.isfinite(self.root_pose).reshape(n, -1).all(1)
             )[0]
             raise DataFormatError(f"GraspBatch has non-finite poses or joints at indices {bad[:10].tolist()}")
+        if not np.all(np.isfinite(self.object_scales)) or np.any(self.object_scales <= 0):
+            bad = np.where(~np.isfinite(self.object_scales) | (self.object_scales <= 0))[0]
+            raise DataFormatError(
+                f"GraspBatch.object_scales must be finite and > 0; rows {bad[:10].tolist()} have "
+                f"{self.object_scales[bad[:3]].tolist()}"
+            )
+        check_rigid_poses(self.root_pose, "GraspBatch.root_pose")
 
     def __len__(self) -> int:
         return len(self.object_ids)

@@ -340,10 +340,13 @@ class RepresentationContract:
 
     Provide :meth:`make_representation` and :meth:`make_inputs` returning ``(hand, grasps, objects)``.
     ``round_trip_tol_m`` is the allowed mean L1 Chamfer (m, sum of both directions) between the decoded
-    hand points and the ground-truth hand surface.
+    hand points and the ground-truth hand surface. ``precision_tol_m`` is the allowed largest difference (m)
+    between the points decoded from the same tokens in float32 and in float64, and between CUDA and the CPU.
     """
 
     round_trip_tol_m = 0.01
+    #: float32 vs float64 and CUDA vs CPU decode agreement (m, largest difference of any decoded point)
+    precision_tol_m = 1e-5
 
     @classmethod
     def make_representation(cls, device="cpu", dtype="float32"):
@@ -406,22 +409,45 @@ class RepresentationContract:
         again = self.make_representation().encode(hand, grasps, objects)
         assert torch.allclose(again.tokens, enc.tokens, atol=1e-5)
 
+    def _assert_same_geometry(self, a, b, what):
+        """Two decodings of the same tokens agree: validity exactly, points (and contact) to ``precision_tol_m``."""
+        import torch
+
+        tol = self.precision_tol_m
+        assert torch.equal(a.hand_valid.cpu(), b.hand_valid.cpu()), f"{what}: hand_valid differs"
+        pairs = [("hand_points", a.hand_points, b.hand_points)]
+        if a.object_points is not None or b.object_points is not None:
+            assert a.object_points is not None and b.object_points is not None, f"{what}: object_points"
+            pairs.append(("object_points", a.object_points, b.object_points))
+        if a.contact is not None or b.contact is not None:
+            assert a.contact is not None and b.contact is not None, f"{what}: contact"
+            pairs.append(("contact", a.contact, b.contact))
+        for name, x, y in pairs:
+            assert x.shape == y.shape, f"{what}: {name} shapes {tuple(x.shape)} != {tuple(y.shape)}"
+            d = (x.detach().double().cpu() - y.detach().double().cpu()).abs().max().item()
+            assert d <= tol, f"{what}: {name} differ by up to {d:.3g} (tolerance {tol:g})"
+
     def test_dtype(self, encoded):
         import torch
 
         rep, hand, grasps, objects, enc = encoded
-        r64 = self.make_representation(dtype="float64")
-        dec = r64.decode(enc.tokens.double(), resolution=16, hand=hand)
-        assert dec.hand_points.dtype == torch.float64
+        r32, r64 = self.make_representation(dtype="float32"), self.make_representation(dtype="float64")
+        d32 = r32.decode(enc.tokens.float(), resolution=16, hand=hand)
+        d64 = r64.decode(enc.tokens.double(), resolution=16, hand=hand)
+        assert d64.hand_points.dtype == torch.float64 and d32.hand_points.dtype == torch.float32
+        assert torch.isfinite(d64.hand_points).all()
+        self._assert_same_geometry(d32, d64, "float32 vs float64 decode")
 
     @pytest.mark.gpu
     def test_cuda(self, encoded):
         if not _cuda():
             pytest.skip("no CUDA device on this machine")
         rep, hand, grasps, objects, enc = encoded
+        cpu = self.make_representation().decode(enc.tokens.float(), resolution=16, hand=hand)
         rc = self.make_representation(device="cuda")
-        dec = rc.decode(enc.tokens.cuda(), resolution=16, hand=hand)
+        dec = rc.decode(enc.tokens.float().cuda(), resolution=16, hand=hand)
         assert dec.hand_points.is_cuda
+        self._assert_same_geometry(dec, cpu, "CUDA vs CPU decode")
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -491,7 +517,9 @@ class GeneratorContract:
 class EvaluatorContract:
     """What every :class:`~intermash_core.interfaces.Evaluator` guarantees.
 
-    Provide :meth:`make_evaluator` and :meth:`make_inputs` returning ``(hand, grasps, objects)``.
+    Provide :meth:`make_evaluator` and :meth:`make_inputs` returning ``(hand, grasps, objects)``: grasps that
+    cannot hold their object (e.g. the hand 8-10 cm away from it), which every evaluator must evaluate without
+    error and report as failures.
     """
 
     def make_evaluator(self):
@@ -507,8 +535,17 @@ class EvaluatorContract:
         assert len(rep.results) == len(grasps)
         assert [r.index for r in rep.results] == list(range(len(grasps)))
         s = rep.summary
-        assert s.n == len(grasps) and 0 <= s.success_rate <= 1 and s.spec_hash
+        assert s.n == len(grasps) and s.spec_hash
+        # the hands do not touch their objects: each grasp is evaluated (no error) and fails
+        assert [(r.success, r.error) for r in rep.results] == [(False, None)] * len(grasps), [
+            (r.index, r.success, r.error) for r in rep.results
+        ]
+        assert s.success_rate == 0 and s.errors == 0, s
         assert (tmp_path / "results.jsonl").is_file() and (tmp_path / "summary.json").is_file()
+        import json
+
+        rows = [json.loads(line) for line in (tmp_path / "results.jsonl").read_text().splitlines() if line]
+        assert sorted((r["index"], r["success"]) for r in rows) == [(i, False) for i in range(len(grasps))]
 
     def test_same_inputs_same_summary(self, tmp_path):
         ev = self.make_evaluator()
@@ -546,5 +583,15 @@ class ObjectSetContract:
         from intermash_core.errors import UnknownComponentError
 
         s = self.make_object_set()
-        with pytest.raises(UnknownComponentError):
+        with pytest.raises(UnknownComponentError) as e:
             s.get_object("no-such-object-id")
+        msg = str(e.value)
+        assert "'no-such-object-id'" in msg, msg
+        # UnknownComponentError lists the known names, sorted and comma-separated, then maybe a hint:
+        # "object 'x' is not registered; known objects: a, b. Did you mean 'y'?"
+        head = f"; known {e.value.kind}s: "
+        assert head in msg, msg
+        listed = msg.split(head, 1)[1].split(". Did you mean", 1)[0].removesuffix(".")
+        missing = sorted(set(s.ids()) - set(listed.split(", ")))
+        assert not missing, f"known ids missing from the message: {missing[:10]} (message: {msg[:300]})"
+        assert sorted(e.value.known) == sorted(s.ids())

@@ -25,7 +25,13 @@ def add_commands(subparsers) -> None:
     p = g.add_parser("export", help="export intermash grasp files to a public format")
     p.add_argument("format")
     p.add_argument("data", type=Path, help="a grasp file or a folder of them")
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument(
+        "--out",
+        required=True,
+        help="output file (dro, multidex, cmap: .pt; grab: .npz); a folder (an existing one, or a path ending "
+        "in '/') gets a file named after the format inside it (e.g. exported/dro.pt). dexgraspnet writes one "
+        ".npy per object into the folder --out",
+    )
     p.set_defaults(func=_cmd_export)
 
     p = g.add_parser("info", help="summarise a folder of grasp files")
@@ -49,7 +55,9 @@ def _format(name: str, **options):
 
 def _cmd_import(args) -> int:
     from intermash_core import save_grasps
+    from intermash_core.files import check_output_folder
 
+    check_output_folder(args.out, "--out")
     fmt = _format(args.format, meshes=args.meshes, hand=args.hand)
     if getattr(fmt, "pickled", False):
         print(
@@ -64,13 +72,30 @@ def _cmd_import(args) -> int:
     return 0
 
 
+def export_path(fmt, name: str, out: str) -> Path:
+    """Where ``data export`` writes: a folder-format's folder, or the file ``out`` (inside a folder ``out``: a
+    file named after the format). Checked before any work (a folder cannot be written as a file)."""
+    import os
+
+    from intermash_core.files import check_output_file, check_output_folder
+
+    suffix = getattr(fmt, "suffix", None)
+    if suffix is None:  # the format writes a folder of files
+        return check_output_folder(Path(out), "--out")
+    p = Path(out)
+    if out.endswith(("/", os.sep)) or p.is_dir():
+        p = p / f"{name}{suffix}"
+    return check_output_file(p, "--out", f"{suffix} file")
+
+
 def _cmd_export(args) -> int:
     from intermash_core import load_grasps
     from intermash_core.grasp_file import grasp_files
 
     fmt = _format(args.format)
+    out_path = export_path(fmt, args.format, args.out)
     batches = [load_grasps(f) for f in grasp_files(args.data)]
-    out = fmt.write(batches, args.out)
+    out = fmt.write(batches, out_path)
     print(f"wrote {sum(len(b) for b in batches)} grasps to {out}")
     return 0
 

@@ -15,7 +15,7 @@ from .geometry import link_meshes
 from .kinematics_np import link_transforms_np
 from .robot_model import RobotDescription
 
-__all__ = ["Report", "inspect"]
+__all__ = ["Report", "inspect", "geometry_problems", "manifest_problems"]
 
 
 @dataclasses.dataclass
@@ -52,6 +52,7 @@ def inspect(path: str | Path, mjcf_root_body: str | None = None) -> tuple[RobotD
     rep.info.extend(desc.notes)
     _check_joints(desc, rep)
     _check_link_geometry(desc, rep)
+    rep.errors.extend(geometry_problems(desc))
     try:
         _check_scale(desc, rep)
     except Exception as exc:
@@ -116,3 +117,58 @@ def _check_scale(desc: RobotDescription, rep: Report) -> None:
         )
     elif ext < 0.02:
         rep.errors.append(f"hand extent {ext:.4f} m is implausibly small; check mesh scales")
+
+
+def _finite(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and bool(np.isfinite(v))
+
+
+def geometry_problems(desc: RobotDescription) -> list[str]:
+    """Degenerate link geometry, one message per element (naming the file, link and element): a mesh scale
+    with a zero or non-finite factor, boxes, spheres, cylinders and capsules of zero or negative size."""
+    out = []
+    for ln, link in desc.links.items():
+        for kind, geoms in (("visual", link.visuals), ("collision", link.collisions)):
+            for k, g in enumerate(geoms):
+                what = f"{desc.path}: link {ln!r} {kind} {k} ({g.kind}{' ' + g.source if g.source else ''})"
+                if g.kind == "mesh":
+                    sc = [float(x) for x in g.scale]
+                    if len(sc) != 3 or not all(np.isfinite(sc)) or any(x == 0 for x in sc):
+                        out.append(
+                            f"{what}: mesh scale {' '.join(f'{x:g}' for x in sc)} flattens or breaks the mesh; "
+                            f"every factor must be a finite non-zero number (e.g. scale='1 1 1', or '0.001 0.001 "
+                            f"0.001' for millimetres)"
+                        )
+                elif g.kind in ("box", "ellipsoid"):
+                    if not g.size or not all(_finite(float(x)) and float(x) > 0 for x in g.size):
+                        out.append(f"{what}: size {list(g.size)} must be positive numbers")
+                elif g.kind in ("sphere", "cylinder", "capsule"):
+                    if not (_finite(float(g.radius)) and g.radius > 0):
+                        out.append(f"{what}: radius {g.radius} must be a positive number")
+                    if g.kind != "sphere" and not (_finite(float(g.length)) and g.length >= 0):
+                        out.append(f"{what}: length {g.length} must be a number >= 0")
+    return out
+
+
+def manifest_problems(m, where: str) -> list[str]:
+    """Fields of a manifest (``hand.yaml``) that would break or silently corrupt the hand: ``palm_normal`` not
+    three finite numbers of non-zero length, non-finite ``template_q`` values or fingertip points."""
+    out = []
+    pn = m.palm_normal
+    if pn is not None:
+        if not isinstance(pn, (list, tuple)) or len(pn) != 3 or not all(_finite(v) for v in pn):
+            out.append(
+                f"{where}: field 'palm_normal' is {pn!r}; it must be three finite numbers (a base-frame direction "
+                f"out of the palm, e.g. [0, 0, 1]); delete the field to have it derived"
+            )
+        elif float(np.linalg.norm(np.asarray(pn, dtype=float))) < 1e-9:
+            out.append(f"{where}: field 'palm_normal' is {list(pn)}, a zero vector; give a direction")
+    for k, v in m.template_q.items():
+        if not _finite(v):
+            out.append(f"{where}: field 'template_q.{k}' is {v!r}; it must be a finite number")
+    for fname, f in m.fingers.items():
+        if len(f.tip_xyz) != 3 or not all(_finite(v) for v in f.tip_xyz):
+            out.append(
+                f"{where}: field 'fingers.{fname}.tip_xyz' is {f.tip_xyz!r}; it must be three finite numbers"
+            )
+    return out

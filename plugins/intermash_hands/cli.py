@@ -72,6 +72,9 @@ def add_hand(
     Nothing is written unless the hand loads completely; the manifest is written atomically.
     """
     # imported here, not at module level: the CLI parser is built on every command, and these need torch
+    from intermash_core.files import check_output_folder
+
+    from .checks import geometry_problems
     from .derive import fill_manifest
     from .description import load_description, mirror_description
     from .embodiment import Embodiment
@@ -80,6 +83,7 @@ def add_hand(
     if not name or "/" in name or name.startswith("."):
         raise UsageError(f"--name {name!r} is not a valid hand name (use letters, digits, '_' or '-')")
     out = (Path(out).expanduser() if out is not None else user_hands_dir()).resolve()
+    check_output_folder(out / name, "--out")  # an unwritable place fails before the description is parsed
     target = out / name
     existing = get_registry().components("hands").get(name)
     if existing is not None and not force:
@@ -89,6 +93,10 @@ def add_hand(
     if (target / MANIFEST_NAME).exists() and not force:
         raise UsageError(f"{target / MANIFEST_NAME} exists; pass --force to overwrite it")
     desc = load_description(path, mjcf_root_body=mjcf_root_body)
+    problems = geometry_problems(desc)
+    if problems:
+        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+        raise HandAssetError(problems[0] + more)
     if mirror:
         desc = mirror_description(desc, mirror)
     m = HandManifest(
@@ -180,8 +188,12 @@ def check_hand(target: str) -> dict:
         model_path = load_manifest(what).model_path
     else:
         model_path = what
+    from .checks import manifest_problems
+
     m = load_manifest(manifest) if manifest else None
     _, rep = inspect(model_path, mjcf_root_body=m.mjcf_root_body if m else None)
+    if m is not None:
+        rep.errors.extend(manifest_problems(m, str(manifest)))
     if rep.ok:
         try:
             if m is None:
@@ -200,6 +212,10 @@ def check_hand(target: str) -> dict:
                 rep.info.append(n)
         except HandAssetError as exc:
             rep.errors.append(str(exc))
+        except Exception as exc:  # a report, not a traceback
+            rep.errors.append(
+                f"the hand could not be built from {manifest or model_path}: {type(exc).__name__}: {exc}"
+            )
     rep_dict = rep.to_json()
     rep_dict["target"] = target
     return rep_dict
@@ -216,12 +232,14 @@ def _cmd_check(args) -> int:
         con.print(
             f"[bold]hand check[/bold] {args.target}: {'[green]OK[/green]' if rep['ok'] else '[red]FAILED[/red]'}"
         )
+        from rich.markup import escape  # messages quote values like [nan, 0, 1]: never markup
+
         for e in rep["errors"]:
-            con.print(f"  [red]error[/red]: {e}")
+            con.print(f"  [red]error[/red]: {escape(e)}")
         for w in rep["warnings"]:
-            con.print(f"  [yellow]warning[/yellow]: {w}")
+            con.print(f"  [yellow]warning[/yellow]: {escape(w)}")
         for i in rep["info"]:
-            con.print(f"  {i}")
+            con.print(f"  {escape(i)}")
     return 0 if rep["ok"] else 1
 
 

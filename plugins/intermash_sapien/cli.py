@@ -14,7 +14,11 @@ def add_commands(subparsers) -> None:
     p.add_argument("--protocol", default="dro", help="dro | dexgraspnet | geometric | path/to/spec.yaml")
     p.add_argument("--workers", type=int, default=1, help="worker subprocesses (0: in this process)")
     p.add_argument(
-        "--out", type=Path, required=True, help="output folder (results.jsonl, summary.json); reruns resume"
+        "--out",
+        type=Path,
+        required=True,
+        help="output folder (results.jsonl, summary.json, run.json); a rerun resumes, a folder of another run "
+        "(other grasps, hand, meshes, protocol or seed) is refused, and one run at a time holds its lock",
     )
     p.add_argument(
         "--objects", default=None, help="object set name or mesh folder (default: from the grasp file)"
@@ -34,11 +38,19 @@ def _cmd_eval(args) -> int:
 
     from intermash_core import create, load_grasps
     from intermash_core.cli import console
-    from intermash_core.files import atomic_write_json
+    from intermash_core.errors import UsageError
+    from intermash_core.files import atomic_write_json, check_output_folder, folder_lock
     from intermash_core.interfaces import resolve_object_set
 
+    from .run_folder import check_joints, check_run, write_run
+
+    for opt, v in (("--workers", args.workers), ("--devices", args.devices), ("--num-nodes", args.num_nodes)):
+        if v < (0 if opt == "--workers" else 1):
+            raise UsageError(f"{opt} must be >= {0 if opt == '--workers' else 1}, got {v}")
+    check_output_folder(args.out, "--out")  # an existing file or an unwritable place: before any work
     grasps = load_grasps(args.grasps)
     hand = create("hands", args.hand or grasps.hand, {"dtype": "float64"})
+    check_joints(hand, grasps)
     objects = resolve_object_set(args.objects, grasps.meta)
     if args.protocol == "geometric":
         ev = create("evaluators", "geometric", {"seed": args.seed})
@@ -46,10 +58,6 @@ def _cmd_eval(args) -> int:
         ev = create(
             "evaluators", "sapien", {"protocol": args.protocol, "workers": args.workers, "seed": args.seed}
         )
-    if args.out.exists() and not args.out.is_dir():
-        from intermash_core.errors import UsageError
-
-        raise UsageError(f"--out {args.out} exists and is not a folder")
     if args.devices * args.num_nodes > 1:
         import lightning as L
 
@@ -71,35 +79,39 @@ def _cmd_eval(args) -> int:
             str(args.out),
         )
         return 0
-    args.out.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(
-        args.out / "eval_config.json",
-        {
-            "grasps": str(args.grasps),
-            "protocol": args.protocol,
-            "workers": args.workers,
-            "hand": hand.name,
-            "seed": args.seed,
-            "objects": args.objects or grasps.meta.get("objects", "primitives"),
-        },
-    )
+    ident = ev.run_identity(hand, grasps, objects)
+    check_run(args.out, ident)  # a folder of another run is refused before anything is written
     con = console()
-    with Progress(
-        "[progress.description]{task.description}",
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        console=con,
-        transient=True,
-    ) as prog:
-        task = prog.add_task(f"eval {args.protocol}", total=len(grasps))
-        rep = ev.evaluate(
-            hand,
-            grasps,
-            objects,
-            out_dir=str(args.out),
-            progress=lambda d, n: prog.update(task, completed=d, total=n),
+    with folder_lock(args.out, "intermash eval"):
+        write_run(args.out, ident)
+        atomic_write_json(  # only after the identity check passed
+            args.out / "eval_config.json",
+            {
+                "grasps": str(args.grasps),
+                "protocol": args.protocol,
+                "workers": args.workers,
+                "hand": hand.name,
+                "seed": args.seed,
+                "objects": args.objects or grasps.meta.get("objects", "primitives"),
+            },
         )
+        with Progress(
+            "[progress.description]{task.description}",
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeRemainingColumn(),
+            console=con,
+            transient=True,
+        ) as prog:
+            task = prog.add_task(f"eval {args.protocol}", total=len(grasps))
+            with ev:
+                rep = ev.evaluate(
+                    hand,
+                    grasps,
+                    objects,
+                    out_dir=str(args.out),
+                    progress=lambda d, n: prog.update(task, completed=d, total=n),
+                )
     s = rep.summary.to_json()
     if args.json:
         print(json.dumps(s, indent=2))

@@ -35,8 +35,18 @@ def finished_indices(out: Path, n: int) -> set[int]:
 
 
 def evaluate_rank(ev, hand, grasps, objects, out: Path, rank: int, world: int, progress=None):
-    """Evaluate this rank's share of the unfinished grasps into its shard folder; returns the EvalReport."""
+    """Evaluate this rank's share of the unfinished grasps into its shard folder; returns the EvalReport.
+
+    The folder's identity (``run.json``) is checked first: a folder of another run is refused on every rank
+    before anything is written; rank 0 records it when the folder has none."""
+    from .run_folder import check_run, write_run
+
     out = Path(out)
+    if hasattr(ev, "run_identity"):
+        ident = ev.run_identity(hand, grasps, objects)
+        check_run(out, ident)
+        if rank == 0:
+            write_run(out, ident)
     n = len(grasps)
     done = finished_indices(out, n)
     mine = [i for i in range(n) if i % world == rank and i not in done]
@@ -46,9 +56,16 @@ def evaluate_rank(ev, hand, grasps, objects, out: Path, rank: int, world: int, p
 
 def merge_results(out: Path, grasps, protocol: str, spec_hash: str):
     """Merge every shard into ``out/results.jsonl`` (sorted by index, atomically) and write the summary."""
-    from .metrics import summarize
+    from intermash_core.files import folder_lock
 
     out = Path(out)
+    with folder_lock(out, "merging evaluation shards"):
+        return _merge(out, grasps, protocol, spec_hash)
+
+
+def _merge(out: Path, grasps, protocol: str, spec_hash: str):
+    from .metrics import summarize
+
     n = len(grasps)
     rows: dict[int, dict] = {}
     for f in [out / "results.jsonl", *(d / "results.jsonl" for d in _shard_dirs(out))]:

@@ -1,19 +1,34 @@
-"""The ``geometric`` evaluator: penetration and contact checks without a simulator."""
+"""The ``geometric`` evaluator: penetration and contact checks without a simulator.
+
+Resumable like the ``sapien`` evaluator: one result line per grasp appended to ``results.jsonl``, a folder holding
+another run is refused (``run.json``), the folder is locked while a run works on it. Distances are exact and use
+the object's triangle R-tree (only triangles whose bounding box lies within the contact threshold of a point are
+tested; points inside the object get their exact distance from trimesh's R-tree closest-point query), so a grasp
+takes milliseconds instead of brute-force point-triangle distances; hand points are posed in batches.
+"""
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from intermash_core.files import atomic_write_json
+from intermash_core.errors import ConfigError, EvaluationError
+from intermash_core.files import append_jsonl, atomic_write_json, folder_lock
 from intermash_core.interfaces import EvalReport, Evaluator
 from intermash_core.interfaces.embodiment import FINGER_NAMES, KEYPOINT_NAMES
 from intermash_core.types import GraspResult
 
+from .run_folder import check_joints, check_run, load_results, run_identity, write_run
+
 __all__ = ["GeometricConfig", "GeometricEvaluator"]
+
+#: grasps whose hand points are posed together (forward kinematics is much cheaper batched)
+POSE_BATCH = 32
 
 
 @dataclasses.dataclass
@@ -27,6 +42,144 @@ class GeometricConfig:
     seed: int = 0
 
 
+def _closest_on_triangles(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """(M, 3) closest points on triangles ``tri`` (M, 3, 3) to points ``p`` (M, 3), paired (Ericson, Real-Time
+    Collision Detection 5.1.5)."""
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    ab, ac, ap = b - a, c - a, p - a
+    d1, d2 = np.einsum("ij,ij->i", ab, ap), np.einsum("ij,ij->i", ac, ap)
+    bp = p - b
+    d3, d4 = np.einsum("ij,ij->i", ab, bp), np.einsum("ij,ij->i", ac, bp)
+    cp = p - c
+    d5, d6 = np.einsum("ij,ij->i", ab, cp), np.einsum("ij,ij->i", ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    eps = 1e-30
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = np.maximum(va + vb + vc, eps)
+        res = a + ab * (vb / denom)[:, None] + ac * (vc / denom)[:, None]  # interior
+        m = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+        res[m] = (a + ab * (d1 / np.maximum(d1 - d3, eps))[:, None])[m]
+        m = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+        res[m] = (a + ac * (d2 / np.maximum(d2 - d6, eps))[:, None])[m]
+        m = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
+        res[m] = (b + (c - b) * ((d4 - d3) / np.maximum((d4 - d3) + (d5 - d6), eps))[:, None])[m]
+    m = (d1 <= 0) & (d2 <= 0)
+    res[m] = a[m]
+    m = (d3 >= 0) & (d4 <= d3)
+    res[m] = b[m]
+    m = (d6 >= 0) & (d5 <= d6)
+    res[m] = c[m]
+    return res
+
+
+class _CellGrid:
+    """Triangles binned into a uniform grid of cubes, each triangle in every cell its bounding box grown by
+    ``radius`` touches: every triangle within ``radius`` of a point is among the candidates of the point's cell."""
+
+    def __init__(self, tris: np.ndarray, radius: float):
+        lo, hi = tris.min(1) - radius, tris.max(1) + radius  # (F, 3)
+        edge = np.linalg.norm(tris[:, 1] - tris[:, 0], axis=1)
+        self.h = h = float(max(2 * radius, np.median(edge), 1e-9))
+        self.origin = lo.min(0)
+        a = np.floor((lo - self.origin) / h).astype(np.int64)
+        b = np.floor((hi - self.origin) / h).astype(np.int64)
+        ext = b - a + 1  # (F, 3) cells per axis
+        per = ext.prod(1)
+        tri = np.repeat(np.arange(len(tris)), per)
+        k = np.arange(per.sum()) - np.repeat(np.cumsum(per) - per, per)
+        nx, ny = ext[tri, 0], ext[tri, 1]
+        cell = a[tri] + np.stack([k % nx, (k // nx) % ny, k // (nx * ny)], axis=1)
+        keys = self._key(cell)
+        order = np.argsort(keys, kind="stable")
+        keys, self.tri = keys[order], tri[order]
+        self.keys, self.start, counts = np.unique(keys, return_index=True, return_counts=True)
+        self.count = counts
+
+    @staticmethod
+    def _key(cell: np.ndarray) -> np.ndarray:
+        c = cell + (1 << 20)
+        return (c[:, 0] << 42) | (c[:, 1] << 21) | c[:, 2]
+
+    def pairs(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(point index, triangle index)`` candidate pairs, grouped by point."""
+        cell = np.floor((pts - self.origin) / self.h).astype(np.int64)
+        key = self._key(cell)
+        j = np.clip(np.searchsorted(self.keys, key), 0, len(self.keys) - 1)
+        hit = self.keys[j] == key
+        counts = np.where(hit, self.count[j], 0)
+        start = np.where(hit, self.start[j], 0)
+        total = int(counts.sum())
+        owner = np.repeat(np.arange(len(pts)), counts)
+        off = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+        return owner, self.tri[np.repeat(start, counts) + off]
+
+
+class _Query:
+    """Exact distance queries near one object mesh (unscaled; a grasp's points are divided by its scale)."""
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+        from intermash_core.geometry.mesh_query import MeshQuery
+
+        self.inside = MeshQuery(vertices, faces)  # exact half-space / ray-vote inside tests per part
+        self.tris = np.asarray(self.inside.mesh.triangles, dtype=np.float64)
+        self.centre = self.tris.mean(1)
+        self.radius = np.linalg.norm(self.tris - self.centre[:, None], axis=2).max(1)
+        self.lo, self.hi = self.inside.mesh.bounds
+        self._grids: dict[float, _CellGrid] = {}
+
+    def distance(self, pts: np.ndarray) -> np.ndarray:
+        """(N,) exact unsigned distance to the surface (for a few points: fingertips, deep points).
+
+        A triangle with bounding sphere (c, R) is at least ``|p - c| - R`` and at most ``|p - c| + R`` away, so
+        only triangles whose lower bound is below the smallest upper bound are tested."""
+        out = np.zeros(len(pts))
+        for s in range(0, len(pts), 64):
+            p = pts[s : s + 64]
+            dc = np.linalg.norm(p[:, None] - self.centre[None], axis=2)  # (n, F)
+            ub = (dc + self.radius).min(1)
+            owner, tri = np.nonzero(dc - self.radius <= ub[:, None])
+            d = np.linalg.norm(_closest_on_triangles(p[owner], self.tris[tri]) - p[owner], axis=1)
+            first = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+            out[s : s + 64] = np.minimum.reduceat(d, first)
+        return out
+
+    def near_distance(self, pts: np.ndarray, r: float) -> np.ndarray:
+        """(N,) exact distance where it is at most ``r``, ``inf`` elsewhere (candidate triangles only)."""
+        out = np.full(len(pts), np.inf)
+        if len(pts) == 0:
+            return out
+        if r not in self._grids:
+            self._grids[r] = _CellGrid(self.tris, r)
+        owner, tri = self._grids[r].pairs(pts)
+        if len(owner) == 0:
+            return out
+        d = np.linalg.norm(_closest_on_triangles(pts[owner], self.tris[tri]) - pts[owner], axis=1)
+        first = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+        out[owner[first]] = np.minimum.reduceat(d, first)
+        out[out > r] = np.inf
+        return out
+
+    def signed(self, pts: np.ndarray, r: float, scale: float) -> tuple[np.ndarray, np.ndarray]:
+        """At ``scale``: ``(inside (N,), distance (N,))``, exact distance for inside points and points within
+        ``r`` of the surface, ``inf`` for outside points farther than ``r``."""
+        p_all = pts / scale
+        ru = r / scale
+        inside = np.zeros(len(pts), dtype=bool)
+        d = np.full(len(pts), np.inf)
+        cand = np.where(np.all((p_all >= self.lo - ru) & (p_all <= self.hi + ru), axis=1))[0]
+        if len(cand) == 0:
+            return inside, d
+        p = p_all[cand]
+        ins = self.inside.contains(p)
+        dn = self.near_distance(p, ru)
+        deep = np.where(ins & ~np.isfinite(dn))[0]  # inside and farther than r from the surface
+        if len(deep):
+            dn[deep] = self.distance(p[deep])
+        inside[cand] = ins
+        d[cand] = dn * scale
+        return inside, d
+
+
 class GeometricEvaluator(Evaluator):
     """Per grasp: penetration depth (exact inside test), links in contact, fingertip distance to the surface,
     self-penetration of the hand's proxies. ``success`` = penetration and contact thresholds both met."""
@@ -35,40 +188,86 @@ class GeometricEvaluator(Evaluator):
 
     def __init__(self, cfg: GeometricConfig | None = None):
         self.cfg = cfg or GeometricConfig()
+        c = self.cfg
+        if c.surface_points < 1 or c.min_contacts < 0:
+            raise ConfigError(
+                f"geometric: surface_points must be >= 1 and min_contacts >= 0, got {c.surface_points}, "
+                f"{c.min_contacts}"
+            )
+        for k in ("contact_threshold_mm", "max_penetration_mm"):
+            v = getattr(c, k)
+            if not np.isfinite(v) or v < 0:
+                raise ConfigError(f"geometric: {k} must be a finite number >= 0, got {v}")
+        self.spec_hash = hashlib.sha256(
+            json.dumps(dataclasses.asdict(c), sort_keys=True).encode()
+        ).hexdigest()[:16]
 
-    def evaluate(self, hand, grasps, objects, out_dir=None, progress=None) -> EvalReport:
-        import hashlib
-        import json
+    def run_identity(self, hand, grasps, objects) -> dict:
+        """What ``run.json`` records (see :mod:`.run_folder`); the config is in the spec hash."""
+        return run_identity(self.name, "geometric", self.spec_hash, {}, hand, grasps, objects, self.cfg.seed)
 
-        from intermash_core.geometry.mesh_query import MeshQuery
+    def evaluate(self, hand, grasps, objects, out_dir=None, progress=None, indices=None) -> EvalReport:
+        check_joints(hand, grasps)
+        n = len(grasps)
+        wanted = list(range(n)) if indices is None else sorted({int(i) for i in indices})
+        if wanted and (wanted[0] < 0 or wanted[-1] >= n):
+            raise EvaluationError(f"indices must lie in [0, {n}), got {wanted[0]}..{wanted[-1]}")
+        missing = [oid for oid in set(grasps.object_ids) if oid not in objects]
+        if missing:
+            raise EvaluationError(f"grasps refer to objects not in the object set: {sorted(missing)[:5]}")
+        if out_dir is None:
+            return self._evaluate(hand, grasps, objects, None, progress, indices, wanted, {})
+        out = Path(out_dir)
+        ident = self.run_identity(hand, grasps, objects)
+        check_run(out, ident)  # before anything is written
+        with folder_lock(out, "an evaluation"):
+            write_run(out, ident)
+            done = load_results(out / "results.jsonl", n)
+            return self._evaluate(hand, grasps, objects, out, progress, indices, wanted, done)
 
+    def _evaluate(self, hand, grasps, objects, out, progress, indices, wanted, done) -> EvalReport:
         from .metrics import summarize
 
+        cfg = self.cfg
+        thr = cfg.contact_threshold_mm / 1000
         h = hand.to(dtype="float64")
-        s = h.surface_samples(self.cfg.surface_points, seed=self.cfg.seed)
+        s = h.surface_samples(cfg.surface_points, seed=cfg.seed)
         link = s.link_index.numpy()
         tips = [KEYPOINT_NAMES.index(f"{f}_tip") for f in FINGER_NAMES]
         tips = [t for t in tips if bool(h.keypoint_mask[t])]
-        results, queries = [], {}
-        for i in range(len(grasps)):
-            key = (grasps.object_ids[i], float(grasps.object_scales[i]))
-            if key not in queries:
-                o = objects[key[0]]
-                queries = {key: MeshQuery(o.vertices * key[1], o.faces)}
-            q_ = queries[key]
-            q = torch.as_tensor(grasps.joints[i])[None]
-            root = torch.as_tensor(grasps.root_pose[i])[None]
+        pending = [i for i in wanted if i not in done]
+        pending.sort(key=lambda i: (grasps.object_ids[i], float(grasps.object_scales[i]), i))
+        total = len(wanted)
+        if progress is not None:
+            progress(total - len(pending), total)
+        results_path = None if out is None else out / "results.jsonl"
+        queries: dict = {}
+        for b0 in range(0, len(pending), POSE_BATCH):
+            ids = pending[b0 : b0 + POSE_BATCH]
+            q = torch.as_tensor(grasps.joints[ids])
+            root = torch.as_tensor(grasps.root_pose[ids])
             with torch.no_grad():
-                pts = h.surface_points(q, s, root)[0].numpy()
-                kp = h.keypoints(q, root)[0].numpy()
-                selfpen = float(h.self_penetration(q, root)[0]) if hasattr(h, "self_penetration") else 0.0
-            sd = q_.signed_distance(pts)
-            depth = float(np.clip(-sd, 0, None).max(initial=0.0) * 1000)
-            touching = {int(lk) for lk in np.unique(link[sd <= self.cfg.contact_threshold_mm / 1000])}
-            tip_d = float(np.mean(np.abs(q_.signed_distance(kp[tips]))) * 1000) if tips else float("nan")
-            ok = depth <= self.cfg.max_penetration_mm and len(touching) >= self.cfg.min_contacts
-            results.append(
-                GraspResult(
+                P = h.surface_points(q, s, root).numpy()
+                KP = h.keypoints(q, root).numpy()
+                SP = (
+                    h.self_penetration(q, root).numpy()
+                    if hasattr(h, "self_penetration")
+                    else np.zeros(len(ids))
+                )
+            for k, i in enumerate(ids):
+                oid, scale = grasps.object_ids[i], float(grasps.object_scales[i])
+                if oid not in queries:
+                    o = objects[oid]
+                    queries = {oid: _Query(o.vertices, o.faces)}  # keep one: grasps arrive grouped by object
+                qo = queries[oid]
+                inside, d = qo.signed(P[k], thr, scale)
+                depth = float(d[inside].max(initial=0.0) * 1000)
+                touching = {int(lk) for lk in np.unique(link[inside | (d <= thr)])}
+                tip_d = (
+                    float(np.mean(qo.distance(KP[k][tips] / scale)) * scale * 1000) if tips else float("nan")
+                )
+                ok = depth <= cfg.max_penetration_mm and len(touching) >= cfg.min_contacts
+                r = GraspResult(
                     i,
                     bool(ok),
                     [],
@@ -77,21 +276,21 @@ class GeometricEvaluator(Evaluator):
                     len(touching),
                     None,
                     {},
-                    {"fingertip_distance_mm": tip_d, "self_penetration_mm": selfpen * 1000},
+                    {"fingertip_distance_mm": tip_d, "self_penetration_mm": float(SP[k]) * 1000},
                 )
-            )
-            if progress is not None:
-                progress(i + 1, len(grasps))
-        sh = hashlib.sha256(json.dumps(dataclasses.asdict(self.cfg), sort_keys=True).encode()).hexdigest()[
-            :16
-        ]
-        summary = summarize(results, grasps, "geometric", sh)
-        if out_dir is not None:
-            from intermash_core.files import append_jsonl
-
-            out = Path(out_dir)
-            out.mkdir(parents=True, exist_ok=True)
-            (out / "results.jsonl").unlink(missing_ok=True)
-            append_jsonl(out / "results.jsonl", [r.to_json() for r in results])
+                done[i] = r
+                if results_path is not None:
+                    append_jsonl(results_path, [r.to_json()])
+                if progress is not None:
+                    progress(total - len(pending) + b0 + k + 1, total)
+        results = [done[i] for i in wanted]
+        sub = grasps if indices is None else grasps.select(wanted)
+        local = (
+            [dataclasses.replace(r, index=k) for k, r in enumerate(results)]
+            if indices is not None
+            else results
+        )
+        summary = summarize(local, sub, "geometric", self.spec_hash)
+        if out is not None and indices is None:
             atomic_write_json(out / "summary.json", summary.to_json())
         return EvalReport(results, summary)

@@ -37,13 +37,23 @@ def _cmd_encode(args) -> int:
     cfg = component_config(comp, opts, where=lambda k: "command line")
     import dataclasses
 
+    from intermash_core.errors import UsageError
+    from intermash_core.files import check_output_folder
+
+    from .encode_job import check_representation_options
+
+    for opt, v in (
+        ("--shard-size", args.shard_size),
+        ("--devices", args.devices),
+        ("--num-nodes", args.num_nodes),
+    ):
+        if v < 1:
+            raise UsageError(f"{opt} must be >= 1, got {v}")
+    check_representation_options(args.representation, dict(opts))  # before anything is written
+    check_output_folder(args.out, "--out")
     job = EncodeJob(
         args.representation, dataclasses.asdict(cfg) if cfg is not None else {}, args.shard_size, args.objects
     )
-    if args.out.exists() and not args.out.is_dir():
-        from intermash_core.errors import UsageError
-
-        raise UsageError(f"--out {args.out} exists and is not a folder")
     if args.devices * args.num_nodes > 1:
         import lightning as L
 

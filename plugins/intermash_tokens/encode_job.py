@@ -18,7 +18,36 @@ from intermash_core.files import atomic_write_json
 from intermash_core.token_data import INDEX_SCHEMA, INDEX_VERSION
 from intermash_core.token_file import SUFFIX, TokenShard, load_tokens, save_tokens
 
-__all__ = ["EncodeJob", "run_encode", "shard_plan"]
+__all__ = ["EncodeJob", "run_encode", "shard_plan", "check_representation_options"]
+
+#: integer options that count things (must be >= 1); every other number must be finite and >= 0
+_COUNT_SUFFIXES = ("_points", "_samples", "_resolution", "batch_size")
+_COUNT_NAMES = ("latent", "hidden")
+#: float options that are sizes or scales (must be > 0)
+_POSITIVE_FLOATS = ("radius", "unit", "max_loss_m", "contact_sharpness")
+
+
+def check_representation_options(name: str, options: dict) -> None:
+    """Refuse numbers no representation can use, naming the option: non-finite or negative values, counts
+    (``n_*``, ``*_points``, ``*_samples``, ``*_resolution``, ``batch_size``) below 1, sizes (``radius`` ...) of 0."""
+    import math
+
+    from intermash_core.errors import ConfigError
+
+    for k, v in options.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            continue
+        where = f"encode: representation {name!r} option {k}={v!r}"
+        if not math.isfinite(v):
+            raise ConfigError(f"{where} must be a finite number")
+        if isinstance(v, int) and (k.startswith("n_") or k.endswith(_COUNT_SUFFIXES) or k in _COUNT_NAMES):
+            if v < 1:
+                raise ConfigError(f"{where}: a count must be >= 1")
+        elif k in _POSITIVE_FLOATS:
+            if v <= 0:
+                raise ConfigError(f"{where} must be > 0")
+        elif v < 0:
+            raise ConfigError(f"{where} must be >= 0")
 
 
 @dataclasses.dataclass
@@ -51,14 +80,26 @@ def run_encode(
 ) -> dict:
     """Encode (this rank's part of) ``data`` into ``out``. Rank 0 writes ``index.json`` and ``stats.json`` once
     every shard exists."""
+    from intermash_core.errors import ConfigError
+
+    if job.shard_size < 1:
+        raise ConfigError(f"encode: --shard-size must be >= 1, got {job.shard_size}")
+    check_representation_options(job.representation, job.representation_options or {})
+    if world_size == 1:  # one process owns the folder for the run (ranks of one job share it)
+        from intermash_core.files import folder_lock
+
+        with folder_lock(out, "intermash encode"):
+            return _run_encode(job, data, out, rank, world_size, progress)
+    return _run_encode(job, data, out, rank, world_size, progress)
+
+
+def _run_encode(job: EncodeJob, data: Path, out: Path, rank: int, world_size: int, progress) -> dict:
     from intermash_core import create, load_grasps
-    from intermash_core.errors import ConfigError, UsageError
+    from intermash_core.errors import UsageError
     from intermash_core.files import sha256_file
     from intermash_core.grasp_file import grasp_files
     from intermash_core.interfaces import object_set_reference, resolve_object_set
 
-    if job.shard_size < 1:
-        raise ConfigError(f"encode: --shard-size must be >= 1, got {job.shard_size}")
     files = grasp_files(data)
     plan = shard_plan(files, job.shard_size)
     rep = create("representations", job.representation, job.representation_options or None)

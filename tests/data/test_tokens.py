@@ -38,6 +38,44 @@ def test_encode_shards_resume_and_stats(grasp_dir, tmp_path, capsys):
 
     sh = load_tokens(shard)
     assert sh.tokens.shape[1:] == (128, 48) and sh.representation == "intermash" and len(sh.joint_names) > 0
+    shards = [load_tokens(out / rel) for rel in index["shards"]]
+    _assert_tokens_decode_to_their_hands(shards, grasp_dir)
+    # stats.json: the per-channel mean and std of every token vector of the folder
+    from intermash_core.tokens import TokenStats
+
+    every = torch.cat([s.tokens for s in shards]).double().reshape(-1, 48)
+    stats = TokenStats.load(out / "stats.json")
+    assert stats.count == every.shape[0] == 8 * 128
+    np.testing.assert_allclose(stats.mean, every.mean(0).numpy(), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(stats.std, every.std(0).clamp_min(1e-6).numpy(), rtol=1e-9, atol=1e-12)
+
+
+#: mean L1 Chamfer (m, both directions) between a shard's decoded hand points and its ground-truth hand surface
+#: (the representation contract's InterMASH tolerance; measured 4.7-5.1 mm here, 60-80 mm to another grasp's hand)
+DECODE_TOL_M = 0.006
+
+
+def _assert_tokens_decode_to_their_hands(shards, grasp_dir):
+    """Each shard row decodes near the hand surface of the source grasp it names (ground truth and source)."""
+    from intermash_core import create, load_grasps
+
+    rep = create("representations", "intermash")
+    for sh in shards:
+        src = load_grasps(grasp_dir / f"{sh.hand}.grasps.safetensors")
+        np.testing.assert_allclose(sh.joints, src.joints[sh.grasp_index], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(sh.root_pose, src.root_pose[sh.grasp_index], rtol=0, atol=1e-12)
+        assert list(sh.object_ids) == [src.object_ids[i] for i in sh.grasp_index]
+        hand = create("hands", sh.hand, {"dtype": "float64"})
+        truth = hand.surface_points(
+            torch.as_tensor(sh.joints), hand.surface_samples(4096, seed=123), torch.as_tensor(sh.root_pose)
+        )
+        dec = rep.decode(sh.tokens.double(), resolution=64, hand=hand)
+        for i in range(len(sh)):
+            d = torch.cdist(dec.hand_points[i][dec.hand_valid[i]], truth[i])
+            cd = float(d.min(1).values.mean() + d.min(0).values.mean())
+            assert cd < DECODE_TOL_M, (
+                f"{sh.hand} grasp {int(sh.grasp_index[i])}: L1 Chamfer {cd * 1000:.1f} mm"
+            )
 
 
 def test_failed_grasps_are_left_out_and_reported(grasp_dir, tmp_path, capsys):
@@ -77,16 +115,39 @@ def test_token_file_schema_is_checked(tmp_path):
 
 
 def test_datamodule_mixes_hands_at_ratios(grasp_dir, tmp_path):
-    from intermash_tokens.datamodule import TokenDataModule
+    """The training sampler draws folder k with probability ratios[k] / sum(ratios), whatever the folder sizes."""
+    from intermash_core import load_grasps
+    from intermash_core.token_data import TokenDataset
+    from intermash_dit.lit import GraspDataModule, TrainConfig
 
     a, b = tmp_path / "a", tmp_path / "b"
+    save_grasps(
+        tmp_path / "b2.grasps.safetensors",
+        load_grasps(grasp_dir / "barrett.grasps.safetensors").select([0, 1]),
+    )
     assert main(["encode", "--data", str(grasp_dir / "allegro.grasps.safetensors"), "--out", str(a)]) == 0
-    assert main(["encode", "--data", str(grasp_dir / "barrett.grasps.safetensors"), "--out", str(b)]) == 0
-    dm = TokenDataModule([a, b], ratios=[3, 1], batch_size=50, epoch_size=4000, seed=0)
+    assert main(["encode", "--data", str(tmp_path / "b2.grasps.safetensors"), "--out", str(b)]) == 0
+    n = 4000
+    dm = GraspDataModule(TrainConfig(data=[str(a), str(b)], ratios=[3, 1], batch_size=n, seed=0))
     dm.setup()
-    hands = torch.cat([batch["hand"] for batch in dm.train_dataloader()])
-    frac = (hands == dm.dataset.hands.index("allegro")).float().mean().item()
-    assert abs(frac - 0.75) < 0.03 and len(hands) == 4000
-    first = next(iter(dm.train_dataloader()))["tokens"]
-    assert first.shape == (50, 128, 48) and torch.isfinite(first).all()
+    assert isinstance(dm.train_set, TokenDataset) and dm.hands == ["allegro", "barrett"]
+    # the folders' training sets differ in size (the object holdout leaves 3 and 1 grasps), so equal
+    # per-grasp weights would give allegro 3 * 3 / (3 * 3 + 1) = 0.9 of the draws, not 0.75
+    sizes = torch.bincount(dm.train_set.source_index, minlength=2).tolist()
+    assert sizes == [3, 1], sizes
+    w = dm.sample_weights()
+    src = dm.train_set.source_index
+    torch.testing.assert_close(
+        w[src == 0].sum() / w.sum(), torch.tensor(0.75, dtype=w.dtype), rtol=0, atol=1e-12
+    )
+    [batch] = list(dm.train_dataloader())  # one epoch: max(len(train_set), batch_size) = n draws
+    assert len(batch["hand"]) == n
+    frac = (batch["source"] == 0).float().mean().item()
+    tol = 4 * (0.75 * 0.25 / n) ** 0.5  # four binomial standard deviations (0.027)
+    assert abs(frac - 0.75) < tol, (frac, tol)
+    assert torch.equal(batch["hand"] == dm.hands.index("allegro"), batch["source"] == 0)
+    # the items are the training tokens, normalised with the statistics of both folders
+    first = batch["tokens"]
+    assert first.shape == (n, 128, 48)
+    torch.testing.assert_close(dm.train_set.tokens, dm.stats.normalize(dm.train_set.raw))
     np.testing.assert_array_equal(next(iter(dm.train_dataloader()))["tokens"].numpy(), first.numpy())

@@ -116,7 +116,7 @@ def test_refinement_beats_the_closed_form_on_shapes_outside_the_model_family():
     assert (refined <= closed).all() and refined.mean() < 0.8 * closed.mean(), (refined, closed)
 
 
-def test_correspondence_is_cached_and_consistent(tmp_path, monkeypatch):
+def test_correspondence_is_cached_and_consistent():
     from intermash_mash.correspondence import build_correspondence
 
     rep = create("representations", "intermash")
@@ -124,11 +124,63 @@ def test_correspondence_is_cached_and_consistent(tmp_path, monkeypatch):
     a = build_correspondence(h, rep.anchors.numpy())
     b = build_correspondence(h, rep.anchors.numpy())
     np.testing.assert_array_equal(a.labels, b.labels)
-    assert set(np.unique(a.labels)) == set(range(128)), "every anchor has a patch"
-    # a changed hand (different cache key) is rebuilt
-    monkeypatch.setenv("INTERMASH_CACHE_DIR", str(tmp_path))
-    c = build_correspondence(h, rep.anchors.numpy(), normal_weight=0.01)
-    assert c.key != a.key and (tmp_path / "correspondence").is_dir()
+    assert a.key == b.key and set(np.unique(a.labels)) == set(range(128)), "every anchor has a patch"
+
+
+def _edit_manifest(path, old, new):
+    text = path.read_text()
+    assert old in text, f"{path} has no {old!r}"
+    path.write_text(text.replace(old, new, 1))
+
+
+def test_correspondence_cache_key_follows_the_hand_files(tmp_path, fresh_registry, monkeypatch):
+    """A cache entry is found by its key alone, so the key must change when the hand or the reference hand
+    changes: a stale entry (here: deliberately permuted labels) at the old key is then never read."""
+    import dataclasses
+    import shutil
+
+    import intermash_hands.plugin as hands_plugin
+    from intermash_core.geometry.sampling import fibonacci_sphere
+    from intermash_core.plugins import reset_plugin_manager
+    from intermash_hands.embodiment import load_embodiment
+    from intermash_hands.registry import builtin_hands_dir
+    from intermash_mash import correspondence as corr
+
+    hands = tmp_path / "hands"
+    shutil.copytree(builtin_hands_dir(), hands)  # the built-in hands, copied: edits stay in the test
+    monkeypatch.setattr(hands_plugin, "builtin_hands_dir", lambda: hands)
+    monkeypatch.setenv("INTERMASH_CACHE_DIR", str(tmp_path / "cache"))
+    reset_plugin_manager()
+    anchors = fibonacci_sphere(128, 0.2)  # the default representation's anchors
+    opts = dict(n_samples=4096)  # a smaller template than the default: three fresh builds below
+
+    def barrett():
+        return create("hands", "barrett", {"dtype": "float64"})
+
+    a = corr.build_correspondence(barrett(), anchors, **opts)
+    path = tmp_path / "cache" / "correspondence" / f"barrett_{a.key}.npz"
+    assert path.is_file()
+    # the key hashes contents, not paths: the original files give the same key as their copies
+    original = load_embodiment(builtin_hands_dir() / "barrett", dtype="float64")
+    assert corr._hand_key(original, 128, 4096, 0, anchors, 0.02) == a.key
+    # a stale entry at that key: with unchanged files it is what the cache returns (the path is the key path)
+    perm = np.random.default_rng(0).permutation(128)
+    corr._save(path, dataclasses.replace(a, labels=perm[a.labels]))
+    stale = corr.build_correspondence(barrett(), anchors, **opts)
+    np.testing.assert_array_equal(stale.labels, perm[a.labels])
+    assert not np.array_equal(stale.labels, a.labels)
+    # editing the reference hand's manifest changes every hand's key: the stale entry is not read
+    _edit_manifest(hands / "human" / "hand.yaml", "description: Human", "description: Edited human")
+    c = corr.build_correspondence(barrett(), anchors, **opts)
+    assert c.key != a.key, "the key ignores the reference hand's files"
+    np.testing.assert_array_equal(c.labels, a.labels)  # rebuilt: nothing geometric changed
+    # editing the hand's own manifest changes its key too
+    _edit_manifest(hands / "barrett" / "hand.yaml", "description: 'Barrett", "description: 'Edited Barrett")
+    d = corr.build_correspondence(barrett(), anchors, **opts)
+    assert d.key not in (a.key, c.key), "the key ignores the hand's own files"
+    assert sorted(p.name for p in path.parent.iterdir()) == sorted(
+        f"barrett_{k}.npz" for k in (a.key, c.key, d.key)
+    )
 
 
 def test_same_anchor_means_the_same_region_across_hands():
@@ -162,6 +214,59 @@ def test_contact_descriptor_is_one_at_contact_and_vanishes_far_away():
     assert abs(float(k[0]) - 1.0) < 1e-12 and 0.1 < float(k[1]) < 0.3 and float(k[2]) < 1e-7
 
 
+def _touching(hand, grasps, objects, samples=4096):
+    """``grasps`` with each hand translated so that its surface point nearest the object lies on the object
+    (to the spacing of 20000 object surface samples, under a millimetre)."""
+    from intermash_core import GraspBatch
+
+    s = hand.surface_samples(samples, seed=123)
+    poses = grasps.root_pose.copy()
+    for i in range(len(grasps)):
+        q, root = torch.as_tensor(grasps.joints[i : i + 1]), torch.as_tensor(poses[i : i + 1])
+        pts = hand.surface_points(q, s, root)[0]
+        obj, _ = objects[grasps.object_ids[i]].sample_points(
+            20000, seed=0, scale=float(grasps.object_scales[i])
+        )
+        obj = torch.as_tensor(obj, dtype=pts.dtype)
+        for _ in range(3):  # the nearest hand point changes as the hand moves: a few steps
+            d = torch.cdist(pts, obj)
+            j = int(d.min(1).values.argmin())
+            step = obj[int(d[j].argmin())] - pts[j]
+            poses[i, :3, 3] += step.numpy()
+            pts = pts + step
+    return GraspBatch(
+        grasps.hand, grasps.joint_names, grasps.object_ids, grasps.object_scales, poses, grasps.joints
+    )
+
+
+def test_decoded_contact_is_high_where_the_hand_touches_and_vanishes_far_away():
+    """The decoded contact descriptor (degree-1 SH per object patch) follows K(P) = 1 - 2 (sigmoid(100 D) - 0.5).
+
+    Measured on these two touching allegro grasps: decoded contact 0.78-0.93 at object points within 2 mm of the
+    hand (K there: 0.92-0.93), at most 0.016 beyond 5 cm, mean |decoded - K| 0.004-0.010.
+    """
+    rep = create("representations", "intermash")
+    hand, g, objects = grasp_like("allegro", 2)
+    g = _touching(hand, g, objects)
+    enc = rep.encode(hand, g, objects)
+    assert not enc.failed
+    dec = rep.decode(enc.tokens, resolution=64, hand=hand)
+    s = hand.surface_samples(4096, seed=123)
+    for i in range(len(g)):
+        hp = hand.surface_points(
+            torch.as_tensor(g.joints[i : i + 1]), s, torch.as_tensor(g.root_pose[i : i + 1])
+        )
+        op = dec.object_points[i].double().reshape(-1, 3)
+        dist = torch.cdist(op, hp[0]).min(1).values  # decoded object point -> hand surface
+        k_true = 1 - 2 * (torch.sigmoid(100 * dist) - 0.5)
+        k = dec.contact[i].double().reshape(-1)
+        touch, far = dist < 0.002, dist > 0.05
+        assert touch.sum() >= 1 and far.sum() > 1000, (int(touch.sum()), int(far.sum()))
+        assert k[touch].min() > 0.6, f"grasp {i}: contact {k[touch].min():.2f} where the hand touches"
+        assert k[far].max() < 0.05, f"grasp {i}: contact {k[far].max():.3f} 5 cm from the hand"
+        assert (k - k_true).abs().mean() < 0.02, (k - k_true).abs().mean()
+
+
 def test_layout_names_slices_and_roles():
     rep = create("representations", "intermash")
     lay = rep.layout
@@ -176,7 +281,12 @@ def test_layout_names_slices_and_roles():
     assert rep.floats_per_grasp() == 128 * 48
     import json
 
-    json.dumps(lay.to_json())
+    from intermash_core.interfaces import TokenLayout
+
+    d = json.loads(json.dumps(lay.to_json()))
+    assert d["dim"] == 48 and d["n_tokens"] == 128 and len(d["groups"]) == 7
+    assert TokenLayout.from_json(d) == lay
+    np.testing.assert_allclose(np.array(d["positions"]), rep.anchors.numpy(), rtol=0, atol=1e-15)
 
 
 def test_failed_grasps_are_reported_with_index_and_loss():
@@ -189,24 +299,72 @@ def test_failed_grasps_are_reported_with_index_and_loss():
 def test_token_stats_normalise_and_round_trip(tmp_path):
     from intermash_core.tokens import TokenStats
 
-    t = torch.randn(10, 128, 48, dtype=torch.float64) * 3 + 1
+    g = torch.Generator().manual_seed(0)
+    t = torch.randn(10, 128, 48, dtype=torch.float64, generator=g) * 3 + 1
     s = TokenStats.fit(t)
     n = s.normalize(t)
-    assert abs(float(n.mean())) < 1e-6 and abs(float(n.std()) - 1) < 0.05
+    flat = n.reshape(-1, 48)  # every channel on its own has mean 0 and std 1
+    torch.testing.assert_close(flat.mean(0), torch.zeros(48, dtype=torch.float64), rtol=0, atol=1e-12)
+    torch.testing.assert_close(flat.std(0), torch.ones(48, dtype=torch.float64), rtol=0, atol=1e-12)
     torch.testing.assert_close(s.denormalize(n), t)
+    # per channel: scaling one channel by 1000 changes neither the others' statistics nor their normalised
+    # values (a global mean/std would change all of them), and that channel's normalised values stay the same
+    t2 = t.clone()
+    t2[..., 7] = t2[..., 7] * 1000 + 5
+    s2 = TokenStats.fit(t2)
+    n2 = s2.normalize(t2)
+    others = [c for c in range(48) if c != 7]
+    assert s2.mean[7] == pytest.approx(1000 * s.mean[7] + 5) and s2.std[7] == pytest.approx(1000 * s.std[7])
+    assert [s2.mean[c] for c in others] == [s.mean[c] for c in others]
+    assert [s2.std[c] for c in others] == [s.std[c] for c in others]
+    torch.testing.assert_close(n2[..., others], n[..., others], rtol=0, atol=1e-12)
+    torch.testing.assert_close(n2[..., 7], n[..., 7], rtol=0, atol=1e-9)
     s.save(tmp_path / "stats.json")
     assert TokenStats.load(tmp_path / "stats.json") == s
 
 
 @pytest.mark.parametrize("name", ["human", "allegro"])
 def test_template_tokens(name):
+    """Template tokens decode onto the template hand in its canonical frame, each patch onto its own region.
+
+    Measured (64 decoded points per patch vs the 192 template points of each patch): per-patch L1 Chamfer
+    3.1 mm (human) / 4.4 mm (allegro) mean, 6.0 / 7.6 mm max; decoded points 1.5 / 2.1 mm from the surface on
+    average. A patch compared with its neighbour's points (anchor order shifted by one): 185 / 276 mm.
+    """
+    from intermash_mash.patches import decode_patches, patch_grid
+
     rep = create("representations", "intermash")
-    t = rep.template_tokens(create("hands", name, {"dtype": "float64"}))
+    h = create("hands", name, {"dtype": "float64"})
+    t = rep.template_tokens(h)
     assert t.shape == (128, 22) and torch.isfinite(t).all()
+    c, _, _ = rep.correspondence(h)
+    T = torch.as_tensor(c.canonical)[None]
+    truth = rep.hand_patch_points(h, h.template_q[None], T)[0]  # (128, K, 3) each anchor's template points
+    u, phi = patch_grid(64, dtype=torch.float64)
+    dec = decode_patches(t, rep.anchors, u, phi, rep.spec)  # (128, 64, 3)
+    d = torch.cdist(dec, truth)
+    cd = d.min(2).values.mean(1) + d.min(1).values.mean(1)  # (128,) per-patch L1 Chamfer
+    assert cd.mean() < 0.006 and cd.max() < 0.012, (cd.mean(), cd.max())
+    surface = h.surface_points(h.template_q[None], h.surface_samples(8192, seed=5), T)[0]
+    to_surface = torch.cdist(dec.reshape(-1, 3), surface).min(1).values
+    assert to_surface.mean() < 0.003 and to_surface.quantile(0.95) < 0.006, to_surface.mean()
 
 
 def test_hand_patches_png(tmp_path, capsys):
+    import matplotlib.image as mpimg
+
     from intermash_core.cli import main
+    from intermash_mash.cli import anchor_colours
 
     assert main(["hand", "patches", "barrett", "allegro", "--png", str(tmp_path / "p.png")]) == 0
-    assert (tmp_path / "p.png").stat().st_size > 10000
+    rgb = mpimg.imread(tmp_path / "p.png")[..., :3]
+    assert rgb.shape == (506, 924, 3)  # figsize (4.2 x 2 hands, 4.6) in at 110 dpi
+    cols = anchor_colours(create("representations", "intermash").anchors.numpy())  # (128, 3)
+    for k, panel in enumerate((rgb[:, :462], rgb[:, 462:])):  # one hand per half
+        px = panel.reshape(-1, 3).astype(np.float64)
+        drawn = (px < 0.98).any(1)  # not the white background (measured: 27k / 36k pixels)
+        d = np.linalg.norm(px[:, None] - cols[None], axis=-1)  # (pixels, 128)
+        exact = d.min(1) < 0.02  # a patch's own colour, not blended with the background
+        anchors_seen = np.unique(d.argmin(1)[exact])  # measured: 122 / 126 of 128
+        assert drawn.sum() > 10000 and exact.sum() > 2000, (k, drawn.sum(), exact.sum())
+        assert len(anchors_seen) >= 100, (k, len(anchors_seen))

@@ -31,6 +31,8 @@ from .common import base_to_root, load_pt, require, root_to_base
 __all__ = ["CmapConfig", "DROFormat", "MultiDexFormat", "CmapFormat"]
 
 MAPPING = Path(__file__).resolve().parents[1] / "mappings" / "dro.yaml"
+#: points of GenDexGrasp's object point clouds: a contact map has one value per point
+CMAP_POINTS = 2048
 
 
 @dataclasses.dataclass
@@ -42,6 +44,7 @@ class CmapConfig:
 
 
 class _CmapBase(GraspFormat):
+    suffix = ".pt"  # write() makes one file
     table_key = "robots"
     rot = "euler"  # or "rot6d"
     with_cmap = False
@@ -84,13 +87,20 @@ class _CmapBase(GraspFormat):
         robot = row[off + 2] if len(row) > off + 2 else None
         cmap = row[0] if self.with_cmap else None
         if cmap is not None:
+            require(torch.is_tensor(cmap), path, f"metadata[{i}][0] (cmap)", "must be a tensor")
             require(
-                torch.is_tensor(cmap) and cmap.numel() > 0,
+                cmap.numel() == CMAP_POINTS,
                 path,
                 f"metadata[{i}][0] (cmap)",
-                "must be a tensor",
+                f"has {cmap.numel()} values (shape {tuple(cmap.shape)}); a contact map has one per object point "
+                f"({CMAP_POINTS}, 1)",
             )
-        return q.double().numpy(), obj, robot, cmap
+            require(
+                bool(torch.isfinite(cmap).all()), path, f"metadata[{i}][0] (cmap)", "has non-finite values"
+            )
+        q_np = q.double().numpy()
+        require(bool(np.isfinite(q_np).all()), path, f"metadata[{i}][{off}] (q)", "has non-finite values")
+        return q_np, obj, robot, cmap
 
     def read(self, path: Path, **options) -> list[GraspBatch]:
         path = Path(path)
@@ -110,7 +120,7 @@ class _CmapBase(GraspFormat):
             for i, row in enumerate(meta):
                 q, obj, robot, cmap = self._parse_row(f, i, row)
                 robot = robot or default_robot or f.stem
-                rows.append((q, obj, str(robot), cmap, f))
+                rows.append((q, obj, str(robot), cmap, f, i))
         if not rows:
             raise DataFormatError(f"{path}: no grasps in 'metadata'")
         out = []
@@ -119,10 +129,10 @@ class _CmapBase(GraspFormat):
             hand, base_link = self._hand(robot, options.get("hand"))
             J = len(hand.joint_names)
             head = 6 if self.rot == "euler" else 9
-            for q, _, _, _, f in sel:
+            for q, _, _, _, f, i in sel:
                 if len(q) != head + J:
                     raise DataFormatError(
-                        f"{f}: q of robot {robot!r} has {len(q)} entries, expected {head} + {J} "
+                        f"{f}: metadata[{i}]: q of robot {robot!r} has {len(q)} entries, expected {head} + {J} "
                         f"(hand {hand.name!r})"
                     )
             Q = np.stack([r[0] for r in sel])
@@ -131,7 +141,20 @@ class _CmapBase(GraspFormat):
             if self.rot == "euler":
                 base[:, :3, :3] = Rotation.from_euler("XYZ", Q[:, 3:6]).as_matrix()
             else:
-                # rot6d = the first two columns of R, column after column (the datasets' convention)
+                # rot6d = the first two columns of R, column after column (the datasets' convention); a zero or
+                # degenerate pair has no rotation (Gram-Schmidt would make it all zeros): refuse the row
+                a, b = Q[:, 3:6], Q[:, 6:9]
+                na, nb = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
+                cross = np.linalg.norm(np.cross(a, b), axis=1)
+                bad = np.where((na < 1e-6) | (nb < 1e-6) | (cross < 1e-6 * np.maximum(na * nb, 1e-12)))[0]
+                if len(bad):
+                    k = int(bad[0])
+                    off = 1 if self.with_cmap else 0
+                    raise DataFormatError(
+                        f"{sel[k][4]}: field 'metadata[{sel[k][5]}][{off}] (q)': its 6-D rotation (entries 3:9) "
+                        f"{np.round(Q[k, 3:9], 6).tolist()} is zero or has parallel columns, so it is no rotation "
+                        f"({len(bad)} such rows); fix or drop those rows"
+                    )
                 base[:, :3, :3] = rot6d_to_matrix(torch.as_tensor(Q[:, 3:9])).numpy()
             joints = Q[:, head:]
             lo, hi = hand.lower.numpy(), hand.upper.numpy()
@@ -173,6 +196,8 @@ class _CmapBase(GraspFormat):
         from intermash_core.files import atomic_write_bytes
 
         path = Path(path)
+        if path.is_dir():  # a folder gets a file named after the format inside it
+            path = path / f"{self.name}{self.suffix}"
         meta, info = [], {}
         for b in batches:
             robot = b.meta.get("source_robot") or next(

@@ -37,6 +37,7 @@ class DexGraspNetFormat(GraspFormat):
     name = "dexgraspnet"
     description = "DexGraspNet .npy (pickled dicts; read with a restricted unpickler)"
     pickled = True
+    suffix = None  # write() makes a folder (one .npy per object)
 
     def __init__(self, cfg: DexGraspNetConfig | None = None):
         self.cfg = cfg or DexGraspNetConfig()

@@ -37,6 +37,7 @@ class GrabFormat(GraspFormat):
     name = "grab"
     description = "GRAB-style MANO parameters .npz (global_orient, hand_pose, transl, betas, object_name)"
     pickled = False
+    suffix = ".npz"  # write() makes one file
 
     def __init__(self, cfg: GrabConfig | None = None):
         self.cfg = cfg or GrabConfig()
@@ -118,4 +119,7 @@ class GrabFormat(GraspFormat):
             object_name=np.asarray(b.object_ids),
             object_scale=b.object_scales,
         )
-        return atomic_write_bytes(Path(path), buf.getvalue())
+        path = Path(path)
+        if path.is_dir():  # a folder gets a file named after the format inside it
+            path = path / f"{self.name}{self.suffix}"
+        return atomic_write_bytes(path, buf.getvalue())
