@@ -36,7 +36,8 @@ def point_triangle_distance(points: torch.Tensor, tris: torch.Tensor, chunk: int
 
     Candidate triangles are pruned exactly with bounding spheres: a triangle with centre c and radius r is at
     least ``|p - c| - r`` away, so only the ``k`` triangles with the smallest such bound are tested, and a point
-    whose best exact distance exceeds the next bound is re-tested against every triangle.
+    whose best exact distance exceeds the next bound is re-tested against 8x as many (until none is left or
+    every triangle was tested): the result is exact.
 
     Parameters
     ----------
@@ -65,30 +66,33 @@ def point_triangle_distance(points: torch.Tensor, tris: torch.Tensor, chunk: int
     for s in range(0, len(points), chunk):
         p = points[s : s + chunk]  # (n, 3)
         lb = torch.cdist(p, centre) - radius  # (n, F) lower bounds
-        lbk, idx = torch.topk(lb, k + 1 if k < F else k, dim=1, largest=False)
-        cand = idx[:, :k]  # (n, k)
-        t = tris[cand]  # (n, k, 3, 3)
-        cp = _closest_on_triangles(
-            p[:, None], t[:, :, 0], t[:, :, 1], t[:, :, 2], t[:, :, 1] - t[:, :, 0], t[:, :, 2] - t[:, :, 0]
-        )
-        d2 = ((cp - p[:, None]) ** 2).sum(-1)  # (n, k)
-        j = d2.argmin(1)
-        d = d2.gather(1, j[:, None])[:, 0].clamp_min(0).sqrt()
-        c = cp[torch.arange(len(j)), j]
-        f = cand.gather(1, j[:, None])[:, 0]
-        if k < F:
-            redo = torch.where(d > lbk[:, k])[0]  # a pruned triangle might be nearer: test all of them
-            a, b, cc = tris[:, 0], tris[:, 1], tris[:, 2]
-            step = max(1, 65536 // F)
-            for r0 in range(0, len(redo), step):
-                ids = redo[r0 : r0 + step]
+        d = torch.full((len(p),), float("inf"), dtype=p.dtype, device=p.device)
+        c = torch.zeros_like(p)
+        f = torch.zeros(len(p), dtype=torch.long, device=p.device)
+        todo = torch.arange(len(p), device=p.device)
+        kk = k
+        while len(todo):
+            # test the kk triangles of smallest bound; a point whose best exact distance exceeds the next bound
+            # might have a nearer pruned triangle: test it again with 8x as many (exact, ends at kk = F)
+            lbk, idx = torch.topk(lb[todo], min(kk + 1, F), dim=1, largest=False)
+            cand = idx[:, :kk]  # (m, kk)
+            step = max(1, 262144 // kk)
+            for r0 in range(0, len(todo), step):
+                ids = todo[r0 : r0 + step]
+                t = tris[cand[r0 : r0 + step]]  # (m, kk, 3, 3)
                 pr = p[ids][:, None]  # (m, 1, 3)
-                cpa = _closest_on_triangles(pr, a, b, cc, b - a, cc - a)  # (m, F, 3)
-                dd = ((cpa - pr) ** 2).sum(-1)
-                m = dd.argmin(1)
-                d[ids] = dd.gather(1, m[:, None])[:, 0].clamp_min(0).sqrt()
-                c[ids] = cpa[torch.arange(len(ids)), m]
-                f[ids] = m
+                cp = _closest_on_triangles(
+                    pr, t[:, :, 0], t[:, :, 1], t[:, :, 2], t[:, :, 1] - t[:, :, 0], t[:, :, 2] - t[:, :, 0]
+                )
+                d2 = ((cp - pr) ** 2).sum(-1)  # (m, kk)
+                j = d2.argmin(1)
+                d[ids] = d2.gather(1, j[:, None])[:, 0].clamp_min(0).sqrt()
+                c[ids] = cp[torch.arange(len(j)), j]
+                f[ids] = cand[r0 : r0 + step].gather(1, j[:, None])[:, 0]
+            if kk >= F:
+                break
+            todo = todo[d[todo] > lbk[:, kk]]
+            kk = min(F, 8 * kk)
         out_d.append(d)
         out_c.append(c)
         out_f.append(f)

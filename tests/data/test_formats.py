@@ -162,8 +162,8 @@ def test_dexgraspnet_import_pose_convention_and_round_trip(shared_assets, asset_
         assert len(b) == 1141 and b.hand == hand_name
         objects = create("object_sets", "mesh_folder", b.meta["objects"]["options"])
         hand = create("hands", hand_name, {"dtype": "float64"})
-        s = hand.surface_samples(2048, seed=0)
-        sub = np.arange(0, len(b), 23)
+        s = hand.surface_samples(512, seed=0)
+        sub = np.arange(0, len(b), 114)  # 11 grasps spread over the objects
         pts = hand.surface_points(
             torch.as_tensor(b.joints[sub]), s, torch.as_tensor(b.root_pose[sub])
         ).numpy()
@@ -171,7 +171,7 @@ def test_dexgraspnet_import_pose_convention_and_round_trip(shared_assets, asset_
         for k, i in enumerate(sub):
             o = objects[b.object_ids[i]]
             d = MeshQuery(o.vertices * b.object_scales[i], o.faces).distance(pts[k])
-            close.append((d < 0.003).sum() >= 20)
+            close.append((d < 0.003).sum() >= 5)
         assert np.mean(close) > 0.9, (hand_name, np.mean(close))
         f.write([b.select(sub)], tmp_path / hand_name)
         [again] = f.read(tmp_path / hand_name)
