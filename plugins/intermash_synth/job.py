@@ -300,8 +300,10 @@ def merge_results(cfg: SynthJobConfig, out: Path, recheck: bool = True, skipped:
     n_acc = sum(len(a) for a in accepted)
     merged = GraspBatch.concatenate(accepted) if accepted else None
     after = None
+    # the accepted file always exists (empty when nothing was accepted), so a finished run can be packed
+    if merged is not None or raws:
+        save_grasps(out / "grasps.grasps.safetensors", merged if merged is not None else raws[0].select([]))
     if merged is not None:
-        save_grasps(out / "grasps.grasps.safetensors", merged)
         if recheck:
             objects = resolve_object_set(None, merged.meta)
             h64 = create("hands", cfg.hand, {"dtype": "float64"})

@@ -21,7 +21,7 @@ def packed(tmp_path_factory):
     for hand in ("barrett", "allegro"):
         cfg = SynthJobConfig(
             hand=hand, per_object=3, max_objects=2, workers=0, batch_objects=2, recheck=False,
-            synthesis=SynthesisConfig(iterations=40),
+            synthesis=SynthesisConfig(iterations=200),
         )  # fmt: skip
         run_synthesis(cfg, root / "runs" / hand)
         runs.append(root / "runs" / hand)

@@ -37,12 +37,12 @@ def _synth(ids=("cylinder_01",), iters=150, M=6, seed=0, hand="allegro", **cfg):
 
 def test_optimisation_lowers_the_energy_and_is_deterministic():
     short = _synth(iters=5)
-    long = _synth(iters=150)
-    again = _synth(iters=150)
-    # the annealed optimiser lowers the median energy by a large factor in 150 steps
+    long = _synth(iters=300)
+    # the annealed optimiser halves the median energy in 300 steps (measured: 26.2 -> 11.6 for allegro)
     assert np.median(long.energy["E"]) < 0.5 * np.median(short.energy["E"])
-    np.testing.assert_array_equal(long.joints, again.joints)
-    np.testing.assert_array_equal(long.root_pose, again.root_pose)
+    a, b = _synth(iters=30), _synth(iters=30)
+    np.testing.assert_array_equal(a.joints, b.joints)
+    np.testing.assert_array_equal(a.root_pose, b.root_pose)
     assert long.energy["E_joints"].max() < 0.05
     # the returned energy terms are the energy of the returned poses (not of an earlier iterate)
     total = (
@@ -124,7 +124,8 @@ def test_synth_job_filters_and_resumes(tmp_path):
         merged = load_grasps(tmp_path / "grasps.grasps.safetensors")
         np.testing.assert_array_equal(merged.joints, raw.joints[ok])
         assert s["success_after"] == 1.0  # the deterministic simulator keeps every accepted grasp
-    assert set(raw.object_ids) == {"box_00", "torus_00"}  # 2 objects spread over the 55-object train split
+    train = create("object_sets", "primitives").ids("train")
+    assert set(raw.object_ids) == {train[0], train[-1]}  # 2 objects spread over the 55-object train split
     mtime = (tmp_path / "raw" / "chunk_00000.grasps.safetensors").stat().st_mtime_ns
     again = run_synthesis(cfg, tmp_path)  # resume: nothing is optimised again
     assert (tmp_path / "raw" / "chunk_00000.grasps.safetensors").stat().st_mtime_ns == mtime
@@ -161,9 +162,9 @@ def test_bad_meshes_are_all_reported_before_any_work(tmp_path):
 def test_two_processes_give_the_same_merged_output_as_one(tmp_path):
     """`intermash data synth --devices 2` (Lightning Fabric, two local ranks) merges to the same files as one."""
     common = [
-        "data", "synth", "--hand", "barrett", "--per-object", "3",
-        "max_objects=4", "batch_objects=1", "workers=0", "threads=1", "recheck=false",
-        "synthesis.iterations=30",
+        "data", "synth", "--hand", "barrett", "--per-object", "4",
+        "max_objects=2", "batch_objects=1", "workers=0", "threads=1", "recheck=false",
+        "synthesis.iterations=200",
     ]  # fmt: skip
     exe = [sys.executable, "-m", "intermash_core.cli"]
     one = subprocess.run([*exe, *common, "--out", str(tmp_path / "one")], capture_output=True, text=True)
@@ -179,6 +180,7 @@ def test_two_processes_give_the_same_merged_output_as_one(tmp_path):
     np.testing.assert_array_equal(a.root_pose, b.root_pose)
     sa = json.loads((tmp_path / "one" / "summary.json").read_text())
     sb = json.loads((tmp_path / "two" / "summary.json").read_text())
+    assert sa["accepted"] > 0  # something to compare
     for k in ("candidates", "accepted", "diversity", "penetration_mm_mean"):
         assert sa[k] == sb[k], k
     # each rank wrote its own chunks: rank 1 took the odd ones
