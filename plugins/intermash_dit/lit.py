@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import datetime
 import math
 from pathlib import Path
 
@@ -53,6 +54,7 @@ class TrainConfig:
     sampling: SamplingConfig = dataclasses.field(default_factory=SamplingConfig)
     batch_size: int = 64
     max_steps: int = 2000
+    max_minutes: float = 0.0  # also stop after this many minutes of training (0: no time limit)
     lr: float = 1e-3  # AdamW
     muon_lr: float = 0.02  # Muon (2-D block weights)
     muon: bool = True  # False: AdamW for everything
@@ -87,6 +89,7 @@ class TrainConfig:
             ),
             ("batch_size", self.batch_size >= 1, "must be >= 1"),
             ("max_steps", self.max_steps >= 1, "must be >= 1"),
+            ("max_minutes", self.max_minutes >= 0, "must be >= 0 (0: no time limit)"),
             ("preset", self.preset in ("tiny", "cpu", "base"), "must be tiny, cpu or base"),
             ("ema_decay", 0 <= self.ema_decay < 1, "must be in [0, 1)"),
             ("sampling.sampler", self.sampling.sampler in ("ddim", "ddpm"), "must be ddim or ddpm"),
@@ -434,6 +437,7 @@ def train(cfg: TrainConfig, resolved=None) -> dict:
     )
     trainer = L.Trainer(
         max_steps=cfg.max_steps,
+        max_time=datetime.timedelta(minutes=cfg.max_minutes) if cfg.max_minutes else None,
         accelerator=cfg.accelerator,
         devices=cfg.devices,
         num_nodes=cfg.num_nodes,

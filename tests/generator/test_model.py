@@ -27,7 +27,8 @@ from intermash_dit.model import (
     template_slices,
 )
 
-TINY = PRESETS["tiny"]
+# the tiny preset with NEA on cross-attention too (the presets leave it off for speed; the tests cover both)
+TINY = dataclasses.replace(PRESETS["tiny"], nea_cross=True)
 
 
 @pytest.fixture(autouse=True)
