@@ -1,41 +1,66 @@
-"""The quickstart pipeline end to end on a tiny config: every stage runs, the report is complete, reruns resume."""
+"""The quickstart end to end on a tiny config: tokens, fine-tuning, sampling + IK + dro, pictures, report."""
 
 from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
+
+from intermash_core.dataset import default_dataset
 
 
 @pytest.mark.sapien
 def test_quickstart_tiny_runs_every_stage_and_resumes(tmp_path):
+    from intermash_core import load_grasps
     from intermash_core.config import load_config
-    from intermash_pipeline.quickstart import QuickstartConfig, run_quickstart
+    from intermash_pipeline.quickstart import QuickstartConfig, default_checkpoint, run_quickstart
 
+    if not (default_dataset() / "manifest.json").is_file() or not default_checkpoint().is_file():
+        pytest.skip(
+            f"the shipped dataset ({default_dataset()}) or checkpoint ({default_checkpoint()}) is not built"
+        )
     cfg, _ = load_config(
         QuickstartConfig,
         [],
         [
             f"out={tmp_path}",
-            "hands=[barrett]",
-            "synth.hand=barrett",
-            "synth.max_objects=1",
-            "synth.per_object=6",
-            "synth.workers=0",
-            "synth.synthesis.iterations=400",
+            "grasps_per_hand=16",
+            "finetune_steps=2",
+            "samples=2",
+            "test_objects=2",
+            "sample_steps=4",
+            "workers=0",
         ],
     )
     messages = []
     report = run_quickstart(cfg, progress=messages.append)
     st = report["stages"]
-    assert list(st) == ["hands", "synth", "encode", "ik", "eval_ik"]
-    assert st["synth"]["result"]["candidates"] == 6 and st["synth"]["result"]["accepted"] >= 1
-    assert st["encode"]["result"]["tokens"] == st["synth"]["result"]["accepted"]
-    assert 0 < st["encode"]["result"]["hand_cd_l1_mm"] < 10
-    assert st["ik"]["result"]["success_rate"] == 1.0 and st["ik"]["result"]["residual_mm_mean"] < 15
-    assert 0.0 <= st["eval_ik"]["result"]["success_rate"] <= 1.0
-    assert json.loads((tmp_path / "report.json").read_text()) == report
-    assert (tmp_path / "ik.grasps.safetensors").is_file() and (tmp_path / "tokens" / "index.json").is_file()
+    assert list(st) == ["tokens", "finetune", "sample", "pictures"]
+    assert st["tokens"]["result"]["tokens"] == {"allegro": 16, "barrett": 16}
+    for h in ("allegro", "barrett"):
+        r = st["sample"]["result"][h]
+        g = load_grasps(tmp_path / "samples" / f"{h}.grasps.safetensors")
+        rows = [
+            json.loads(x)
+            for x in (tmp_path / "samples" / f"{h}.eval_dro" / "results.jsonl").read_text().splitlines()
+        ]
+        assert r["grasps"] == len(g) == len(rows) == 4 and g.hand == h
+        assert r["eval"]["success_rate"] == np.mean([bool(x["success"]) for x in rows])
+    # pictures: PNGs that show the hand (blue) and the object (green)
+    from PIL import Image
+
+    pics = st["pictures"]["result"]
+    assert pics, "no pictures"
+    for rel in pics.values():
+        im = np.asarray(Image.open(tmp_path / rel).convert("RGB")).astype(int)
+        blue = ((im[..., 2] > 120) & (im[..., 2] > im[..., 0] + 40)).sum()
+        green = ((im[..., 1] > 110) & (im[..., 1] > im[..., 0] + 30) & (im[..., 1] > im[..., 2] + 10)).sum()
+        assert blue > 500 and green > 200, (rel, blue, green)
+    md = (tmp_path / "report.md").read_text()
+    assert "| allegro |" in md and "| barrett |" in md and ".png" in md
+    html = (tmp_path / "report.html").read_text()
+    assert html.count("data:image/png;base64,") == len(pics)
     messages.clear()
     again = run_quickstart(cfg, progress=messages.append)  # everything was done: nothing runs again
     assert again == report and all("done earlier" in m for m in messages)

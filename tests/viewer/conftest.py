@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,21 +10,12 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 
-# Until pyproject.toml lists the plugin (entry point `viewer`), register it in-process.
-try:
-    import intermash_viewer.plugin  # noqa: F401
-except ImportError:  # pragma: no cover - the editable install does not map plugins/intermash_viewer yet
-    sys.path.insert(0, str(REPO / "plugins"))
-    import intermash_viewer.plugin  # noqa: F401
-
 
 def register_viewer() -> None:
-    """Make sure the ``viewer`` plugin is registered (also after a test reset the plugin manager)."""
+    """The ``viewer`` plugin is loaded through its entry point like every project plugin (nothing to do)."""
     from intermash_core.plugins import get_plugin_manager
 
-    pm = get_plugin_manager()
-    if not pm.is_registered(intermash_viewer.plugin) and pm.get_plugin("viewer") is None:
-        pm.register(intermash_viewer.plugin, name="viewer")
+    assert get_plugin_manager().get_plugin("viewer") is not None, "the viewer entry point is not installed"
 
 
 @pytest.fixture

@@ -1,0 +1,132 @@
+#!/usr/bin/env python
+"""Generator speed: samples per second (DDPM / DDIM, with and without physics guidance), end-to-end seconds per
+grasp (sample + IK), peak memory.
+
+    python bench/generator.py [--ckpt CKPT] [--batch 64] [--hand allegro] [--json PATH]
+
+``--ckpt`` defaults to the shipped checkpoint (data/checkpoints/intermash-dit-cpu/model.ckpt). Conditions are the
+built-in test objects; one object's condition is repeated to fill the batch. Samples per second is the batch
+size divided by the wall time of one ``Generator.sample`` call (condition encoding included); end-to-end adds
+the ``patch`` IK of the batch. Peak memory is the process's resident-set growth during the call (CPU) or
+``torch.cuda.max_memory_allocated`` (GPU).
+
+JSON layout: ``{"rows": [{"sampler", "guidance", "batch", "steps", "samples_per_s",
+"end_to_end_seconds_per_grasp", "peak_memory_mb"}], "machine": {...}}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import resource
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import machine, print_table, write_json  # noqa: E402
+
+COLUMNS = [
+    "sampler",
+    "guidance",
+    "batch",
+    "steps",
+    "samples_per_s",
+    "end_to_end_seconds_per_grasp",
+    "peak_memory_mb",
+]
+
+
+def _rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def main(argv=None) -> int:
+    import numpy as np
+    import torch
+
+    from intermash_core import create
+    from intermash_core.interfaces import resolve_object_set
+    from intermash_dit.generator import DiTGenerator, centres
+    from intermash_dit.physics import ObjectFields, PhysicsConfig, PhysicsLoss
+    from intermash_dit.pipeline import hand_template
+    from intermash_pipeline.quickstart import default_checkpoint
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--ckpt", type=Path, default=default_checkpoint())
+    ap.add_argument("--batch", type=int, default=64)
+    ap.add_argument("--hand", default="allegro")
+    ap.add_argument("--ddim-steps", type=int, default=0, help="default: the checkpoint's")
+    ap.add_argument("--ddpm-steps", type=int, default=1000)
+    ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+
+    gen = DiTGenerator.from_checkpoint(args.ckpt).to(args.device)
+    rep = gen.representation
+    objects = resolve_object_set("primitives")
+    oid = objects.ids("test")[0]
+    cond = rep.condition_tokens(objects[oid]).float()[None]  # (1, n, Dc)
+    hand = create("hands", args.hand, {"dtype": "float32", "device": args.device})
+    tpl, _ = hand_template(gen, create("hands", args.hand, {"dtype": "float64"}))
+    gcfg = PhysicsConfig(**gen.config.get("guidance_physics", {}))
+    fields = ObjectFields(objects, [oid], gcfg.sdf_resolution)
+    phys = PhysicsLoss(rep, gcfg)
+    tc = centres(rep, gen.codec.template_tokens(tpl[None]), "hand").double()
+    sdf = fields.stack([oid] * args.batch, device=args.device, dtype=torch.float64)
+
+    def guidance(raw):
+        return phys(raw.double(), sdf, tc.expand(raw.shape[0], -1, -1).to(sdf.values.device)).float()
+
+    ik = create("ik_solvers", "patch", {"device": args.device, "batch_size": args.batch})
+    ddim_steps = args.ddim_steps or gen.sampling.steps
+    rows = []
+    configs = [
+        ("ddim", False, ddim_steps),
+        ("ddim", True, ddim_steps),
+        ("ddpm", False, args.ddpm_steps),
+        ("ddpm", True, args.ddpm_steps),
+    ]
+    # warm-up (first-call allocations, lazily built caches)
+    s0 = dataclasses.replace(gen.sampling, sampler="ddim", steps=2, guidance=False)
+    gen.sample(cond, tpl, 2, torch.Generator().manual_seed(0), sampling=s0)
+    for sampler, guided, steps in configs:
+        s = dataclasses.replace(gen.sampling, sampler=sampler, steps=steps, guidance=guided)
+        if args.device.startswith("cuda"):
+            torch.cuda.reset_peak_memory_stats()
+        rss0 = _rss_mb()
+        t = time.perf_counter()
+        tokens = gen.sample(cond, tpl, args.batch, torch.Generator().manual_seed(1), sampling=s,
+                            guidance_loss=guidance if guided else None)[0]  # fmt: skip
+        t_sample = time.perf_counter() - t
+        t = time.perf_counter()
+        ik.solve(hand, rep, tokens.double(), [oid] * args.batch, np.ones(args.batch))
+        t_ik = time.perf_counter() - t
+        mem = (
+            (torch.cuda.max_memory_allocated() / 2**20)
+            if args.device.startswith("cuda")
+            else _rss_mb() - rss0
+        )
+        rows.append(
+            {
+                "sampler": sampler,
+                "guidance": guided,
+                "batch": args.batch,
+                "steps": steps,
+                "samples_per_s": args.batch / t_sample,
+                "end_to_end_seconds_per_grasp": (t_sample + t_ik) / args.batch,
+                "ik_seconds_per_grasp": t_ik / args.batch,
+                "peak_memory_mb": mem,
+            }
+        )
+        print_table(rows[-1:], COLUMNS, f"{sampler} guidance={guided}")
+    print_table(
+        rows, COLUMNS, f"Generator ({args.ckpt.name}, {args.hand}, {machine()['cpu']}, device {args.device})"
+    )
+    write_json(args.json, rows, checkpoint=str(args.ckpt))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
