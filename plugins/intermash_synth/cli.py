@@ -33,7 +33,7 @@ def add_commands(subparsers) -> None:
     )
     p.add_argument("runs", nargs="+", type=Path, help="synthesis output folders")
     p.add_argument("--name", required=True, help="dataset name, e.g. intermash-synth-v1")
-    p.add_argument("--version", type=int, default=1)
+    p.add_argument("--version", dest="dataset_version", type=int, default=1, help="dataset version number")
     p.add_argument("--out", type=Path, required=True, help="dataset folder (replaced when the pack succeeds)")
     p.add_argument(
         "--synthesis-commit", default=None, help="commit the runs were made with (if they lack job.json's)"
@@ -84,7 +84,7 @@ def _cmd_synth(args) -> int:
 def _cmd_pack(args) -> int:
     from .pack import pack_dataset
 
-    hands = pack_dataset(args.runs, args.out, args.name, args.version, args.synthesis_commit)
+    hands = pack_dataset(args.runs, args.out, args.name, args.dataset_version, args.synthesis_commit)
     for h, e in hands.items():
         print(f"{h}: {e['accepted']} accepted of {e['candidates']} candidates on {e['objects']} objects")
     print(f"dataset: {args.out}")

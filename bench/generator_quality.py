@@ -1,0 +1,193 @@
+"""Generator quality on the built-in test objects (never seen in training), against the baselines.
+
+    python bench/generator_quality.py --ckpt runs/train/cpu/model.ckpt [--hands allegro,barrett,shadow]
+        [--samples 16] [--out runs/generator_quality] [--rows trained,guided,untrained,random,synth]
+
+For each hand, ``--samples`` grasps per test object of the ``primitives`` set (11 objects), all simulated under
+``dro`` (the figures of docs/evaluation.md: success rate, Suc.6, Suc.1, penetration, joint diversity):
+
+* ``trained``: the checkpoint, DDIM (its sampling config), patch IK;
+* ``guided``: the same with physics-guided sampling;
+* ``untrained``: the same architecture and config with freshly initialised weights (seed 0);
+* ``random``: random valid hand poses near the object (the synthesizer's initialisation: palm towards the object
+  from a random direction 1-4 cm off its hull, joints at the recipe's initial pose plus noise, within limits;
+  no optimisation);
+* ``synth``: the optimisation synthesizer (``intermash data synth``, the hand's recipe in
+  ``data/recipes/intermash-synth-v1``) with its iterations cut so that it spends the trained generator's seconds
+  per grasp (measured in this run).
+
+Every row is written to ``OUT/<hand>/<row>.json`` when done (a rerun skips finished rows), the table to
+``OUT/table.md`` and ``OUT/table.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from common import print_table, write_json
+
+ROOT = Path(__file__).resolve().parents[1]
+COLUMNS = [
+    "hand",
+    "row",
+    "n",
+    "success_rate",
+    "suc6",
+    "suc1",
+    "penetration_mm_mean",
+    "diversity",
+    "s_per_grasp",
+]
+
+
+def _evaluate(hand_name, grasps, objects, out_dir, workers):
+    from intermash_core import create
+
+    hand = create("hands", hand_name, {"dtype": "float64"})
+    with create("evaluators", "sapien", {"protocol": "dro", "workers": workers, "seed": 0}) as ev:
+        return ev.evaluate(hand, grasps, objects, out_dir=out_dir).summary
+
+
+def _generator_row(gen, hand, objects, ids, n, seed, guidance, out_dir, workers):
+    import dataclasses
+
+    from intermash_core import save_grasps
+    from intermash_dit.pipeline import sample_grasps
+
+    sampling = dataclasses.replace(gen.sampling, guidance=guidance)
+    res = sample_grasps(gen, hand, objects, ids, n, seed=seed, sampling=sampling)
+    save_grasps(out_dir / "grasps.grasps.safetensors", res.grasps)
+    s = _evaluate(hand, res.grasps, objects, out_dir / "eval", workers)
+    return s, res.seconds["per_grasp"]
+
+
+def _synth_row(hand, n, iterations, out_dir, workers, seed):
+    """The synthesizer on the test split (``iterations=0``: its random initial poses), all candidates evaluated."""
+    import yaml
+
+    from intermash_core import load_grasps
+    from intermash_core.types import GraspBatch, GraspResult
+    from intermash_sapien.metrics import summarize
+    from intermash_sapien.spec import load_spec, spec_hash
+    from intermash_synth.job import SynthJobConfig, run_synthesis
+    from intermash_synth.synthesis import SynthesisConfig
+
+    recipe = yaml.safe_load((ROOT / "data" / "recipes" / "intermash-synth-v1" / f"{hand}.yaml").read_text())
+    syn = {**recipe.get("synthesis", {}), "iterations": int(iterations)}
+    cfg = SynthJobConfig(
+        hand=hand, split="test", per_object=n, seed=seed, workers=workers, threads=1, recheck=False,
+        batch_objects=11, synthesis=SynthesisConfig(**syn),
+    )  # fmt: skip
+    t = time.perf_counter()
+    run_synthesis(cfg, out_dir)
+    wall = time.perf_counter() - t
+    raws, results = [], []
+    for f in sorted((out_dir / "raw").glob("chunk_*.grasps.safetensors")):
+        g = load_grasps(f)
+        rows = [
+            json.loads(x)
+            for x in (out_dir / "eval" / f.name.split(".")[0] / "results.jsonl").read_text().split("\n")
+            if x
+        ]
+        rows = sorted({r["index"]: r for r in rows}.values(), key=lambda r: r["index"])
+        off = sum(len(r) for r in raws)
+        for r in rows:
+            r["index"] += off
+        raws.append(g)
+        results += [GraspResult.from_json(r) for r in rows]
+    grasps = GraspBatch.concatenate(raws)
+    s = summarize(results, grasps, "dro", spec_hash(load_spec("dro")))
+    synth_s = (
+        float(np.sum(grasps.extras["synthesis_seconds"])) if "synthesis_seconds" in grasps.extras else wall
+    )
+    return s, synth_s / len(grasps)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--ckpt", type=Path, required=True)
+    ap.add_argument("--hands", default="allegro,barrett,shadow")
+    ap.add_argument("--samples", type=int, default=16, help="grasps per test object and hand")
+    ap.add_argument("--rows", default="trained,guided,untrained,random,synth")
+    ap.add_argument("--out", type=Path, default=ROOT / "runs" / "generator_quality")
+    ap.add_argument("--workers", type=int, default=2, help="simulation workers")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", default=None, help="also write the rows here")
+    args = ap.parse_args(argv)
+
+    from intermash_core import create
+    from intermash_dit.generator import DiTGenerator
+
+    torch.set_num_threads(1)
+    objects = create("object_sets", "primitives")
+    ids = objects.ids("test")
+    gen = DiTGenerator.from_checkpoint(args.ckpt)
+    table = []
+    for hand in args.hands.split(","):
+        per_grasp = None
+        for row in args.rows.split(","):
+            d = args.out / hand / row
+            done = args.out / hand / f"{row}.json"
+            if done.is_file():
+                r = json.loads(done.read_text())
+            else:
+                d.mkdir(parents=True, exist_ok=True)
+                if row in ("trained", "guided"):
+                    s, spg = _generator_row(
+                        gen, hand, objects, ids, args.samples, args.seed, row == "guided", d, args.workers
+                    )
+                elif row == "untrained":
+                    fresh = DiTGenerator(
+                        gen.layout, gen.stats, gen.config, gen.hands, gen.templates, gen.representation_name,
+                        gen.representation_config,
+                    )  # fmt: skip
+                    s, spg = _generator_row(
+                        fresh, hand, objects, ids, args.samples, args.seed, False, d, args.workers
+                    )
+                elif row == "random":
+                    s, spg = _synth_row(hand, args.samples, 0, d, args.workers, args.seed)
+                elif row == "synth":
+                    if per_grasp is None:
+                        trained = args.out / hand / "trained.json"
+                        if not trained.is_file():
+                            raise SystemExit(
+                                "the synth row needs the trained row first (its seconds per grasp)"
+                            )
+                        per_grasp = json.loads(trained.read_text())["s_per_grasp"]
+                    # calibrate: seconds per candidate-iteration of this hand, from a 20-iteration run
+                    cal = args.out / hand / "synth_calibration"
+                    _, s20 = _synth_row(hand, 2, 20, cal, 0, args.seed + 1)
+                    iters = max(1, int(round(20 * per_grasp / s20)))
+                    s, spg = _synth_row(hand, args.samples, iters, d, args.workers, args.seed)
+                    row = f"synth ({iters} it.)"
+                else:
+                    raise SystemExit(f"unknown row {row!r}")
+                r = {"hand": hand, "row": row, "n": s.n, "success_rate": s.success_rate, "suc6": s.suc6,
+                     "suc1": s.suc1, "penetration_mm_mean": s.penetration_mm_mean, "diversity": s.diversity,
+                     "s_per_grasp": spg}  # fmt: skip
+                from intermash_core.files import atomic_write_json
+
+                atomic_write_json(done, r)
+            if r["row"] == "trained":
+                per_grasp = r["s_per_grasp"]
+            table.append(r)
+            print(json.dumps(r), flush=True)
+    print_table(table, COLUMNS, f"generator quality ({args.ckpt}, {args.samples} per test object, dro)")
+    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    for r in table:
+        lines.append(
+            "| " + " | ".join(f"{r[c]:.3f}" if isinstance(r[c], float) else str(r[c]) for c in COLUMNS) + " |"
+        )
+    (args.out / "table.md").write_text("\n".join(lines) + "\n")
+    write_json(str(args.out / "table.json"), table, checkpoint=str(args.ckpt), samples=args.samples)
+    write_json(args.json, table, checkpoint=str(args.ckpt), samples=args.samples)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
