@@ -19,8 +19,12 @@ pytestmark = pytest.mark.skipif(
     "name", ["single-hand", "cross-embodiment", "human-prior", "representation", "components", "zero-shot"]
 )
 def test_tiny_preset_runs_and_writes_its_table(name, tmp_path, request):
-    if name != "components" and not request.config.getoption("-m") == "slow or not slow":
-        pytest.skip("the default suite runs one design (components); `make test-all` runs all six")
+    if not request.config.getoption("-m") == "slow or not slow":
+        # each design trains, samples and simulates (about 3 minutes on 2 cores for the smallest); the default
+        # suite covers that pipeline once through the quickstart test
+        pytest.skip(
+            "`make test-all` runs the six designs (the quickstart test covers the pipeline by default)"
+        )
     from intermash_pipeline.experiments import EXPERIMENTS, PRESETS, _slug, run_experiment
 
     rows = run_experiment(name, "tiny", tmp_path, progress=lambda m: None)
@@ -41,3 +45,19 @@ def test_tiny_preset_runs_and_writes_its_table(name, tmp_path, request):
     # a rerun resumes: nothing is trained or sampled again, the same table comes back
     again = run_experiment(name, "tiny", tmp_path, progress=lambda m: None)
     assert again == rows
+
+
+def test_unknown_design_or_preset_lists_the_known_ones(tmp_path, capsys):
+    from intermash_core.cli import main
+    from intermash_core.errors import UnknownComponentError
+    from intermash_pipeline.experiments import run_experiment
+
+    with pytest.raises(SystemExit) as e:  # argparse: exit code 2 and the choices
+        main(["experiment", "no-such-design", "--preset", "tiny", "--out", str(tmp_path / "a")])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "no-such-design" in err and "components" in err and "single-hand" in err
+    with pytest.raises(UnknownComponentError, match="huge") as e:
+        run_experiment("components", "huge", tmp_path / "b")
+    assert sorted(e.value.known) == ["cpu", "paper", "tiny"]
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()  # nothing written
