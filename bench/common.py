@@ -73,6 +73,28 @@ def add_data_arguments(ap, grasps: int) -> None:
     ap.add_argument("--grasps", type=int, default=grasps, help="grasps per hand (spread over objects)")
 
 
+ALL_HANDS = ("allegro", "barrett", "shadow", "human")
+
+
+def data_hands(requested: str | None, root: Path) -> list[str]:
+    """The hands to run: ``--hands`` when given, else every built-in hand the data under ``root`` holds (a hand
+    the shipped dataset does not hold yet is skipped with a note)."""
+    import sys
+
+    from intermash_core.dataset import is_dataset, open_dataset
+
+    if requested:
+        return requested.split(",")
+    if is_dataset(root):
+        have = set(open_dataset(root).hands)
+    else:
+        have = {h for h in ALL_HANDS if (Path(root) / h / "raw").is_dir()}
+    missing = [h for h in ALL_HANDS if h not in have]
+    if missing:
+        print(f"note: {root} holds no grasps of {', '.join(missing)}; skipped", file=sys.stderr)
+    return [h for h in ALL_HANDS if h in have]
+
+
 def _candidates(hand: str, root: Path):
     """All candidates of ``hand`` with their simulator verdicts: ``(GraspBatch, accepted (N,) bool)``."""
     import numpy as np

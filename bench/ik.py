@@ -27,7 +27,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from common import add_data_arguments, chamfer_l1, print_table, synth_grasps, write_json  # noqa: E402
+from common import (  # noqa: E402
+    add_data_arguments,
+    chamfer_l1,
+    data_hands,
+    print_table,
+    synth_grasps,
+    write_json,
+)
 
 from intermash_core import create  # noqa: E402
 from intermash_core.tokens import TokenStats  # noqa: E402
@@ -76,7 +83,7 @@ def main(argv=None) -> int:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_data_arguments(ap, grasps=256)
-    ap.add_argument("--hands", default="allegro,barrett,shadow,human")
+    ap.add_argument("--hands", default=None, help="comma-separated (default: every hand the data holds)")
     ap.add_argument("--noise", type=float, default=0.05)
     ap.add_argument("--global-hand", default="shadow")
     ap.add_argument("--global-grasps", type=int, default=64)
@@ -84,7 +91,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     objects = create("object_sets", "primitives")
     rows = []
-    for h in args.hands.split(","):
+    for h in data_hands(args.hands, args.runs):
         grasps, _, info = synth_grasps(h, args.grasps, args.runs)
         hand = create("hands", h, {"dtype": "float32"})
         hand64 = create("hands", h, {"dtype": "float64"})

@@ -29,7 +29,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from common import add_data_arguments, chamfer_l1, print_table, synth_grasps, write_json  # noqa: E402
+from common import (  # noqa: E402
+    add_data_arguments,
+    chamfer_l1,
+    data_hands,
+    print_table,
+    synth_grasps,
+    write_json,
+)
 
 from intermash_core import create  # noqa: E402
 
@@ -107,14 +114,14 @@ def measure(rep, name, hand_name, variant, grasps, objects, gt: GroundTruth, res
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_data_arguments(ap, grasps=200)
-    ap.add_argument("--hands", default="allegro,barrett,shadow,human")
+    ap.add_argument("--hands", default=None, help="comma-separated (default: every hand the data holds)")
     ap.add_argument("--variant-hand", default="allegro")
     ap.add_argument("--vae-steps", type=int, default=2000)
     ap.add_argument("--vae-weights", default=None, help="use these VAE weights instead of training")
     ap.add_argument("--skip-variants", action="store_true")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
-    hands = args.hands.split(",")
+    hands = data_hands(args.hands, args.runs)
     objects = create("object_sets", "primitives")
     data = {h: synth_grasps(h, args.grasps, args.runs) for h in hands}
     gts = {h: GroundTruth(h, data[h][0], objects) for h in hands}
