@@ -331,6 +331,14 @@ def _colour_fraction(img: np.ndarray, rgb, tol: float = 0.08) -> float:
     return float((np.abs(chroma - target).max(1) < tol).sum() / len(x))
 
 
+def _contact_fraction(img: np.ndarray) -> float:
+    """Fraction of pixels in the contact colour map's orange-red range (YlOrRd above its pale end): the object
+    where the hand touches it."""
+    x = img.reshape(-1, 3).astype(np.float64)
+    r, g, b = x[:, 0], x[:, 1], x[:, 2]
+    return float(((r > 150) & (b < 0.5 * r) & (g < 0.85 * r)).sum() / len(x))
+
+
 @pytest.fixture(
     scope="session"
 )  # session scope: set up (and skipping) before the module-scoped scene builder
@@ -391,7 +399,10 @@ def test_exported_page_opens_offline_in_headless_chromium(chromium, cli, grasp_f
     assert cli("view", grasp_file, "--export", page, "--max-grasps", 1) == 0
 
     def shows_scene(img):
-        return _colour_fraction(img, HAND_COLOUR) > 0.02 and _colour_fraction(img, OBJECT_COLOUR) > 0.002
+        # the object is drawn green, and in the contact colours where the hand touches it (a real grasp can
+        # cover most of the visible object with them)
+        obj = _colour_fraction(img, OBJECT_COLOUR) + _contact_fraction(img)
+        return _colour_fraction(img, HAND_COLOUR) > 0.02 and obj > 0.002
 
     img = screenshot(
         page.resolve().as_uri(),
