@@ -169,6 +169,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("intermash: interrupted (finished work is kept; rerun to resume)", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader of stdout went away (`intermash ... | head`): stop quietly
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error when Python flushes
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover
