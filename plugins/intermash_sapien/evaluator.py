@@ -9,17 +9,16 @@ import multiprocessing as mp
 import os
 from collections.abc import Callable, Mapping
 from multiprocessing.connection import wait
-from pathlib import Path
 
 import numpy as np
 
 from intermash_core.errors import ConfigError, EvaluationError
-from intermash_core.files import append_jsonl, atomic_write_json, folder_lock
+from intermash_core.files import append_jsonl, atomic_write_json
 from intermash_core.interfaces import EvalReport, Evaluator
 from intermash_core.types import GraspBatch, GraspResult, ObjectMesh
 
 from .metrics import summarize
-from .run_folder import check_joints, check_run, grasps_hash, load_results, run_identity, write_run
+from .run_folder import evaluate_run, grasps_hash, run_identity
 from .spec import load_spec, spec_hash
 
 __all__ = ["SapienConfig", "SapienEvaluator", "inputs_hash"]
@@ -225,23 +224,7 @@ class SapienEvaluator(Evaluator):
         progress: Callable[[int, int], None] | None = None,
         indices=None,
     ) -> EvalReport:
-        check_joints(hand, grasps)
-        n = len(grasps)
-        wanted = list(range(n)) if indices is None else sorted({int(i) for i in indices})
-        if wanted and (wanted[0] < 0 or wanted[-1] >= n):
-            raise EvaluationError(f"indices must lie in [0, {n}), got {wanted[0]}..{wanted[-1]}")
-        missing = [oid for oid in set(grasps.object_ids) if oid not in objects]
-        if missing:
-            raise EvaluationError(f"grasps refer to objects not in the object set: {sorted(missing)[:5]}")
-        if out_dir is None:
-            return self._evaluate(hand, grasps, objects, None, progress, indices, wanted, {})
-        out = Path(out_dir)
-        ident = self.run_identity(hand, grasps, objects)
-        check_run(out, ident)  # before anything is written
-        with folder_lock(out, "an evaluation"):
-            write_run(out, ident)
-            done = load_results(out / "results.jsonl", n)
-            return self._evaluate(hand, grasps, objects, out, progress, indices, wanted, done)
+        return evaluate_run(self, hand, grasps, objects, out_dir, progress, indices)
 
     def run_identity(self, hand, grasps: GraspBatch, objects) -> dict:
         """What ``run.json`` records: everything that changes a result of this evaluator (see run_folder)."""

@@ -12,18 +12,17 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-from pathlib import Path
 
 import numpy as np
 import torch
 
-from intermash_core.errors import ConfigError, EvaluationError
-from intermash_core.files import append_jsonl, atomic_write_json, folder_lock
+from intermash_core.errors import ConfigError
+from intermash_core.files import append_jsonl, atomic_write_json
 from intermash_core.interfaces import EvalReport, Evaluator
 from intermash_core.interfaces.embodiment import FINGER_NAMES, KEYPOINT_NAMES
 from intermash_core.types import GraspResult
 
-from .run_folder import check_joints, check_run, load_results, run_identity, write_run
+from .run_folder import evaluate_run, run_identity
 
 __all__ = ["GeometricConfig", "GeometricEvaluator"]
 
@@ -207,23 +206,7 @@ class GeometricEvaluator(Evaluator):
         return run_identity(self.name, "geometric", self.spec_hash, {}, hand, grasps, objects, self.cfg.seed)
 
     def evaluate(self, hand, grasps, objects, out_dir=None, progress=None, indices=None) -> EvalReport:
-        check_joints(hand, grasps)
-        n = len(grasps)
-        wanted = list(range(n)) if indices is None else sorted({int(i) for i in indices})
-        if wanted and (wanted[0] < 0 or wanted[-1] >= n):
-            raise EvaluationError(f"indices must lie in [0, {n}), got {wanted[0]}..{wanted[-1]}")
-        missing = [oid for oid in set(grasps.object_ids) if oid not in objects]
-        if missing:
-            raise EvaluationError(f"grasps refer to objects not in the object set: {sorted(missing)[:5]}")
-        if out_dir is None:
-            return self._evaluate(hand, grasps, objects, None, progress, indices, wanted, {})
-        out = Path(out_dir)
-        ident = self.run_identity(hand, grasps, objects)
-        check_run(out, ident)  # before anything is written
-        with folder_lock(out, "an evaluation"):
-            write_run(out, ident)
-            done = load_results(out / "results.jsonl", n)
-            return self._evaluate(hand, grasps, objects, out, progress, indices, wanted, done)
+        return evaluate_run(self, hand, grasps, objects, out_dir, progress, indices)
 
     def _evaluate(self, hand, grasps, objects, out, progress, indices, wanted, done) -> EvalReport:
         from .metrics import summarize

@@ -24,6 +24,7 @@ from intermash_core.types import GraspBatch, GraspResult
 __all__ = [
     "RUN_FILE",
     "check_joints",
+    "evaluate_run",
     "grasps_hash",
     "hand_hash",
     "mesh_hash",
@@ -185,3 +186,30 @@ def load_results(path: str | Path, n: int) -> dict[int, GraspResult]:
         if 0 <= i < n and i not in done:
             done[i] = r
     return done
+
+
+def evaluate_run(evaluator, hand, grasps: GraspBatch, objects, out_dir, progress, indices):
+    """The part of ``Evaluator.evaluate`` every evaluator shares: check the inputs, then (with ``out_dir``) refuse
+    a folder of another run before writing anything, hold the folder's lock, record ``run.json`` and resume from
+    ``results.jsonl``. Calls ``evaluator._evaluate(hand, grasps, objects, out, progress, indices, wanted, done)``
+    and returns its report."""
+    from intermash_core.errors import EvaluationError
+    from intermash_core.files import folder_lock
+
+    check_joints(hand, grasps)
+    n = len(grasps)
+    wanted = list(range(n)) if indices is None else sorted({int(i) for i in indices})
+    if wanted and (wanted[0] < 0 or wanted[-1] >= n):
+        raise EvaluationError(f"indices must lie in [0, {n}), got {wanted[0]}..{wanted[-1]}")
+    missing = [oid for oid in set(grasps.object_ids) if oid not in objects]
+    if missing:
+        raise EvaluationError(f"grasps refer to objects not in the object set: {sorted(missing)[:5]}")
+    if out_dir is None:
+        return evaluator._evaluate(hand, grasps, objects, None, progress, indices, wanted, {})
+    out = Path(out_dir)
+    ident = evaluator.run_identity(hand, grasps, objects)
+    check_run(out, ident)  # before anything is written
+    with folder_lock(out, "an evaluation"):
+        write_run(out, ident)
+        done = load_results(out / "results.jsonl", n)
+        return evaluator._evaluate(hand, grasps, objects, out, progress, indices, wanted, done)
