@@ -1,0 +1,243 @@
+"""Kill-and-resume: `intermash eval`, `intermash encode` and `intermash data synth` are interrupted at random
+points several times (SIGKILL of the main process, and SIGINT of the whole process group as Ctrl-C sends it),
+then run to the end; the final outputs must equal an uninterrupted run, with no duplicate and no lost rows.
+
+The kill times are drawn from a seeded generator over the span of the uninterrupted run, so some kills land in
+start-up, some while a row or shard is being written and some between two of them. The default suite kills each
+command twice (once per signal); the ``slow`` variants kill six times.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from intermash_core import load_grasps, save_grasps
+
+REPO = Path(__file__).resolve().parents[2]
+DATASET = REPO / "data" / "intermash-synth-v1"
+INTERMASH = str(Path(sys.executable).with_name("intermash"))
+
+
+def _env():
+    # one thread per process (the machine has 2 cores; the test's processes must not fight over them)
+    return {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def _run(cmd, timeout=600):
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, env=_env(), capture_output=True, text=True, timeout=timeout)
+    assert r.returncode == 0, f"{' '.join(cmd)}\n{r.stderr[-3000:]}"
+    return time.perf_counter() - t0, r
+
+
+def interrupt_repeatedly(cmd, span_s: float, kills: int, seed: int, progress) -> list[dict]:
+    """Start ``cmd`` ``kills`` times, each time killing it at a random moment in ``(0.1, 0.95) * span_s``.
+
+    Odd kills are SIGINT sent to the process group (what Ctrl-C does), even kills SIGKILL of the main process
+    (a crash, an OOM kill, a pulled plug). Returns what each attempt saw: the signal, the exit code, the
+    progress (``progress()``) before and after it and its stderr tail.
+    """
+    rng = np.random.default_rng(seed)
+    log = []
+    for k in range(kills):
+        sig = signal.SIGKILL if k % 2 == 0 else signal.SIGINT
+        delay = float(rng.uniform(0.1, 0.95)) * span_s
+        before = progress()
+        proc = subprocess.Popen(
+            cmd, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+        )
+        try:
+            proc.wait(timeout=delay)
+        except subprocess.TimeoutExpired:
+            if sig == signal.SIGINT:
+                os.killpg(proc.pid, signal.SIGINT)
+            else:
+                proc.kill()
+        try:
+            _, err = proc.communicate(timeout=60)
+        finally:
+            try:  # nothing of the attempt may outlive it (orphaned workers would skew the next attempt)
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        log.append(
+            {
+                "signal": sig.name,
+                "delay_s": round(delay, 2),
+                "rc": proc.returncode,
+                "before": before,
+                "after": progress(),
+                "stderr": err.decode(errors="replace")[-600:],
+            }
+        )
+        if proc.returncode == 0:  # it finished before the kill: later attempts would only resume a done run
+            break
+    return log
+
+
+def _check_interrupts(log):
+    for a in log:
+        if a["signal"] == "SIGINT" and a["rc"] != 0:
+            # Ctrl-C: one line and exit 130, never a traceback (from the main process or from a worker)
+            assert a["rc"] == 130, a
+            assert "Traceback" not in a["stderr"], a["stderr"]
+    assert any(a["rc"] != 0 for a in log), f"no attempt was interrupted: {log}"
+
+
+def _rows(path: Path) -> list[dict]:
+    return [json.loads(x) for x in path.read_text().splitlines()] if path.is_file() else []
+
+
+def _strip_timing(row: dict) -> dict:
+    return {k: v for k, v in row.items() if k != "timing_s"}
+
+
+# ----------------------------------------------------------------------------------------------------- eval
+
+
+@pytest.fixture(scope="module")
+def eval_case(tmp_path_factory):
+    """16 shipped barrett grasps on 4 train objects, and an uninterrupted ``eval`` run of them."""
+    if not (DATASET / "barrett" / "grasps.grasps.safetensors").is_file():
+        pytest.skip(f"the shipped dataset is missing at {DATASET}")
+    d = tmp_path_factory.mktemp("eval")
+    g = load_grasps(DATASET / "barrett" / "grasps.grasps.safetensors")
+    objs = sorted(set(g.object_ids))[:4]
+    idx = [i for o in objs for i in np.flatnonzero(np.asarray(g.object_ids) == o)[:4]]
+    gf = save_grasps(d / "g.grasps.safetensors", g.select(np.asarray(idx)))
+    cmd = [INTERMASH, "eval", str(gf), "--protocol", "dro", "--workers", "1", "--json"]
+    span, _ = _run(cmd + ["--out", str(d / "reference")])
+    return cmd, d, span, _rows(d / "reference" / "results.jsonl")
+
+
+@pytest.mark.sapien
+@pytest.mark.parametrize("kills", [2, pytest.param(6, marks=pytest.mark.slow)])
+def test_eval_killed_repeatedly_equals_an_uninterrupted_run(eval_case, tmp_path, kills):
+    cmd, _, span, reference = eval_case
+    out = tmp_path / "run"
+    results = out / "results.jsonl"
+    log = interrupt_repeatedly(cmd + ["--out", str(out)], span, kills, seed=kills, progress=lambda: len(_rows(results)))
+    _check_interrupts(log)
+    _run(cmd + ["--out", str(out)])
+    rows = _rows(results)
+    assert sorted(r["index"] for r in rows) == list(range(len(reference))), "every grasp exactly once"
+    want = {r["index"]: _strip_timing(r) for r in reference}
+    assert {r["index"]: _strip_timing(r) for r in rows} == want
+    summary, ref_summary = (json.loads((f / "summary.json").read_text()) for f in (out, eval_case[1] / "reference"))
+    summary.pop("timing"), ref_summary.pop("timing")  # wall-clock seconds: the only fields that may differ
+    assert summary["n"] == len(reference) and summary == ref_summary
+
+
+# --------------------------------------------------------------------------------------------------- encode
+
+
+@pytest.fixture(scope="module")
+def encode_case(tmp_path_factory):
+    """10 shipped grasps of two hands, and an uninterrupted ``encode`` of them (shards of 2)."""
+    if not (DATASET / "allegro" / "grasps.grasps.safetensors").is_file():
+        pytest.skip(f"the shipped dataset is missing at {DATASET}")
+    d = tmp_path_factory.mktemp("encode")
+    src = d / "grasps"
+    src.mkdir()
+    for hand, n in (("allegro", 6), ("barrett", 4)):
+        g = load_grasps(DATASET / hand / "grasps.grasps.safetensors")
+        save_grasps(src / f"{hand}.grasps.safetensors", g.select(np.arange(0, 40, 40 // n)[:n]))
+    cmd = [INTERMASH, "encode", "--data", str(src), "--shard-size", "2"]
+    span, _ = _run(cmd + ["--out", str(d / "reference")])
+    return cmd, d / "reference", span
+
+
+def _shards(folder: Path) -> dict:
+    from intermash_core.token_file import load_tokens
+
+    return {p.relative_to(folder).as_posix(): load_tokens(p) for p in sorted(folder.rglob("*.tokens.safetensors"))}
+
+
+@pytest.mark.parametrize("kills", [2, pytest.param(6, marks=pytest.mark.slow)])
+def test_encode_killed_repeatedly_equals_an_uninterrupted_run(encode_case, tmp_path, kills):
+    cmd, reference, span = encode_case
+    out = tmp_path / "tok"
+    log = interrupt_repeatedly(
+        cmd + ["--out", str(out)], span, kills, seed=10 + kills, progress=lambda: len(list(out.rglob("*.tokens.safetensors")))
+    )
+    _check_interrupts(log)
+    _run(cmd + ["--out", str(out)])
+    want, got = _shards(reference), _shards(out)
+    assert sorted(got) == sorted(want), "the same shards, none lost, none extra"
+    for name, ref in want.items():
+        sh = got[name]
+        assert sh.tokens.shape == ref.tokens.shape
+        np.testing.assert_array_equal(sh.tokens.numpy(), ref.tokens.numpy(), err_msg=name)
+        assert list(sh.grasp_index) == list(ref.grasp_index), name
+    index, ref_index = (json.loads((f / "index.json").read_text()) for f in (out, reference))
+    assert index["per_hand"] == ref_index["per_hand"] == {"allegro": 6, "barrett": 4}
+    assert index["shards"] == ref_index["shards"]
+    assert (out / "stats.json").read_text() == (reference / "stats.json").read_text()
+    assert not list(out.rglob("*.tmp*")), "no temporary file is left behind"
+
+
+# ---------------------------------------------------------------------------------------------- data synth
+
+
+@pytest.fixture(scope="module")
+def synth_case(tmp_path_factory):
+    """Barrett on 4 train objects, one object per chunk, with the SAPIEN filter; an uninterrupted run."""
+    d = tmp_path_factory.mktemp("synth")
+    cmd = [
+        INTERMASH,
+        "data",
+        "synth",
+        "--hand",
+        "barrett",
+        "--per-object",
+        "4",
+        "max_objects=4",
+        "batch_objects=1",
+        "workers=0",
+        "synthesis.iterations=120",
+    ]
+    span, _ = _run(cmd + ["--out", str(d / "reference")])
+    return cmd, d / "reference", span
+
+
+@pytest.mark.sapien
+@pytest.mark.parametrize("kills", [2, pytest.param(6, marks=pytest.mark.slow)])
+def test_synth_killed_repeatedly_equals_an_uninterrupted_run(synth_case, tmp_path, kills):
+    cmd, reference, span = synth_case
+    out = tmp_path / "synth"
+    log = interrupt_repeatedly(
+        cmd + ["--out", str(out)],
+        span,
+        kills,
+        seed=20 + kills,
+        progress=lambda: len(list((out / "raw").glob("chunk_*.grasps.safetensors"))),
+    )
+    _check_interrupts(log)
+    _run(cmd + ["--out", str(out)])
+    rels = ["grasps.grasps.safetensors"] + [
+        p.relative_to(reference).as_posix() for p in sorted((reference / "raw").glob("*.grasps.safetensors"))
+    ]
+    assert len(rels) == 5
+    for rel in rels:
+        a, b = load_grasps(out / rel), load_grasps(reference / rel)
+        assert len(a) == len(b), rel
+        np.testing.assert_array_equal(a.joints, b.joints, err_msg=rel)
+        np.testing.assert_array_equal(a.root_pose, b.root_pose, err_msg=rel)
+        assert list(a.object_ids) == list(b.object_ids), rel
+    s, ref = (json.loads((f / "summary.json").read_text()) for f in (out, reference))
+    for k in ("candidates", "accepted", "success_before", "accepted_per_object", "diversity"):
+        assert s[k] == ref[k], k
+    for chunk in sorted((reference / "eval").glob("chunk_*")):
+        rows = _rows(out / "eval" / chunk.name / "results.jsonl")
+        ref_rows = _rows(chunk / "results.jsonl")
+        assert sorted(r["index"] for r in rows) == sorted(r["index"] for r in ref_rows), chunk.name
+        assert {r["index"]: _strip_timing(r) for r in rows} == {r["index"]: _strip_timing(r) for r in ref_rows}
