@@ -18,7 +18,7 @@ from intermash_core.errors import HandAssetError, MissingDependencyError
 from .frames import make_pose, quat_wxyz_to_matrix
 from .robot_model import Geometry, Joint, Link, RobotDescription, assemble_description
 from .urdf_write import to_urdf_text
-from .xml_source import parse_xml
+from .xml_source import element_lines, parse_xml, source_line_map
 
 __all__ = ["MJCF_DROPPED", "mjcf_actuator_efforts", "clean_mjcf", "parse_mjcf"]
 
@@ -104,13 +104,15 @@ def _inline_assets(
     return assets
 
 
-def clean_mjcf(text: str, path: Path) -> tuple[str, dict[str, bytes], list[str]]:
-    """Return MJCF text MuJoCo 4 accepts, its mesh assets, and notes on what was changed.
+def clean_mjcf(text: str, path: Path) -> tuple[str, dict[str, bytes], list[str], dict[int, int]]:
+    """Return MJCF text MuJoCo 4 accepts, its mesh assets, notes on what was changed, and a map from each line
+    of the cleaned text to the line of the user's file it came from (so errors cite the user's file).
 
     The file on disk is never edited. ``meshdir`` is resolved relative to the file, its parent folders, or
     the folder holding the mesh files; meshes are passed to MuJoCo as in-memory assets.
     """
     root = parse_xml(text, path)
+    source_lines = {id(el): line for el, line in zip(root.iter(), element_lines(text))}
     if root.tag != "mujoco":
         raise HandAssetError(f"{path}: the top element is <{root.tag}>, expected <mujoco> (MJCF)")
     notes: list[str] = []
@@ -127,8 +129,18 @@ def clean_mjcf(text: str, path: Path) -> tuple[str, dict[str, bytes], list[str]]
     if comp is not None:
         comp.attrib.pop("meshdir", None)
         comp.attrib.pop("texturedir", None)
+    ET.indent(root)  # one element per line: MuJoCo's "line N" then names one element
     cleaned = ET.tostring(root, encoding="unicode")
-    return cleaned, assets, notes
+    return cleaned, assets, notes, source_line_map(root, source_lines, cleaned)
+
+
+def _cite_user_lines(message: str, line_map: dict[int, int], path: Path) -> str:
+    """MuJoCo's message with each "line N" of the cleaned copy replaced by the user's file and line."""
+    return re.sub(
+        r"\bline (\d+)",
+        lambda m: f"line {line_map[int(m[1])]} of {path.name}" if int(m[1]) in line_map else m[0],
+        message,
+    )
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -273,11 +285,12 @@ def parse_mjcf(path: Path, text: str, root_body: str | None) -> RobotDescription
     """
     mujoco = _import_mujoco(path)
     efforts = mjcf_actuator_efforts(text, path)
-    cleaned, assets, notes = clean_mjcf(text, path)
+    cleaned, assets, notes, line_map = clean_mjcf(text, path)
     try:
         m = mujoco.MjModel.from_xml_string(cleaned, assets=assets)
     except Exception as exc:
-        raise HandAssetError(f"{path}: MuJoCo rejects the model after cleaning: {exc}") from None
+        msg = _cite_user_lines(str(exc).strip(), line_map, path)
+        raise HandAssetError(f"{path}: MuJoCo rejects the model: {msg}") from None
     root_id = _root_body_id(m, root_body, path)
     links: dict[str, Link] = {}
     joints: list[Joint] = []

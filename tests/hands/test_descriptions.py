@@ -112,3 +112,38 @@ def test_package_urls_resolve(shared_assets):
     srcs = [g.source for lk in d.links.values() for g in lk.visuals if g.source]
     assert srcs and all(s.startswith("package://") for s in srcs)
     assert all(g.path.is_file() for lk in d.links.values() for g in lk.visuals if g.kind == "mesh")
+
+
+def test_mjcf_errors_cite_lines_of_the_users_file(tmp_path):
+    """MuJoCo compiles a cleaned copy (dropped <option>/<actuator>, comments gone, re-indented); its error names
+    the line of the user's file, not of that copy."""
+    pytest.importorskip("mujoco")
+    from intermash_hands.description import load_description
+
+    text = """<mujoco model="bad">
+  <!-- a comment
+       over three lines -->
+  <option timestep="0.002"/>
+  <actuator>
+    <motor joint="j" gear="1"/>
+  </actuator>
+  <worldbody>
+    <body name="palm">
+      <geom type="box" size="0.04 0.04 0.01"/>
+      <body name="finger" pos="0 0 0.02">
+        <joint name="j" type="hinge"
+               axis="1 0 0" range="0 1 2"/>
+        <geom type="capsule" size="0.008 0.02"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+    p = tmp_path / "bad.xml"
+    p.write_text(text)
+    with pytest.raises(HandAssetError) as err:
+        load_description(p)
+    msg = str(err.value)
+    assert str(p) in msg and "too much data" in msg
+    # the <joint> element starts on line 12 of the user's file (its cleaned copy puts it on line 5)
+    assert "Element 'joint', line 12 of bad.xml" in msg, msg
