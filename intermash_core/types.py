@@ -187,19 +187,41 @@ class ObjectMesh:
         (F, 3) int64, outward-facing, watertight where the source allows.
     source : str
         Where it came from (file path or generator description).
+    repair : dict or None
+        Set when the source mesh was not watertight and was remeshed: how (``method``, ``edge_length``) and how
+        far the new surface lies from the original (``max_distance_m``, ``mean_distance_m``).
+    visual_vertices, visual_faces : ndarray or None
+        The original surface of a repaired mesh, in the same frame (pictures show it; physics, SDFs and
+        contacts use ``vertices``/``faces``).
     """
 
     id: str
     vertices: np.ndarray
     faces: np.ndarray
     source: str = ""
+    repair: dict | None = None
+    visual_vertices: np.ndarray | None = None
+    visual_faces: np.ndarray | None = None
 
     def scaled(self, scale: float) -> ObjectMesh:
         import numpy as np
 
+        vis = None if self.visual_vertices is None else np.asarray(self.visual_vertices) * float(scale)
         return ObjectMesh(
-            self.id, np.asarray(self.vertices) * float(scale), np.asarray(self.faces), self.source
+            self.id,
+            np.asarray(self.vertices) * float(scale),
+            np.asarray(self.faces),
+            self.source,
+            self.repair,
+            vis,
+            self.visual_faces,
         )
+
+    def visual_mesh(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(vertices, faces)`` to draw: the original surface of a repaired mesh, else the mesh itself."""
+        if self.visual_vertices is not None:
+            return self.visual_vertices, self.visual_faces
+        return self.vertices, self.faces
 
     def sample_points(self, n: int, seed: int = 0, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
         """Area-weighted surface points and their outward normals at ``scale``, deterministic by ``seed``.

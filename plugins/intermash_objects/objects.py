@@ -25,17 +25,47 @@ __all__ = [
     "MeshFolderConfig",
     "MeshFolder",
     "prepare_mesh",
+    "PreparedMesh",
     "MESH_SUFFIXES",
 ]
 
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
+#: file-name endings of convex decompositions stored beside their mesh (``textured_vhacd.stl``)
+DECOMPOSITION_SUFFIXES = ("_vhacd", "_coacd", "_convex")
+
+
+@dataclasses.dataclass
+class PreparedMesh:
+    """A cleaned, checked and centred mesh (:func:`prepare_mesh`)."""
+
+    vertices: np.ndarray  # (V, 3) float64
+    faces: np.ndarray  # (F, 3) int64
+    notes: list[str]
+    repair: dict | None = None  # set when the mesh was remeshed watertight (RemeshResult fields)
+    original: tuple[np.ndarray, np.ndarray] | None = None  # the surface before remeshing, same frame
+
+    def object(self, object_id: str, source: str) -> ObjectMesh:
+        vis = (None, None) if self.original is None else self.original
+        return ObjectMesh(object_id, self.vertices, self.faces, source, self.repair, *vis)
 
 
 def prepare_mesh(
-    mesh: trimesh.Trimesh, where: str, centre: bool = True, allow_open: bool = False
-) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """Clean, check and centre a mesh; returns ``(vertices, faces, notes)`` or raises naming ``where``."""
+    mesh: trimesh.Trimesh,
+    where: str,
+    centre: bool = True,
+    allow_open: bool = False,
+    remesh: bool = True,
+    remesh_edge: float = 0.0,
+) -> PreparedMesh:
+    """Clean, check and centre a mesh, or raise naming ``where``.
+
+    A mesh that is not watertight and that hole filling cannot close is remeshed (``remesh=True``:
+    :func:`intermash_core.geometry.remesh.remesh_watertight`); the original surface is kept for pictures and the
+    repair (method, distance of the new surface from the original) is recorded. ``remesh_edge``: the remesher's
+    edge length in metres (0: the largest extent / 64).
+    """
     notes = []
+    repair = original = None
     if mesh is None or len(mesh.faces) == 0:
         raise ObjectAssetError(f"{where}: the mesh has no triangles")
     m = trimesh.Trimesh(
@@ -51,13 +81,31 @@ def prepare_mesh(
             trimesh.repair.fix_normals(m)
             if m.is_watertight:
                 notes.append("holes filled to make the mesh watertight")
-            elif not allow_open:
+            elif allow_open:
+                notes.append("not watertight (allow_open)")
+            elif remesh:
+                from intermash_core.geometry.remesh import cached_remesh_watertight
+
+                original = (np.asarray(m.vertices).copy(), np.asarray(m.faces).copy())
+                try:
+                    r = cached_remesh_watertight(*original, edge_length=remesh_edge or None)
+                except ValueError as exc:
+                    raise ObjectAssetError(f"{where}: the mesh is not watertight and remeshing failed: {exc}") from None
+                m = trimesh.Trimesh(r.vertices, r.faces, process=False)
+                if not m.is_watertight:  # pragma: no cover - manifold3d returns closed 2-manifolds
+                    raise ObjectAssetError(f"{where}: remeshing did not give a watertight mesh")
+                notes.append(r.describe())
+                repair = {
+                    "method": r.method,
+                    "edge_length": r.edge_length,
+                    "max_distance_m": r.max_distance_m,
+                    "mean_distance_m": r.mean_distance_m,
+                }
+            else:
                 raise ObjectAssetError(
                     f"{where}: the mesh is not watertight and could not be repaired (inside tests and physics need a "
-                    f"closed surface); fix it in a mesh tool or load with allow_open: true"
+                    f"closed surface); fix it in a mesh tool, load with remesh: true or allow_open: true"
                 )
-            else:
-                notes.append("not watertight (allow_open)")
         else:
             notes.append(f"union of {len(parts)} watertight parts")
     elif m.volume < 0:
@@ -75,9 +123,11 @@ def prepare_mesh(
     if centre:
         c = (v.min(0) + v.max(0)) / 2
         v = v - c
+        if original is not None:
+            original = (original[0] - c, original[1])
         if np.linalg.norm(c) > 1e-9:
             notes.append(f"centred (moved by {np.round(-c, 5).tolist()} m)")
-    return v, np.asarray(m.faces, dtype=np.int64), notes
+    return PreparedMesh(v, np.asarray(m.faces, dtype=np.int64), notes, repair, original)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -209,8 +259,9 @@ class PrimitiveObjects(ObjectSet):
             kind, k = object_id.rsplit("_", 1)
             rng = np.random.default_rng([self.cfg.seed, KINDS.index(kind), int(k)])
             mesh, params = _make(kind, rng)
-            v, f, _ = prepare_mesh(mesh, f"primitives:{object_id}")
-            self._cache[object_id] = ObjectMesh(object_id, v, f, source=f"primitives {kind} {params}")
+            self._cache[object_id] = prepare_mesh(mesh, f"primitives:{object_id}").object(
+                object_id, f"primitives {kind} {params}"
+            )
         return self._cache[object_id]
 
 
@@ -225,13 +276,17 @@ class MeshFolderConfig:
     scale: float = 1.0  # multiply coordinates (0.001 for millimetre files)
     centre: bool = True  # centre each object on its bounding-box centre (false: keep the file frame)
     allow_open: bool = False  # accept meshes that are not watertight
+    remesh: bool = True  # remesh watertight what hole filling cannot close (the original is kept for pictures)
+    remesh_edge: float = 0.0  # the remesher's edge length in metres (0: the object's largest extent / 64)
     test_fraction: float = 0.0  # last fraction of the sorted ids forms the test split
     glob: str = ""  # optional filename pattern, e.g. "decomposed.obj"
 
 
 class MeshFolder(ObjectSet):
     """Objects from mesh files. An object's id is its file stem, or the top sub-folder name when that sub-folder
-    holds exactly one mesh (``code/coacd/decomposed.obj`` -> ``code``)."""
+    holds exactly one mesh (``code/coacd/decomposed.obj`` -> ``code``). A convex decomposition beside its mesh
+    (``005_tomato_soup_can/google_16k/textured_vhacd.stl`` next to ``textured.obj``) belongs to that object
+    (``decompositions`` maps the mesh file to it) and is not an object of its own."""
 
     name = "mesh_folder"
 
@@ -244,6 +299,8 @@ class MeshFolder(ObjectSet):
             raise ConfigError(
                 f"mesh_folder: path {cfg.path!r} does not exist (set path: to a mesh file or folder)"
             )
+        if not (cfg.remesh_edge >= 0 and math.isfinite(cfg.remesh_edge)):
+            raise ConfigError(f"mesh_folder: remesh_edge must be >= 0 metres (0: automatic), got {cfg.remesh_edge}")
         self.root = root
         if root.is_file():
             files = [root]
@@ -252,6 +309,18 @@ class MeshFolder(ObjectSet):
             files = sorted(p for p in root.rglob(pat) if p.suffix.lower() in MESH_SUFFIXES and p.is_file())
         if not files:
             raise ObjectAssetError(f"{root}: no mesh files ({', '.join(MESH_SUFFIXES)}) found")
+        # a convex decomposition next to its mesh (YCB's textured_vhacd.stl beside textured.obj) is part of that
+        # object, not another object
+        self.decompositions: dict[Path, Path] = {}
+        stems = {(f.parent, f.stem) for f in files}
+        for f in list(files):
+            for suffix in DECOMPOSITION_SUFFIXES:
+                base = f.stem[: -len(suffix)]
+                if f.stem.endswith(suffix) and base and (f.parent, base) in stems:
+                    mesh = next(g for g in files if g.parent == f.parent and g.stem == base)
+                    self.decompositions[mesh] = f
+                    files.remove(f)
+                    break
         ids: dict[str, Path] = {}
         by_top: dict[str, list[Path]] = {}
         for f in files:
@@ -291,7 +360,14 @@ class MeshFolder(ObjectSet):
             if not isinstance(mesh, trimesh.Trimesh):
                 raise ObjectAssetError(f"{f}: holds no triangle mesh")
             mesh.apply_scale(self.cfg.scale)
-            v, fc, notes = prepare_mesh(mesh, str(f), centre=self.cfg.centre, allow_open=self.cfg.allow_open)
-            self.notes[object_id] = notes
-            self._cache[object_id] = ObjectMesh(object_id, v, fc, source=str(f))
+            pm = prepare_mesh(
+                mesh,
+                str(f),
+                centre=self.cfg.centre,
+                allow_open=self.cfg.allow_open,
+                remesh=self.cfg.remesh,
+                remesh_edge=self.cfg.remesh_edge,
+            )
+            self.notes[object_id] = pm.notes
+            self._cache[object_id] = pm.object(object_id, str(f))
         return self._cache[object_id]

@@ -530,13 +530,14 @@ class SceneBuilder:
                 f"{list(hand.joint_names)[:3]}...; convert the grasps to the hand's joint order"
             )
         obj = src.object_mesh(rec)
+        vis_v, vis_f = obj.visual_mesh()  # a remeshed object is drawn with its original surface
         layers = [
             Layer(
                 "object",
                 "mesh",
                 "object",
-                np.asarray(obj.vertices, float),
-                faces=np.asarray(obj.faces),
+                np.asarray(vis_v, float),
+                faces=np.asarray(vis_f),
                 color=OBJECT_COLOUR,
             )
         ]
