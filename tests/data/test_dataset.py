@@ -95,17 +95,13 @@ def test_the_shipped_dataset_is_complete_and_verified():
         pytest.skip(f"{path} is not built yet (make data)")
     ds = open_dataset(path)
     need = {"allegro": 1000, "barrett": 1000, "shadow": 1000, "human": 500}
+    assert sorted(ds.manifest["hands"]) == sorted(need)
     for hand, n in need.items():
-        if hand not in ds.manifest["hands"]:
-            continue  # reported below
         e = ds.manifest["hands"][hand]
         assert e["accepted"] >= n, (hand, e["accepted"])
         assert e["objects"] == 55 and e["objects_with_grasps"] >= 50, (hand, e["objects_with_grasps"])
         assert len(load_grasps(ds.grasp_file(hand))) == e["accepted"]
     assert ds.info()["bytes"] < 25e6
-    missing = sorted(set(need) - set(ds.manifest["hands"]))
-    if missing:  # the dataset is shipped as its runs finish: say what is not in it yet
-        pytest.xfail(f"{path.name} has no grasps of {missing} yet (their synthesis runs are not finished)")
 
 
 @pytest.mark.sapien
