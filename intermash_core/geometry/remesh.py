@@ -16,7 +16,6 @@ moved the surface too much.
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
@@ -150,7 +149,9 @@ def remesh_watertight(
     return RemeshResult(rv, rf, e, float(d.max()), float(d.mean()))
 
 
-def cached_remesh_watertight(vertices: np.ndarray, faces: np.ndarray, edge_length: float | None = None) -> RemeshResult:
+def cached_remesh_watertight(
+    vertices: np.ndarray, faces: np.ndarray, edge_length: float | None = None
+) -> RemeshResult:
     """:func:`remesh_watertight`, kept in the cache folder (``cache_dir("remesh")``) keyed by the mesh's bytes."""
     import hashlib
     import io
@@ -160,7 +161,9 @@ def cached_remesh_watertight(vertices: np.ndarray, faces: np.ndarray, edge_lengt
 
     v = np.ascontiguousarray(vertices, dtype=np.float64)
     f = np.ascontiguousarray(faces, dtype=np.int64)
-    key = hashlib.sha256(v.tobytes() + f.tobytes() + f"{edge_length}:{REMESH_VERSION}".encode()).hexdigest()[:32]
+    key = hashlib.sha256(v.tobytes() + f.tobytes() + f"{edge_length}:{REMESH_VERSION}".encode()).hexdigest()[
+        :32
+    ]
     path = cache_dir("remesh") / f"{key}.npz"
     if path.is_file():
         with np.load(path) as z:

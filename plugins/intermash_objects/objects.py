@@ -90,7 +90,9 @@ def prepare_mesh(
                 try:
                     r = cached_remesh_watertight(*original, edge_length=remesh_edge or None)
                 except ValueError as exc:
-                    raise ObjectAssetError(f"{where}: the mesh is not watertight and remeshing failed: {exc}") from None
+                    raise ObjectAssetError(
+                        f"{where}: the mesh is not watertight and remeshing failed: {exc}"
+                    ) from None
                 m = trimesh.Trimesh(r.vertices, r.faces, process=False)
                 if not m.is_watertight:  # pragma: no cover - manifold3d returns closed 2-manifolds
                     raise ObjectAssetError(f"{where}: remeshing did not give a watertight mesh")
@@ -276,7 +278,9 @@ class MeshFolderConfig:
     scale: float = 1.0  # multiply coordinates (0.001 for millimetre files)
     centre: bool = True  # centre each object on its bounding-box centre (false: keep the file frame)
     allow_open: bool = False  # accept meshes that are not watertight
-    remesh: bool = True  # remesh watertight what hole filling cannot close (the original is kept for pictures)
+    remesh: bool = (
+        True  # remesh watertight what hole filling cannot close (the original is kept for pictures)
+    )
     remesh_edge: float = 0.0  # the remesher's edge length in metres (0: the object's largest extent / 64)
     test_fraction: float = 0.0  # last fraction of the sorted ids forms the test split
     glob: str = ""  # optional filename pattern, e.g. "decomposed.obj"
@@ -300,7 +304,9 @@ class MeshFolder(ObjectSet):
                 f"mesh_folder: path {cfg.path!r} does not exist (set path: to a mesh file or folder)"
             )
         if not (cfg.remesh_edge >= 0 and math.isfinite(cfg.remesh_edge)):
-            raise ConfigError(f"mesh_folder: remesh_edge must be >= 0 metres (0: automatic), got {cfg.remesh_edge}")
+            raise ConfigError(
+                f"mesh_folder: remesh_edge must be >= 0 metres (0: automatic), got {cfg.remesh_edge}"
+            )
         self.root = root
         if root.is_file():
             files = [root]

@@ -50,7 +50,9 @@ class SynthJobConfig:
     objects: str = "primitives"  # object set name or a mesh file / folder
     split: str = "train"  # train | test | all
     per_object: int = 12  # candidates optimised per object
-    max_objects: int = 0  # 0: every object of the split; N: N objects spread evenly over it
+    max_objects: int | None = (
+        None  # None (null, or left out): every object of the split; N: N spread evenly over it
+    )
     seed: int = 0
     protocol: str = "dro"  # simulation protocol of the filter (a built-in name or a spec file)
     workers: int = 2  # simulation worker processes (0: in this process)
@@ -69,7 +71,11 @@ class SynthJobConfig:
         """Raise :class:`ConfigError` naming the first invalid field."""
         checks = [
             ("per_object", self.per_object >= 1, "must be >= 1"),
-            ("max_objects", self.max_objects >= 0, "must be >= 0 (0: every object)"),
+            (
+                "max_objects",
+                self.max_objects is None or self.max_objects >= 1,
+                "must be >= 1 (leave it out for every object)",
+            ),
             ("workers", self.workers >= 0, "must be >= 0 (0: in this process)"),
             ("batch_objects", self.batch_objects >= 1, "must be >= 1"),
             ("threads", self.threads >= 0, "must be >= 0 (0: automatic)"),

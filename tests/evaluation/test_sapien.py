@@ -3,11 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
-import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -56,53 +51,6 @@ def test_same_inputs_same_summary_across_worker_counts(dgn_subset, tmp_path):
         .summary
     )
     assert json.dumps(a.results_json(), sort_keys=True) == json.dumps(b.results_json(), sort_keys=True)
-
-
-def test_interrupted_run_resumes_without_resimulating(dgn_subset, tmp_path, asset_hands):
-    from intermash_core import save_grasps
-
-    hand, grasps, objects = dgn_subset
-    sub = grasps.select(np.arange(0, 24))
-    gf = save_grasps(tmp_path / "g.grasps.safetensors", sub)
-    env = {**os.environ}
-    meshes = sub.meta["objects"]["options"]["path"]
-    cmd = [
-        str(Path(sys.executable).with_name("intermash")),
-        "eval",
-        str(gf),
-        "--protocol",
-        "dro",
-        "--workers",
-        "1",
-        "--objects",
-        meshes,
-        "--out",
-        str(tmp_path / "run"),
-    ]
-    # the hand is found by name: the asset hands were added into this test session's INTERMASH_HOME config
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    results = tmp_path / "run" / "results.jsonl"
-    t0 = time.time()
-    while time.time() - t0 < 120:
-        if results.is_file() and len(results.read_text().splitlines()) >= 8:
-            break
-        time.sleep(0.2)
-    proc.kill()
-    proc.wait()
-    first = [json.loads(x) for x in results.read_text().splitlines()]
-    assert 0 < len(first) < len(sub), "the run was interrupted part way"
-    r = subprocess.run(cmd + ["--json"], env=env, capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    rows = [json.loads(x) for x in results.read_text().splitlines()]
-    assert sorted(x["index"] for x in rows) == list(range(len(sub))), "every grasp exactly once"
-    # finished grasps were kept, not simulated again
-    assert rows[: len(first)] == first
-    # and the final results equal an uninterrupted run
-    full = create("evaluators", "sapien", {"protocol": "dro", "workers": 0}).evaluate(hand, sub, objects)
-    by_index = {x["index"]: x for x in rows}
-    for res in full.results:
-        got = by_index[res.index]
-        assert got["success"] == res.success and got["displacement_m"] == res.displacement_m
 
 
 def test_a_crashing_worker_loses_only_that_grasp(dgn_subset, monkeypatch):

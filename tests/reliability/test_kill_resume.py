@@ -125,14 +125,20 @@ def test_eval_killed_repeatedly_equals_an_uninterrupted_run(eval_case, tmp_path,
     cmd, _, span, reference = eval_case
     out = tmp_path / "run"
     results = out / "results.jsonl"
-    log = interrupt_repeatedly(cmd + ["--out", str(out)], span, kills, seed=kills, progress=lambda: len(_rows(results)))
+    log = interrupt_repeatedly(
+        cmd + ["--out", str(out)], span, kills, seed=kills, progress=lambda: len(_rows(results))
+    )
     _check_interrupts(log)
+    before = _rows(results)
     _run(cmd + ["--out", str(out)])
     rows = _rows(results)
     assert sorted(r["index"] for r in rows) == list(range(len(reference))), "every grasp exactly once"
+    assert rows[: len(before)] == before, "finished grasps are kept, not simulated again"
     want = {r["index"]: _strip_timing(r) for r in reference}
     assert {r["index"]: _strip_timing(r) for r in rows} == want
-    summary, ref_summary = (json.loads((f / "summary.json").read_text()) for f in (out, eval_case[1] / "reference"))
+    summary, ref_summary = (
+        json.loads((f / "summary.json").read_text()) for f in (out, eval_case[1] / "reference")
+    )
     summary.pop("timing"), ref_summary.pop("timing")  # wall-clock seconds: the only fields that may differ
     assert summary["n"] == len(reference) and summary == ref_summary
 
@@ -159,7 +165,9 @@ def encode_case(tmp_path_factory):
 def _shards(folder: Path) -> dict:
     from intermash_core.token_file import load_tokens
 
-    return {p.relative_to(folder).as_posix(): load_tokens(p) for p in sorted(folder.rglob("*.tokens.safetensors"))}
+    return {
+        p.relative_to(folder).as_posix(): load_tokens(p) for p in sorted(folder.rglob("*.tokens.safetensors"))
+    }
 
 
 @pytest.mark.parametrize("kills", [2, pytest.param(6, marks=pytest.mark.slow)])
@@ -167,7 +175,11 @@ def test_encode_killed_repeatedly_equals_an_uninterrupted_run(encode_case, tmp_p
     cmd, reference, span = encode_case
     out = tmp_path / "tok"
     log = interrupt_repeatedly(
-        cmd + ["--out", str(out)], span, kills, seed=10 + kills, progress=lambda: len(list(out.rglob("*.tokens.safetensors")))
+        cmd + ["--out", str(out)],
+        span,
+        kills,
+        seed=10 + kills,
+        progress=lambda: len(list(out.rglob("*.tokens.safetensors"))),
     )
     _check_interrupts(log)
     _run(cmd + ["--out", str(out)])
@@ -240,4 +252,6 @@ def test_synth_killed_repeatedly_equals_an_uninterrupted_run(synth_case, tmp_pat
         rows = _rows(out / "eval" / chunk.name / "results.jsonl")
         ref_rows = _rows(chunk / "results.jsonl")
         assert sorted(r["index"] for r in rows) == sorted(r["index"] for r in ref_rows), chunk.name
-        assert {r["index"]: _strip_timing(r) for r in rows} == {r["index"]: _strip_timing(r) for r in ref_rows}
+        assert {r["index"]: _strip_timing(r) for r in rows} == {
+            r["index"]: _strip_timing(r) for r in ref_rows
+        }

@@ -2,7 +2,7 @@ hand: allegro
 objects: primitives
 split: train
 per_object: 24
-max_objects: 0
+max_objects: null
 seed: 0
 protocol: dro
 workers: 1

@@ -2,7 +2,7 @@ hand: barrett
 objects: primitives
 split: train
 per_object: 26
-max_objects: 0
+max_objects: null
 seed: 0
 protocol: dro
 workers: 1

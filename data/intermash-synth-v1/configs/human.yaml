@@ -2,7 +2,7 @@ hand: human
 objects: primitives
 split: train
 per_object: 22
-max_objects: 0
+max_objects: null
 seed: 0
 protocol: dro
 workers: 1

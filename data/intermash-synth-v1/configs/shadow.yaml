@@ -2,7 +2,7 @@ hand: shadow
 objects: primitives
 split: train
 per_object: 28
-max_objects: 0
+max_objects: null
 seed: 0
 protocol: dro
 workers: 1
