@@ -456,13 +456,28 @@ class GeneratorContract:
 
     Provide :meth:`make_generator` (a small trained or untrained instance) and :meth:`make_condition` returning
     ``(condition (B, n, Dc), hand_condition (n, Dt))`` in raw units for that generator's layout.
+    :meth:`reference_stats` gives the per-channel statistics of the tokens it models (default: the generator's
+    ``stats``); samples must be in those raw units: every generated channel spreads by about the same number of
+    its own standard deviations (``spread_ratio_tol``, the largest over the smallest such spread).
     """
+
+    #: largest / smallest per-channel sample spread, each in units of its channel's std (1 when every channel
+    #: is scaled by its own statistics; a generated channel left normalised or scaled by another channel's
+    #: statistics gives hundreds)
+    spread_ratio_tol = 4.0
 
     def make_generator(self):
         raise NotImplementedError
 
     def make_condition(self):
         raise NotImplementedError
+
+    def reference_stats(self, gen):
+        """``(mean (D,), std (D,))`` in raw units of the tokens ``gen`` models; default: ``gen.stats``."""
+        stats = getattr(gen, "stats", None)
+        if stats is None:
+            pytest.skip(f"{type(gen).__name__} has no stats: override reference_stats to check sample units")
+        return stats.mean, stats.std
 
     def _sample(self, gen, seed, s=2):
         import torch
@@ -487,6 +502,27 @@ class GeneratorContract:
         ci = lay.indices("condition")
         torch.testing.assert_close(a[..., ci], cond[:, None].expand(-1, 2, -1, -1).to(a), rtol=0, atol=1e-5)
         assert torch.isfinite(a).all()
+
+    def test_samples_are_in_the_raw_units_of_each_channel(self):
+        """Sampled generated channels are scaled by their own statistics: measured over every sample and token,
+        each channel's spread in units of its std is the same within ``spread_ratio_tol``."""
+        import torch
+
+        gen = self.make_generator()
+        gi = gen.layout.indices("generated")
+        mean, std = (torch.as_tensor(v, dtype=torch.float64) for v in self.reference_stats(gen))
+        assert mean.shape == std.shape == (gen.layout.dim,) and torch.all(std > 0)
+        _, a = self._sample(gen, 5)
+        z = ((a.double().cpu() - mean) / std)[..., gi].reshape(-1, len(gi))  # (B S n, Dg) in channel stds
+        assert torch.isfinite(z).all()
+        spread = z.std(0)
+        ratio = float(spread.max() / spread.min())
+        names = [g.name for g in gen.layout.groups for _ in range(g.start, g.stop)]
+        lo, hi = (names[gi[int(i)]] for i in (spread.argmin(), spread.argmax()))
+        assert ratio < self.spread_ratio_tol, (
+            f"channel spreads differ {ratio:.3g}x in units of their std (smallest in {lo}, largest in {hi}): "
+            f"are the samples denormalised with their own channels' statistics?"
+        )
 
     def test_checkpoint_round_trip_reproduces_samples(self, tmp_path):
         import torch
@@ -591,7 +627,10 @@ class ObjectSetContract:
         # "object 'x' is not registered; known objects: a, b. Did you mean 'y'?"
         head = f"; known {e.value.kind}s: "
         assert head in msg, msg
-        listed = msg.split(head, 1)[1].split(". Did you mean", 1)[0].removesuffix(".")
-        missing = sorted(set(s.ids()) - set(listed.split(", ")))
+        listed = msg.split(head, 1)[1].split(". Did you mean", 1)[0].removesuffix(".").split(", ")
+        # exactly the known ids, each once, sorted: none missing, none invented, none repeated
+        missing, extra = sorted(set(s.ids()) - set(listed)), sorted(set(listed) - set(s.ids()))
         assert not missing, f"known ids missing from the message: {missing[:10]} (message: {msg[:300]})"
-        assert sorted(e.value.known) == sorted(s.ids())
+        assert not extra, f"the message lists ids the set does not have: {extra[:10]} (message: {msg[:300]})"
+        assert listed == sorted(s.ids()), f"listed {len(listed)} ids, the set has {len(s.ids())}"
+        assert e.value.known == sorted(s.ids())

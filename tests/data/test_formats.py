@@ -7,7 +7,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from intermash_core import create
+from intermash_core import GraspBatch, create
 from intermash_core.errors import DataFormatError
 
 
@@ -66,6 +66,41 @@ def test_pt_formats_round_trip(fmt, writer, tmp_path):
         _same(a, b)
     if fmt == "cmap":
         np.testing.assert_allclose(first[0].extras["cmap"], again[0].extras["cmap"])
+
+
+@pytest.mark.parametrize("fmt", ["multidex", "cmap"])
+def test_rot6d_is_the_first_two_columns_of_the_base_rotation(fmt, tmp_path):
+    """q = [t, R[:, 0], R[:, 1], joints]: read, the base link lands at (R, t); written, q holds R's columns.
+
+    The rotations are far from symmetric, so reading the six numbers as the first two rows (R transposed), or
+    writing rows, breaks both checks; a reader and writer that both use rows would still round-trip."""
+    write_multidex_file(tmp_path / "in.pt", n=4, seed=3, cmap=fmt == "cmap")
+    f = create("grasp_formats", fmt)
+    [b] = f.read(tmp_path / "in.pt")
+    h = create("hands", "allegro", {"dtype": "float64"})  # GenDexGrasp's allegro: base link "base_link"
+    T = h.link_poses(torch.as_tensor(b.joints), torch.as_tensor(b.root_pose))[:, h.link_index("base_link")]
+    rng = np.random.default_rng(3)
+    for i in range(4):  # the expected pose, rebuilt the way write_multidex_file drew it
+        R = Rotation.random(random_state=3 + i).as_matrix()
+        t = rng.normal(scale=0.1, size=3)
+        assert np.abs(R - R.T).max() > 0.3, "a symmetric rotation cannot tell rows from columns"
+        np.testing.assert_allclose(T[i, :3, :3].numpy(), R, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(T[i, :3, 3].numpy(), t, rtol=0, atol=1e-12)
+    # writing: the base link's rotation goes out as its first two columns, column after column
+    root = np.tile(np.eye(4), (len(b), 1, 1))
+    root[:, :3, :3] = Rotation.from_euler("XYZ", [0.3, -0.7, 1.1]).as_matrix()
+    root[:, :3, 3] = [0.01, -0.02, 0.03]
+    out = GraspBatch(b.hand, b.joint_names, b.object_ids, b.object_scales, root, b.joints, b.extras, b.meta)
+    f.write([out], tmp_path / "out.pt")
+    base = h.link_poses(torch.as_tensor(out.joints), torch.as_tensor(root))[
+        :, h.link_index("base_link")
+    ].numpy()
+    for i, row in enumerate(torch.load(tmp_path / "out.pt", weights_only=True)["metadata"]):
+        q = row[1 if fmt == "cmap" else 0].numpy()
+        Rb = base[i, :3, :3]
+        np.testing.assert_allclose(q[3:9], np.concatenate([Rb[:, 0], Rb[:, 1]]), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(q[:3], base[i, :3, 3], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(q[9:], out.joints[i], rtol=0, atol=1e-12)
 
 
 def test_dro_rotation_and_base_link_conventions(tmp_path):

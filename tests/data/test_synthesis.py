@@ -9,7 +9,6 @@ import sys
 
 import numpy as np
 import pytest
-import torch
 
 from intermash_core import create, load_grasps
 
@@ -90,6 +89,7 @@ def test_job_config_is_validated():
 
     for field, value, match in [
         ("per_object", 0, "per_object must be >= 1"),
+        ("max_objects", 0, "max_objects must be >= 1 \\(leave it out for every object\\), got 0"),
         ("workers", -3, "workers must be >= 0"),
         ("split", "validation", "split must be train, test or all"),
     ]:
@@ -119,11 +119,15 @@ def test_synth_job_filters_and_resumes(tmp_path):
     assert s["candidates"] == len(raw) == 12 and len(rows) == 12
     # accepted = exactly the candidates the simulator kept, and the merged file holds them in order
     ok = sorted(r["index"] for r in rows if r["success"])
-    assert s["accepted"] == len(ok)
-    if ok:
-        merged = load_grasps(tmp_path / "grasps.grasps.safetensors")
-        np.testing.assert_array_equal(merged.joints, raw.joints[ok])
-        assert s["success_after"] == 1.0  # the deterministic simulator keeps every accepted grasp
+    # 200 iterations on these two objects: the simulator keeps some candidates (measured: 3 of 12), so
+    # the merged-file checks below always run
+    assert ok, "no candidate passed the simulation: nothing to check the merged file against"
+    assert s["accepted"] == len(ok) and 0 < s["success_before"] == len(ok) / 12
+    merged = load_grasps(tmp_path / "grasps.grasps.safetensors")
+    assert merged.object_ids == [raw.object_ids[i] for i in ok]
+    np.testing.assert_array_equal(merged.joints, raw.joints[ok])
+    np.testing.assert_array_equal(merged.root_pose, raw.root_pose[ok])
+    assert s["success_after"] == 1.0  # the deterministic simulator keeps every accepted grasp
     train = create("object_sets", "primitives").ids("train")
     assert set(raw.object_ids) == {train[0], train[-1]}  # 2 objects spread over the 55-object train split
     mtime = (tmp_path / "raw" / "chunk_00000.grasps.safetensors").stat().st_mtime_ns
@@ -185,4 +189,3 @@ def test_two_processes_give_the_same_merged_output_as_one(tmp_path):
         assert sa[k] == sb[k], k
     # each rank wrote its own chunks: rank 1 took the odd ones
     assert json.loads((tmp_path / "two" / "eval" / "timing_rank1_of_2.json").read_text())["optimize_s"] > 0
-    assert torch.get_num_threads() >= 1

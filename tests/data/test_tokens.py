@@ -147,7 +147,20 @@ def test_datamodule_mixes_hands_at_ratios(grasp_dir, tmp_path):
     assert abs(frac - 0.75) < tol, (frac, tol)
     assert torch.equal(batch["hand"] == dm.hands.index("allegro"), batch["source"] == 0)
     # the items are the training tokens, normalised with the statistics of both folders
+    from intermash_core.token_data import open_token_folder
+    from intermash_core.tokens import TokenStats
+
     first = batch["tokens"]
     assert first.shape == (n, 128, 48)
-    torch.testing.assert_close(dm.train_set.tokens, dm.stats.normalize(dm.train_set.raw))
+    every = torch.cat([sh.tokens for d in (a, b) for sh in open_token_folder(d).shards()])  # (4 + 2, 128, 48)
+    expected = TokenStats.fit(every)  # pooled over both folders, train and test grasps
+    np.testing.assert_allclose(dm.stats.mean, expected.mean, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(dm.stats.std, expected.std, rtol=1e-9, atol=0)
+    torch.testing.assert_close(dm.train_set.tokens, expected.normalize(dm.train_set.raw))
+    # every drawn item is one of the training grasps' normalised tokens, with that grasp's source and hand
+    d = torch.cdist(first.double().flatten(1), dm.train_set.tokens.double().flatten(1))  # (n, 4)
+    row = d.argmin(1)
+    assert float(d.min(1).values.max()) < 1e-4, "a drawn item is not a normalised training grasp"
+    assert torch.equal(dm.train_set.source_index[row], batch["source"])
+    assert torch.equal(dm.train_set.hand_index[row], batch["hand"])
     np.testing.assert_array_equal(next(iter(dm.train_dataloader()))["tokens"].numpy(), first.numpy())

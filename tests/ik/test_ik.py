@@ -22,10 +22,40 @@ def test_ik_recovers_encoded_grasps():
     assert np.abs(res.joints - g.joints).mean() < 0.25
     # the root is found from the closed-form start (the hands were placed anywhere around the objects)
     assert np.linalg.norm(res.root_pose[:, :3, 3] - g.root_pose[:, :3, 3], axis=1).max() < 0.03
-    glob = PatchIK(create("hands", "allegro", {"dtype": "float32"}), rep, IKConfig(method="global")).solve(
-        enc.tokens
+
+
+def test_global_ik_lowers_the_fitting_error():
+    """``method="global"`` (one Chamfer, no correspondence) fits hands whose joints are away from the template:
+    from the closed-form start (the template pose at the Umeyama root) it brings the residual down to the
+    decoding error and the joints toward the truth.
+
+    Measured (allegro, joints halfway between the template and random limits, 60 iterations, 8 points per
+    patch): residual 15.6 / 18.6 mm -> 5.8 / 5.8 mm (the encoded hands themselves: 5.1 mm), mean joint error
+    0.25 -> 0.09 rad, root 9-10 mm -> 2-3 mm.
+    """
+    from intermash_core import GraspBatch
+    from intermash_ik.ik import IKConfig, PatchIK
+    from tests.representation.conftest import grasp_like
+
+    hand, g, objects = grasp_like("allegro", 2)
+    q = 0.5 * hand.random_q(2, generator=torch.Generator().manual_seed(0)).numpy() + 0.5 * g.joints
+    g = GraspBatch(g.hand, g.joint_names, g.object_ids, g.object_scales, g.root_pose, q)
+    rep = create("representations", "intermash")
+    enc = rep.encode(hand, g, objects)
+    assert not enc.failed
+    h = create("hands", "allegro", {"dtype": "float32"})
+    opts = dict(method="global", template_points=8, decoded_points=8)
+    start = PatchIK(h, rep, IKConfig(iterations=0, **opts)).solve(enc.tokens)
+    glob = PatchIK(h, rep, IKConfig(iterations=60, **opts)).solve(enc.tokens)
+    assert (start.residual_m > 0.012).all(), start.residual_m  # the start is not already the answer
+    assert (glob.residual_m < 0.5 * start.residual_m).all() and (glob.residual_m < 0.008).all(), (
+        start.residual_m,
+        glob.residual_m,
     )
-    assert np.isfinite(glob.residual_m).all()
+    err_start, err = np.abs(start.joints - q).mean(), np.abs(glob.joints - q).mean()
+    assert err < 0.5 * err_start, (err_start, err)
+    assert np.linalg.norm(glob.root_pose[:, :3, 3] - g.root_pose[:, :3, 3], axis=1).max() < 0.006
+    assert glob.success.all()
 
 
 def test_ik_respects_limits_and_mimic_joints():

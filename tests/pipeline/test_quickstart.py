@@ -38,6 +38,7 @@ def test_quickstart_tiny_runs_every_stage_and_resumes(tmp_path):
     st = report["stages"]
     assert list(st) == ["tokens", "finetune", "sample", "pictures"]
     assert st["tokens"]["result"]["tokens"] == {"allegro": 16, "barrett": 16}
+    success = {}
     for h in ("allegro", "barrett"):
         r = st["sample"]["result"][h]
         g = load_grasps(tmp_path / "samples" / f"{h}.grasps.safetensors")
@@ -46,12 +47,21 @@ def test_quickstart_tiny_runs_every_stage_and_resumes(tmp_path):
             for x in (tmp_path / "samples" / f"{h}.eval_dro" / "results.jsonl").read_text().splitlines()
         ]
         assert r["grasps"] == len(g) == len(rows) == 4 and g.hand == h
-        assert r["eval"]["success_rate"] == np.mean([bool(x["success"]) for x in rows])
+        assert sorted(x["index"] for x in rows) == [0, 1, 2, 3]
+        success[h] = [bool(x["success"]) for x in sorted(rows, key=lambda x: x["index"])]
+        # the reported rate is the simulator's per-grasp verdicts, not a number of its own
+        assert r["eval"]["success_rate"] == np.mean(success[h]), (r["eval"], success[h])
     # pictures: PNGs that show the hand (blue) and the object (green)
     from PIL import Image
 
     pics = st["pictures"]["result"]
-    assert pics, "no pictures"
+    # "best" pictures exactly for the hands with a success, "failed" ones exactly for those with a failure
+    assert set(pics) == {
+        f"{h}_{kind}"
+        for h, s in success.items()
+        for kind, some in (("best", any(s)), ("failed", not all(s)))
+        if some
+    }, (sorted(pics), success)
     for rel in pics.values():
         im = np.asarray(Image.open(tmp_path / rel).convert("RGB")).astype(int)
         blue = ((im[..., 2] > 120) & (im[..., 2] > im[..., 0] + 40)).sum()

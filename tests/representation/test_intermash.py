@@ -125,6 +125,10 @@ def test_correspondence_is_cached_and_consistent():
     b = build_correspondence(h, rep.anchors.numpy())
     np.testing.assert_array_equal(a.labels, b.labels)
     assert a.key == b.key and set(np.unique(a.labels)) == set(range(128)), "every anchor has a patch"
+    from intermash_core.files import cache_dir
+
+    with np.load(cache_dir("correspondence") / f"barrett_{a.key}.npz") as z:  # the entry at the key path
+        np.testing.assert_array_equal(z["labels"], a.labels)
 
 
 def _edit_manifest(path, old, new):
