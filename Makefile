@@ -30,12 +30,16 @@ $(STAMP): pyproject.toml requirements/cpu.txt requirements/constraints-cpu.txt
 quickstart: install
 	$(VENV)/bin/intermash quickstart --out runs/quickstart
 
+# Two test processes (pytest-xdist; a file's tests stay in one process so its module fixtures are built once),
+# one torch thread each (tests/conftest.py).
+TEST_WORKERS ?= 2
+
 test: install
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 # Everything, slow tests included.
 test-all: install
-	$(PY) -m pytest -q -m "slow or not slow"
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile -m "slow or not slow"
 
 lint: install
 	$(VENV)/bin/ruff check .

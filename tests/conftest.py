@@ -20,6 +20,10 @@ os.environ.setdefault("INTERMASH_CACHE_DIR", str(REPO / ".cache" / "intermash"))
 os.environ.setdefault("MPLCONFIGDIR", str(REPO / ".cache" / "matplotlib"))
 os.environ.setdefault("TORCHINDUCTOR_CACHE_DIR", str(REPO / ".cache" / "torchinductor"))
 os.environ.setdefault("XDG_CACHE_HOME", str(REPO / ".cache" / "xdg"))
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # `make test` runs two test processes on two cores: one torch/OpenMP thread each (their subprocesses inherit it)
+    for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
 
 
 def project_plugins() -> list[str]:
