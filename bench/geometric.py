@@ -4,7 +4,7 @@
     python bench/geometric.py [--assets ../shared/assets] [--grasps 200] [--json PATH]
 
 Imports the released grasps with the `dexgraspnet` format, adds the MJCF hand they were made for (as `intermash
-hand add` does) and evaluates the first N grasps twice with a fresh cache folder: ``cold`` builds every
+hand add` does) and evaluates N grasps spread over the set twice with a fresh cache folder: ``cold`` builds every
 per-object structure (as on a fresh clone), ``warm`` finds them cached. Reports grasps per second of each pass.
 Needs the reference assets (they are not shipped).
 """
@@ -54,10 +54,11 @@ def main() -> int:
     fmt = create(
         "grasp_formats",
         "dexgraspnet",
-        {"meshes": str(assets / "objects/dexgraspnet_samples"), "hand": str(mp)},
+        {"meshes": str(assets / "objects/dexgraspnet_samples"), "hand": "bench_shadow_mjcf"},
     )
     [batch] = fmt.read(assets / "grasps" / "dexgraspnet_samples")
-    batch = batch.select(np.arange(min(args.grasps, len(batch))))
+    n = min(args.grasps, len(batch))
+    batch = batch.select(np.linspace(0, len(batch) - 1, n).round().astype(int))  # spread over every object
     objects = create("object_sets", "mesh_folder", batch.meta["objects"]["options"])
     rows = []
     for label in ("cold", "warm"):
