@@ -114,7 +114,8 @@ def eval_case(tmp_path_factory):
     objs = sorted(set(g.object_ids))[:4]
     idx = [i for o in objs for i in np.flatnonzero(np.asarray(g.object_ids) == o)[:4]]
     gf = save_grasps(d / "g.grasps.safetensors", g.select(np.asarray(idx)))
-    cmd = [INTERMASH, "eval", str(gf), "--protocol", "dro", "--workers", "1", "--json"]
+    # two worker processes: Ctrl-C must stop both without their tracebacks
+    cmd = [INTERMASH, "eval", str(gf), "--protocol", "dro", "--workers", "2", "--json"]
     span, _ = _run(cmd + ["--out", str(d / "reference")])
     return cmd, d, span, _rows(d / "reference" / "results.jsonl")
 
