@@ -17,10 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
 import numpy as np  # noqa: E402
-from common import print_table, write_json  # noqa: E402
+from common import print_table, write_json  # the script's folder is on sys.path
 
 from intermash_core import create  # noqa: E402
 

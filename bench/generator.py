@@ -19,13 +19,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import resource
-import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from common import machine, print_table, write_json  # noqa: E402
+from common import machine, print_table, write_json
 
 COLUMNS = [
     "sampler",

@@ -18,9 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from common import print_table, write_json  # noqa: E402
+from common import print_table, write_json  # the script's folder is on sys.path
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -11,12 +11,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import torch  # noqa: E402
-from common import print_table, timeit, write_json  # noqa: E402
+from common import print_table, timeit, write_json
 
 from intermash_core import create  # noqa: E402
 

@@ -19,15 +19,11 @@ batch 64.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from common import (  # noqa: E402
+from common import (
     add_data_arguments,
     chamfer_l1,
     data_hands,

@@ -20,16 +20,13 @@ closed-form only, the normal weight of the hand patch partition, more refinement
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from common import (  # noqa: E402
+from common import (
     add_data_arguments,
     chamfer_l1,
     data_hands,
