@@ -11,7 +11,8 @@ folder (``cold``: every SDF grid and convex decomposition is built, as on a fres
 that cache filled (``warm``), and report both. ``seconds_per_accepted_grasp`` is the optimisation time per
 accepted grasp (as the job measures it); ``cold_s_per_accepted`` / ``warm_s_per_accepted`` are the job's whole
 wall time (grids, decompositions, optimisation, simulation) per accepted grasp. ``--recipes`` uses each hand's
-dataset recipe (data/recipes/intermash-synth-v1) with the given object count instead of the defaults.
+dataset recipe (data/recipes/intermash-synth-v1: its per-object count and iterations; ``--per-object`` and
+``--iterations`` are then ignored) with the given object count.
 """
 
 from __future__ import annotations
