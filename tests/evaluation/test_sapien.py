@@ -13,32 +13,35 @@ from intermash_core.testing import EvaluatorContract
 pytestmark = pytest.mark.sapien
 
 
-def test_dexgraspnet_grasps_mostly_pass_both_protocols(dgn_subset):
+# the dexgraspnet protocol's runs are `slow` (make test-all): the default suite checks dro on real data
+PROTOCOLS = [("dro", 0.45), pytest.param(("dexgraspnet", 0.6), marks=pytest.mark.slow)]
+
+
+@pytest.mark.parametrize("proto_floor", PROTOCOLS, ids=["dro", "dexgraspnet"])
+def test_dexgraspnet_grasps_mostly_pass_both_protocols(dgn_subset, proto_floor):
     hand, grasps, objects = dgn_subset
-    for proto, floor in (("dro", 0.45), ("dexgraspnet", 0.6)):  # full set: 55 % and 70 % (docs/evaluation.md)
-        rep = create("evaluators", "sapien", {"protocol": proto, "workers": 0}).evaluate(
-            hand, grasps, objects
-        )
-        s = rep.summary
-        assert s.errors == 0 and s.n == len(grasps)
-        assert s.success_rate >= floor, f"{proto}: {s.success_rate:.2f}"
-        assert s.suc1 >= s.suc6 and 0 <= s.penetration_mm_mean <= 5.0
-        assert s.contacts_mean >= 2
+    proto, floor = proto_floor  # full set: 55 % and 70 % (docs/evaluation.md)
+    rep = create("evaluators", "sapien", {"protocol": proto, "workers": 0}).evaluate(hand, grasps, objects)
+    s = rep.summary
+    assert s.errors == 0 and s.n == len(grasps)
+    assert s.success_rate >= floor, f"{proto}: {s.success_rate:.2f}"
+    assert s.suc1 >= s.suc6 and 0 <= s.penetration_mm_mean <= 5.0
+    assert s.contacts_mean >= 2
 
 
-def test_controls_fail(dgn_subset):
+@pytest.mark.parametrize("proto", ["dro", pytest.param("dexgraspnet", marks=pytest.mark.slow)])
+def test_controls_fail(dgn_subset, proto):
     from intermash_sapien.controls import moved_away, opened
     from intermash_sapien.spec import load_spec
 
     hand, grasps, objects = dgn_subset
     sub = grasps.select(np.arange(0, len(grasps), 2))
-    for proto in ("dro", "dexgraspnet"):
-        ev = create("evaluators", "sapien", {"protocol": proto, "workers": 0})
-        moved = moved_away(hand, sub, 0.05, objects, spec=load_spec(proto) if proto == "dro" else None)
-        for ctrl in (moved, opened(hand, sub, load_spec("dro"))):
-            s = ev.evaluate(hand, ctrl, objects).summary
-            # full set: at most 1.8 % survive (enclosing grasps that no 5 cm move frees; docs/evaluation.md)
-            assert s.success_rate <= 0.05, (proto, ctrl.meta["control"], s.success_rate)
+    ev = create("evaluators", "sapien", {"protocol": proto, "workers": 0})
+    moved = moved_away(hand, sub, 0.05, objects, spec=load_spec(proto) if proto == "dro" else None)
+    for ctrl in (moved, opened(hand, sub, load_spec("dro"))):
+        s = ev.evaluate(hand, ctrl, objects).summary
+        # full set: at most 1.8 % survive (enclosing grasps that no 5 cm move frees; docs/evaluation.md)
+        assert s.success_rate <= 0.05, (proto, ctrl.meta["control"], s.success_rate)
 
 
 def test_same_inputs_same_summary_across_worker_counts(dgn_subset, tmp_path):

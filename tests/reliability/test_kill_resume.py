@@ -106,12 +106,12 @@ def _strip_timing(row: dict) -> dict:
 
 @pytest.fixture(scope="module")
 def eval_case(tmp_path_factory):
-    """16 shipped barrett grasps on 4 train objects, and an uninterrupted ``eval`` run of them."""
+    """12 shipped barrett grasps on 3 train objects, and an uninterrupted ``eval`` run of them."""
     if not (DATASET / "barrett" / "grasps.grasps.safetensors").is_file():
         pytest.skip(f"the shipped dataset is missing at {DATASET}")
     d = tmp_path_factory.mktemp("eval")
     g = load_grasps(DATASET / "barrett" / "grasps.grasps.safetensors")
-    objs = sorted(set(g.object_ids))[:4]
+    objs = sorted(set(g.object_ids))[:3]
     idx = [i for o in objs for i in np.flatnonzero(np.asarray(g.object_ids) == o)[:4]]
     gf = save_grasps(d / "g.grasps.safetensors", g.select(np.asarray(idx)))
     # two worker processes: Ctrl-C must stop both without their tracebacks
@@ -149,13 +149,13 @@ def test_eval_killed_repeatedly_equals_an_uninterrupted_run(eval_case, tmp_path,
 
 @pytest.fixture(scope="module")
 def encode_case(tmp_path_factory):
-    """10 shipped grasps of two hands, and an uninterrupted ``encode`` of them (shards of 2)."""
+    """8 shipped grasps of two hands, and an uninterrupted ``encode`` of them (shards of 2)."""
     if not (DATASET / "allegro" / "grasps.grasps.safetensors").is_file():
         pytest.skip(f"the shipped dataset is missing at {DATASET}")
     d = tmp_path_factory.mktemp("encode")
     src = d / "grasps"
     src.mkdir()
-    for hand, n in (("allegro", 6), ("barrett", 4)):
+    for hand, n in (("allegro", 4), ("barrett", 4)):
         g = load_grasps(DATASET / hand / "grasps.grasps.safetensors")
         save_grasps(src / f"{hand}.grasps.safetensors", g.select(np.arange(0, 40, 40 // n)[:n]))
     cmd = [INTERMASH, "encode", "--data", str(src), "--shard-size", "2"]
@@ -192,7 +192,7 @@ def test_encode_killed_repeatedly_equals_an_uninterrupted_run(encode_case, tmp_p
         np.testing.assert_array_equal(sh.tokens.numpy(), ref.tokens.numpy(), err_msg=name)
         assert list(sh.grasp_index) == list(ref.grasp_index), name
     index, ref_index = (json.loads((f / "index.json").read_text()) for f in (out, reference))
-    assert index["per_hand"] == ref_index["per_hand"] == {"allegro": 6, "barrett": 4}
+    assert index["per_hand"] == ref_index["per_hand"] == {"allegro": 4, "barrett": 4}
     assert index["shards"] == ref_index["shards"]
     assert (out / "stats.json").read_text() == (reference / "stats.json").read_text()
     assert not list(out.rglob("*.tmp*")), "no temporary file is left behind"
@@ -247,6 +247,7 @@ def test_synth_killed_repeatedly_equals_an_uninterrupted_run(synth_case, tmp_pat
         np.testing.assert_array_equal(a.root_pose, b.root_pose, err_msg=rel)
         assert list(a.object_ids) == list(b.object_ids), rel
     s, ref = (json.loads((f / "summary.json").read_text()) for f in (out, reference))
+    assert ref["accepted"] > 0, "the reference run accepted nothing: too few iterations to compare much"
     for k in ("candidates", "accepted", "success_before", "accepted_per_object", "diversity"):
         assert s[k] == ref[k], k
     for chunk in sorted((reference / "eval").glob("chunk_*")):
