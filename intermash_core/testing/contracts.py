@@ -59,6 +59,10 @@ class EmbodimentContract:
         assert torch.all(hand.lower <= hand.upper)
         t = hand.template_q
         assert t.shape == (J,) and torch.all(t >= hand.lower - 1e-9) and torch.all(t <= hand.upper + 1e-9)
+        # the template is a valid configuration: its mimic joints follow their leaders, and it survives reduce/expand
+        res = hand.mimic_residual(t[None])
+        assert res.numel() == 0 or float(res.abs().max()) < 1e-9
+        torch.testing.assert_close(hand.expand(hand.reduce(t[None]))[0], t, rtol=0, atol=1e-9)
 
     def test_expand_reduce_round_trip(self, hand):
         import torch
@@ -133,6 +137,14 @@ class EmbodimentContract:
         q = hand.template_q[None]
         kp = hand.keypoints(q)
         assert kp.shape == (1, len(KEYPOINT_NAMES), 3) and torch.isfinite(kp).all()
+        # keypoints follow the root pose: with a root pose T they are T applied to the root-frame keypoints
+        from intermash_core.geometry.rotations import axis_angle_to_matrix
+
+        T = torch.eye(4, dtype=q.dtype, device=q.device)
+        T[:3, :3] = axis_angle_to_matrix(torch.tensor([0.3, -0.5, 0.9], dtype=q.dtype, device=q.device))
+        T[:3, 3] = torch.tensor([0.1, -0.2, 0.05], dtype=q.dtype, device=q.device)
+        moved = hand.keypoints(q, T[None])
+        torch.testing.assert_close(moved, kp @ T[:3, :3].T + T[:3, 3], rtol=0, atol=1e-5)
         assert hand.keypoint_mask.shape == (len(KEYPOINT_NAMES),) and bool(hand.keypoint_mask[0])
         assert int(hand.keypoint_mask.sum()) >= 1 + 4 * 2  # wrist and at least two fingers
         assert len(hand.fingertip_links) >= 2
