@@ -144,8 +144,29 @@ def run_command(argv: Sequence[str], quiet: bool = True) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``intermash`` console script; returns the exit code."""
-    argv = list(sys.argv[1:] if argv is None else argv)
+    """Entry point of the ``intermash`` console script; returns the exit code.
+
+    Called as the console script (``argv`` None), a Ctrl-C that arrives after the command has returned is
+    ignored: the interpreter's shutdown (which can take a second with SAPIEN and torch loaded) would otherwise
+    die of SIGINT and report a finished run as interrupted.
+    """
+    console_script = argv is None
+    try:
+        return _main(list(sys.argv[1:] if argv is None else argv))
+    finally:
+        if console_script:
+            _ignore_sigint_from_now_on()
+
+
+def _ignore_sigint_from_now_on() -> None:
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # kept through finalization (Python resets only its own)
+
+
+def _main(argv: list[str]) -> int:
     try:
         parser = build_parser()
         args = parser.parse_args(argv)

@@ -50,3 +50,24 @@ def test_console_script_runs():
     exe = Path(sys.executable).with_name("intermash")
     r = subprocess.run([str(exe), "--version"], capture_output=True, text=True)
     assert r.returncode == 0 and r.stdout.strip()
+
+
+def test_console_script_ignores_a_ctrl_c_after_the_command_returned():
+    # the interpreter's shutdown takes a second with SAPIEN and torch loaded; a Ctrl-C in it must not turn a
+    # finished run into "killed by SIGINT" (exit -2), which a CI kill-and-resume test once caught
+    code = (
+        "import signal, sys\n"
+        "from intermash_core.cli import main\n"
+        "sys.argv = ['intermash', 'plugins', '--json']\n"
+        "before = signal.getsignal(signal.SIGINT)\n"
+        "rc = main()\n"
+        "print(rc, before is signal.default_int_handler, signal.getsignal(signal.SIGINT) is signal.SIG_IGN)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[-1] == "0 True True"
+    # called in-process with arguments (tests, pipelines), main leaves the caller's handler alone
+    import signal
+
+    assert main(["plugins", "--json"]) == 0
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
