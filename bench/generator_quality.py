@@ -2,6 +2,7 @@
 
     python bench/generator_quality.py --ckpt runs/train/cpu/model.ckpt [--hands allegro,barrett,shadow]
         [--samples 16] [--out runs/generator_quality] [--rows trained,guided,untrained,random,synth]
+        [--label NAME]   # an ablation's checkpoint: its rows are named NAME (and NAME guided)
 
 For each hand, ``--samples`` grasps per test object of the ``primitives`` set (11 objects), all simulated under
 ``dro`` (the figures of docs/evaluation.md: success rate, Suc.6, Suc.1, penetration, joint diversity):
@@ -118,6 +119,11 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2, help="simulation workers")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", default=None, help="also write the rows here")
+    ap.add_argument(
+        "--label",
+        default="",
+        help="name the checkpoint's rows LABEL and LABEL+guided (an ablation's checkpoint: --label 'nea off')",
+    )
     args = ap.parse_args(argv)
 
     from intermash_core import create
@@ -167,13 +173,15 @@ def main(argv=None) -> int:
                     row = f"synth ({iters} it.)"
                 else:
                     raise SystemExit(f"unknown row {row!r}")
+                if args.label and row in ("trained", "guided"):
+                    row = args.label + (" guided" if row == "guided" else "")
                 r = {"hand": hand, "row": row, "n": s.n, "success_rate": s.success_rate, "suc6": s.suc6,
                      "suc1": s.suc1, "penetration_mm_mean": s.penetration_mm_mean, "diversity": s.diversity,
                      "s_per_grasp": spg}  # fmt: skip
                 from intermash_core.files import atomic_write_json
 
                 atomic_write_json(done, r)
-            if r["row"] == "trained":
+            if r["row"] == (args.label or "trained"):
                 per_grasp = r["s_per_grasp"]
             table.append(r)
             print(json.dumps(r), flush=True)

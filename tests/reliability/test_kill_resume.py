@@ -3,8 +3,8 @@ points several times (SIGKILL of the main process, and SIGINT of the whole proce
 then run to the end; the final outputs must equal an uninterrupted run, with no duplicate and no lost rows.
 
 The kill times are drawn from a seeded generator over the span of the uninterrupted run, so some kills land in
-start-up, some while a row or shard is being written and some between two of them. The default suite kills each
-command twice (once per signal); the ``slow`` variants kill six times.
+start-up, some while a row or shard is being written and some between two of them. The default suite kills eval and
+synth twice each (once per signal); the ``slow`` variants kill six times, and encode too.
 """
 
 from __future__ import annotations
@@ -171,7 +171,8 @@ def _shards(folder: Path) -> dict:
     }
 
 
-@pytest.mark.parametrize("kills", [2, pytest.param(6, marks=pytest.mark.slow)])
+# slow (both sizes): the default suite covers encode's resume in tests/data/test_tokens.py and kills eval and synth
+@pytest.mark.parametrize("kills", [pytest.param(2, marks=pytest.mark.slow), pytest.param(6, marks=pytest.mark.slow)])
 def test_encode_killed_repeatedly_equals_an_uninterrupted_run(encode_case, tmp_path, kills):
     cmd, reference, span = encode_case
     out = tmp_path / "tok"
