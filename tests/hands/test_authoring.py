@@ -12,7 +12,9 @@ SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "author_builtin_hands
 
 
 def _script():
-    sys.path.insert(0, str(SCRIPT.parent))  # as `python scripts/author_builtin_hands.py` has it (hand_authoring/)
+    sys.path.insert(
+        0, str(SCRIPT.parent)
+    )  # as `python scripts/author_builtin_hands.py` has it (hand_authoring/)
     spec = importlib.util.spec_from_file_location("author_builtin_hands", SCRIPT)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)

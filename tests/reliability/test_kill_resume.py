@@ -172,7 +172,9 @@ def _shards(folder: Path) -> dict:
 
 
 # slow (both sizes): the default suite covers encode's resume in tests/data/test_tokens.py and kills eval and synth
-@pytest.mark.parametrize("kills", [pytest.param(2, marks=pytest.mark.slow), pytest.param(6, marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    "kills", [pytest.param(2, marks=pytest.mark.slow), pytest.param(6, marks=pytest.mark.slow)]
+)
 def test_encode_killed_repeatedly_equals_an_uninterrupted_run(encode_case, tmp_path, kills):
     cmd, reference, span = encode_case
     out = tmp_path / "tok"
