@@ -55,6 +55,8 @@ class TrainConfig:
     batch_size: int = 64
     max_steps: int = 2000
     max_minutes: float = 0.0  # also stop after this many minutes of training (0: no time limit)
+    stop_at_step: int = 0  # also stop at this step; the lr schedule still follows max_steps (0: off)
+    keep_steps: list[int] = dataclasses.field(default_factory=list)  # also write model_step<N>.ckpt at these
     lr: float = 1e-3  # AdamW
     muon_lr: float = 0.02  # Muon (2-D block weights)
     muon: bool = True  # False: AdamW for everything
@@ -90,6 +92,8 @@ class TrainConfig:
             ("batch_size", self.batch_size >= 1, "must be >= 1"),
             ("max_steps", self.max_steps >= 1, "must be >= 1"),
             ("max_minutes", self.max_minutes >= 0, "must be >= 0 (0: no time limit)"),
+            ("stop_at_step", self.stop_at_step >= 0, "must be >= 0 (0: off)"),
+            ("keep_steps", all(int(k) >= 1 for k in self.keep_steps), "must list steps >= 1"),
             ("preset", self.preset in ("tiny", "cpu", "base"), "must be tiny, cpu or base"),
             ("ema_decay", 0 <= self.ema_decay < 1, "must be in [0, 1)"),
             ("sampling.sampler", self.sampling.sampler in ("ddim", "ddpm"), "must be ddim or ddpm"),
@@ -367,12 +371,13 @@ def _plain(cfg) -> dict:
 
 
 class _ExportCallback(_lightning().Callback):
-    """Writes the compact sampling checkpoint ``model.ckpt`` beside Lightning's checkpoints."""
+    """Writes the compact sampling checkpoint ``model.ckpt`` beside Lightning's checkpoints (every ``every``
+    steps and at the end), ``model_step<N>.ckpt`` at the ``keep`` steps, and stops at ``stop_at`` (0: off)."""
 
-    def __init__(self, out: Path, every: int):
-        self.out, self.every = out, every
+    def __init__(self, out: Path, every: int, keep=(), stop_at: int = 0):
+        self.out, self.every, self.keep, self.stop_at = out, every, {int(k) for k in keep}, int(stop_at)
 
-    def _write(self, trainer, module):
+    def _write(self, trainer, module, name="model.ckpt"):
         if trainer.global_rank != 0:
             return
         import io
@@ -381,11 +386,16 @@ class _ExportCallback(_lightning().Callback):
 
         buf = io.BytesIO()
         torch.save(module.generator_state(), buf)
-        atomic_write_bytes(self.out / "model.ckpt", buf.getvalue())
+        atomic_write_bytes(self.out / name, buf.getvalue())
 
     def on_train_batch_end(self, trainer, module, outputs, batch, batch_idx):
-        if self.every and trainer.global_step % self.every == 0:
+        step = trainer.global_step
+        if self.every and step % self.every == 0:
             self._write(trainer, module)
+        if step in self.keep:
+            self._write(trainer, module, f"model_step{step:06d}.ckpt")
+        if self.stop_at and step >= self.stop_at:
+            trainer.should_stop = True
 
     def on_train_end(self, trainer, module):
         self._write(trainer, module)
@@ -443,7 +453,7 @@ def train(cfg: TrainConfig, resolved=None) -> dict:
         num_nodes=cfg.num_nodes,
         strategy=strategy,
         logger=[CSVLogger(out, name="logs", version=""), TensorBoardLogger(out, name="tb", version="")],
-        callbacks=[ckpt, _ExportCallback(out, cfg.checkpoint_every)],
+        callbacks=[ckpt, _ExportCallback(out, cfg.checkpoint_every, cfg.keep_steps, cfg.stop_at_step)],
         enable_progress_bar=cfg.progress,
         enable_model_summary=False,
         val_check_interval=min(cfg.val_every, max(1, len(dm.train_dataloader())))

@@ -120,6 +120,27 @@ def test_tiny_preset_learns_32_grasps(token_folder, tmp_path):
     assert rows[0].split(",")[0] == "epoch" and len(rows) > 3  # CSV log written (every 10 steps)
 
 
+def test_stop_at_step_keeps_the_long_schedule_and_keep_steps_snapshots(token_folder, tmp_path):
+    """An ablation stopped at a longer run's snapshot step: the same lr schedule (max_steps), the same weights
+    as the longer run's ``model_step<N>.ckpt`` (same seed, data and steps)."""
+    from intermash_dit.generator import read_checkpoint
+    from intermash_dit.lit import TrainConfig, train
+
+    common = dict(
+        data=[str(token_folder)], preset="tiny", batch_size=8, max_steps=12, warmup_steps=2, holdout=0,
+        checkpoint_every=0, val_every=10_000, progress=False, threads=1,
+    )  # fmt: skip
+    long = train(TrainConfig(out=str(tmp_path / "long"), keep_steps=[4], **common))
+    short = train(TrainConfig(out=str(tmp_path / "short"), stop_at_step=4, **common))
+    assert long["steps"] == 12 and short["steps"] == 4
+    snap = read_checkpoint(tmp_path / "long" / "model_step000004.ckpt")
+    end = read_checkpoint(short["checkpoint"])
+    assert snap["train"] == end["train"] == {"step": 4, "max_steps": 12}
+    for k, v in snap["weights"].items():
+        torch.testing.assert_close(end["weights"][k], v, rtol=0, atol=0, msg=k)
+    assert not torch.equal(read_checkpoint(long["checkpoint"])["weights"][k], v)  # the long run went on
+
+
 @pytest.mark.slow
 def test_tiny_preset_overfits_32_grasps(token_folder, tmp_path):
     """The tiny preset overfits 32 grasps: the epsilon loss on a fixed evaluation set falls at least 10x.
