@@ -54,11 +54,6 @@ class RemeshResult:
         )
 
 
-def _area(v: np.ndarray, f: np.ndarray) -> float:
-    t = v[f]
-    return float(0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum())
-
-
 def remesh_watertight(
     vertices: np.ndarray, faces: np.ndarray, edge_length: float | None = None, samples: int = 10000
 ) -> RemeshResult:
@@ -88,7 +83,7 @@ def remesh_watertight(
     from scipy.spatial import cKDTree
 
     from .mesh_query import MeshQuery, point_triangle_distance, winding_number
-    from .sampling import sample_mesh_points
+    from .sampling import sample_mesh_points, triangle_areas
 
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
@@ -110,7 +105,7 @@ def remesh_watertight(
     inside = w > 0.5
     # 2. in a band of 3 cells around the surface: exact distances, and the winding number at each point (the side
     # of the nearest triangle is not enough: overlapping shells, as scans often have, make it wrong)
-    dense, _, _ = sample_mesh_points(v, f, max(20000, int(40 * _area(v, f) / h**2)), 0)
+    dense, _, _ = sample_mesh_points(v, f, max(20000, int(40 * float(triangle_areas(v[f]).sum()) / h**2)), 0)
     near = np.flatnonzero(cKDTree(dense).query(pts, distance_upper_bound=3 * h)[0] < 3 * h)
     d = point_triangle_distance(torch.as_tensor(pts[near]), tris)[0].numpy()
     inside[near] = winding_number(torch.as_tensor(pts[near]), tris).numpy() > 0.5

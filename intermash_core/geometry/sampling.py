@@ -8,7 +8,19 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["sample_surface", "sample_mesh_points", "fibonacci_sphere", "farthest_point_sampling"]
+__all__ = [
+    "triangle_areas",
+    "sample_surface",
+    "sample_mesh_points",
+    "fibonacci_sphere",
+    "farthest_point_sampling",
+]
+
+
+def triangle_areas(triangles: np.ndarray) -> np.ndarray:
+    """(F, 3, 3) triangle vertices -> (F,) float64 areas."""
+    t = np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3)
+    return 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
 
 
 def sample_surface(
@@ -37,9 +49,7 @@ def sample_surface(
     """
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     tris = [np.asarray(t, dtype=np.float64).reshape(-1, 3, 3) for t in triangles]
-    areas = np.concatenate(
-        [0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1) for t in tris]
-    )
+    areas = np.concatenate([triangle_areas(t) for t in tris])
     owners = np.concatenate([np.full(len(t), i, dtype=np.int64) for i, t in enumerate(tris)])
     local_face = np.concatenate([np.arange(len(t), dtype=np.int64) for t in tris])
     pick = rng.choice(len(areas), size=n, p=areas / areas.sum())

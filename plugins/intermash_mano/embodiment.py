@@ -17,6 +17,7 @@ import math
 import numpy as np
 import torch
 
+from intermash_core.geometry.sampling import sample_surface
 from intermash_core.interfaces.embodiment import KEYPOINT_NAMES, HandEmbodiment, SurfaceSamples
 
 from .model import load_mano_model
@@ -251,12 +252,7 @@ class ManoHand(HandEmbodiment):
             v = self._v_shaped.double().cpu().numpy()
             f = self.faces.cpu().numpy()
             tri = v[f]
-            area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-            fi = rng.choice(len(f), size=n, p=area / area.sum())
-            u, w = rng.random(n), rng.random(n)
-            su = np.sqrt(u)
-            bary = np.stack([1 - su, su * (1 - w), su * w], 1)
-            pts = np.einsum("pj,pjd->pd", bary, tri[fi])
+            _, fi, bary, pts = sample_surface([tri], n, rng)  # (n,) faces, (n, 3) barycentric, (n, 3) points
             nrm = np.cross(tri[fi, 1] - tri[fi, 0], tri[fi, 2] - tri[fi, 0])
             nrm /= np.linalg.norm(nrm, axis=1, keepdims=True).clip(1e-12)
             wts = self._weights.double().cpu().numpy()
