@@ -3,8 +3,8 @@ points several times (SIGKILL of the main process, and SIGINT of the whole proce
 then run to the end; the final outputs must equal an uninterrupted run, with no duplicate and no lost rows.
 
 The kill times are drawn from a seeded generator over the span of the uninterrupted run, so some kills land in
-start-up, some while a row or shard is being written and some between two of them. The default suite kills eval and
-synth twice each (once per signal); the ``slow`` variants kill six times, and encode too.
+start-up, some while a row or shard is being written and some between two of them. The default suite kills eval twice
+(once per signal) and synth once (Ctrl-C); the ``slow`` variants kill six times, and encode too.
 """
 
 from __future__ import annotations
@@ -39,17 +39,20 @@ def _run(cmd, timeout=600):
     return time.perf_counter() - t0, r
 
 
-def interrupt_repeatedly(cmd, span_s: float, kills: int, seed: int, progress) -> list[dict]:
+def interrupt_repeatedly(
+    cmd, span_s: float, kills: int, seed: int, progress, first=signal.SIGKILL
+) -> list[dict]:
     """Start ``cmd`` ``kills`` times, each time killing it at a random moment in ``(0.1, 0.95) * span_s``.
 
-    Odd kills are SIGINT sent to the process group (what Ctrl-C does), even kills SIGKILL of the main process
-    (a crash, an OOM kill, a pulled plug). Returns what each attempt saw: the signal, the exit code, the
+    The signals alternate, starting with ``first``: SIGINT sent to the process group (what Ctrl-C does) and
+    SIGKILL of the main process (a crash, an OOM kill, a pulled plug). Returns what each attempt saw: the signal, the exit code, the
     progress (``progress()``) before and after it and its stderr tail.
     """
     rng = np.random.default_rng(seed)
     log = []
     for k in range(kills):
-        sig = signal.SIGKILL if k % 2 == 0 else signal.SIGINT
+        other = signal.SIGINT if first == signal.SIGKILL else signal.SIGKILL
+        sig = first if k % 2 == 0 else other
         delay = float(rng.uniform(0.1, 0.95)) * span_s
         before = progress()
         proc = subprocess.Popen(
@@ -226,7 +229,8 @@ def synth_case(tmp_path_factory):
 
 
 @pytest.mark.sapien
-@pytest.mark.parametrize("kills", [2, pytest.param(6, marks=pytest.mark.slow)])
+# the default suite: one Ctrl-C mid-run; SIGKILLs of synth are in the slow variant (eval's default test SIGKILLs)
+@pytest.mark.parametrize("kills", [1, pytest.param(6, marks=pytest.mark.slow)])
 def test_synth_killed_repeatedly_equals_an_uninterrupted_run(synth_case, tmp_path, kills):
     cmd, reference, span = synth_case
     out = tmp_path / "synth"
@@ -236,6 +240,7 @@ def test_synth_killed_repeatedly_equals_an_uninterrupted_run(synth_case, tmp_pat
         kills,
         seed=20 + kills,
         progress=lambda: len(list((out / "raw").glob("chunk_*.grasps.safetensors"))),
+        first=signal.SIGINT,
     )
     _check_interrupts(log)
     _run(cmd + ["--out", str(out)])
