@@ -1,8 +1,9 @@
 data:
 - runs/tok/intermash/allegro
 - runs/tok/intermash/barrett
+- runs/tok/intermash/shadow
 ratios: []
-out: runs/train/cpu
+out: runs/train/cpu3
 seed: 0
 preset: cpu
 model: {}
@@ -22,13 +23,16 @@ sampling:
   guidance_t_min: 0
   guidance_t_max: 400
 batch_size: 64
-max_steps: 450
-max_minutes: 28.0
+max_steps: 2400
+max_minutes: 60.0
+stop_at_step: 0
+keep_steps:
+- 800
 lr: 0.001
 muon_lr: 0.02
 muon: true
 weight_decay: 0.01
-warmup_steps: 40
+warmup_steps: 100
 grad_clip: 1.0
 ema_decay: 0.999
 physics_train: false
@@ -53,8 +57,8 @@ guidance_physics:
   self_separation: 0.04
   sdf_resolution: 32
 holdout: 10
-val_every: 500
-checkpoint_every: 150
+val_every: 200
+checkpoint_every: 200
 init_from: ''
 accelerator: auto
 devices: 1
