@@ -40,9 +40,9 @@ def _run(cmd, timeout=600):
 
 
 def interrupt_repeatedly(
-    cmd, span_s: float, kills: int, seed: int, progress, first=signal.SIGKILL
+    cmd, span_s: float, kills: int, seed: int, progress, first=signal.SIGKILL, window=(0.1, 0.95)
 ) -> list[dict]:
-    """Start ``cmd`` ``kills`` times, each time killing it at a random moment in ``(0.1, 0.95) * span_s``.
+    """Start ``cmd`` ``kills`` times, each time killing it at a random moment in ``window * span_s``.
 
     The signals alternate, starting with ``first``: SIGINT sent to the process group (what Ctrl-C does) and
     SIGKILL of the main process (a crash, an OOM kill, a pulled plug). Returns what each attempt saw: the signal, the exit code, the
@@ -53,7 +53,7 @@ def interrupt_repeatedly(
     for k in range(kills):
         other = signal.SIGINT if first == signal.SIGKILL else signal.SIGKILL
         sig = first if k % 2 == 0 else other
-        delay = float(rng.uniform(0.1, 0.95)) * span_s
+        delay = float(rng.uniform(*window)) * span_s
         before = progress()
         proc = subprocess.Popen(
             cmd, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
@@ -241,6 +241,8 @@ def test_synth_killed_repeatedly_equals_an_uninterrupted_run(synth_case, tmp_pat
         seed=20 + kills,
         progress=lambda: len(list((out / "raw").glob("chunk_*.grasps.safetensors"))),
         first=signal.SIGINT,
+        # a single kill must land before the end even when this attempt runs faster than the reference did
+        window=(0.1, 0.6) if kills == 1 else (0.1, 0.95),
     )
     _check_interrupts(log)
     _run(cmd + ["--out", str(out)])
