@@ -450,6 +450,23 @@ class RepresentationContract:
         assert torch.isfinite(d64.hand_points).all()
         self._assert_same_geometry(d32, d64, "float32 vs float64 decode")
 
+    def test_decode_is_differentiable_in_the_tokens_only(self, encoded):
+        """A generator's physics loss backpropagates through ``decode`` to the tokens; a plain decode (tokens
+        that need no gradient) carries no autograd graph (no representation weights train through it)."""
+        import torch
+
+        rep, hand, grasps, objects, enc = encoded
+        plain = rep.decode(enc.tokens[:2].float(), resolution=16, hand=hand)
+        assert not plain.hand_points.requires_grad, "decode of plain tokens built an autograd graph"
+        tok = enc.tokens[:2].float().clone().requires_grad_(True)
+        dec = rep.decode(tok, resolution=16, hand=hand)
+        pts = dec.hand_points[dec.hand_valid]  # (V, 3)
+        assert pts.requires_grad, "decoded hand points are not differentiable in the tokens"
+        (g,) = torch.autograd.grad(pts.sum(), tok)
+        gen = rep.layout.indices("generated")
+        assert torch.isfinite(g).all() and float(g[..., gen].abs().sum()) > 0
+        torch.testing.assert_close(dec.hand_points.detach(), plain.hand_points, rtol=0, atol=1e-6)
+
     @pytest.mark.gpu
     def test_cuda(self, encoded):
         if not _cuda():

@@ -84,7 +84,9 @@ class VAERepresentation(Representation):
                     f"{cfg.weights}: weights are for latent {wcfg['latent']} / {wcfg['points']} points, "
                     f"the config asks for {cfg.latent} / {cfg.points_per_patch}"
                 )
-            self.net.to(cfg.device)
+            # a fixed codec: its weights never train through the representation (decoded points stay
+            # differentiable in the tokens, and carry no autograd graph when the tokens need none)
+            self.net.to(cfg.device).requires_grad_(False)
         z = cfg.latent
         self._layout = TokenLayout(
             cfg.n_anchors,
