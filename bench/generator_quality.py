@@ -3,6 +3,7 @@
     python bench/generator_quality.py --ckpt runs/train/cpu/model.ckpt [--hands allegro,barrett,shadow]
         [--samples 16] [--out runs/generator_quality] [--rows trained,guided,untrained,random,synth]
         [--label NAME]   # an ablation's checkpoint: its rows are named NAME (and NAME guided)
+        [--ddim-steps N] # sample with N DDIM steps instead of the checkpoint's (name the rows with --label)
 
 For each hand, ``--samples`` grasps per test object of the ``primitives`` set (11 objects), all simulated under
 ``dro`` (the figures of docs/evaluation.md: success rate, Suc.6, Suc.1, penetration, joint diversity):
@@ -54,13 +55,13 @@ def _evaluate(hand_name, grasps, objects, out_dir, workers):
         return ev.evaluate(hand, grasps, objects, out_dir=out_dir).summary
 
 
-def _generator_row(gen, hand, objects, ids, n, seed, guidance, out_dir, workers):
+def _generator_row(gen, hand, objects, ids, n, seed, guidance, out_dir, workers, steps=0):
     import dataclasses
 
     from intermash_core import save_grasps
     from intermash_dit.pipeline import sample_grasps
 
-    sampling = dataclasses.replace(gen.sampling, guidance=guidance)
+    sampling = dataclasses.replace(gen.sampling, guidance=guidance, steps=steps or gen.sampling.steps)
     res = sample_grasps(gen, hand, objects, ids, n, seed=seed, sampling=sampling)
     save_grasps(out_dir / "grasps.grasps.safetensors", res.grasps)
     s = _evaluate(hand, res.grasps, objects, out_dir / "eval", workers)
@@ -124,6 +125,7 @@ def main(argv=None) -> int:
         default="",
         help="name the checkpoint's rows LABEL and LABEL+guided (an ablation's checkpoint: --label 'nea off')",
     )
+    ap.add_argument("--ddim-steps", type=int, default=0, help="sampling steps (default: the checkpoint's)")
     args = ap.parse_args(argv)
 
     from intermash_core import create
@@ -145,7 +147,16 @@ def main(argv=None) -> int:
                 d.mkdir(parents=True, exist_ok=True)
                 if row in ("trained", "guided"):
                     s, spg = _generator_row(
-                        gen, hand, objects, ids, args.samples, args.seed, row == "guided", d, args.workers
+                        gen,
+                        hand,
+                        objects,
+                        ids,
+                        args.samples,
+                        args.seed,
+                        row == "guided",
+                        d,
+                        args.workers,
+                        args.ddim_steps,
                     )
                 elif row == "untrained":
                     fresh = DiTGenerator(
@@ -153,7 +164,16 @@ def main(argv=None) -> int:
                         gen.representation_config,
                     )  # fmt: skip
                     s, spg = _generator_row(
-                        fresh, hand, objects, ids, args.samples, args.seed, False, d, args.workers
+                        fresh,
+                        hand,
+                        objects,
+                        ids,
+                        args.samples,
+                        args.seed,
+                        False,
+                        d,
+                        args.workers,
+                        args.ddim_steps,
                     )
                 elif row == "random":
                     s, spg = _synth_row(hand, args.samples, 0, d, args.workers, args.seed)

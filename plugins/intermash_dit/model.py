@@ -406,17 +406,12 @@ def attention(q, k, v, bias: torch.Tensor | None, dropout_p: float = 0.0) -> tor
     """Scaled dot-product attention (B, H, Lq, h_d) x (B, H, Lk, h_d) -> (B, H, Lq, h_d), with an optional
     additive logit bias (B or 1, H, Lq, Lk).
 
-    Without a bias this is ``F.scaled_dot_product_attention`` (its fused CPU/GPU kernels). With one, the logits
-    are formed explicitly: on CPU, SDPA's float-mask path adds masked-row checks that cost more than the
-    attention itself (measured 3x slower for 128 x 384 logits); the bias here is finite, so none are needed.
+    ``F.scaled_dot_product_attention`` with the bias as its float ``attn_mask`` (gradients flow to the bias).
+    Measured on 2 CPU cores with torch 2.13 at batch 64, 4 heads, head size 24 (``bench/attention.py``): it is
+    faster than forming the logits explicitly, for self-attention (128 x 128 logits) and cross-attention
+    (128 x 256), forward and backward.
     """
-    if bias is None:
-        return F.scaled_dot_product_attention(q, k, v, dropout_p=dropout_p)
-    logits = torch.matmul(q, k.transpose(-1, -2)) * (q.shape[-1] ** -0.5) + bias  # (B, H, Lq, Lk)
-    w = torch.softmax(logits, dim=-1)
-    if dropout_p > 0:
-        w = F.dropout(w, p=dropout_p)
-    return torch.matmul(w, v)  # (B, H, Lq, h_d)
+    return F.scaled_dot_product_attention(q, k, v, attn_mask=bias, dropout_p=dropout_p)
 
 
 def _heads(x: torch.Tensor, heads: int) -> torch.Tensor:
