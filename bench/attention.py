@@ -21,6 +21,44 @@ from common import machine, print_table, timeit, write_json
 COLUMNS = ["attention", "pass", "logits", "bias", "explicit_ms", "sdpa_ms", "ratio", "max_abs_diff"]
 
 
+def _measure(name, kind, q, k, v, w, explicit, sdpa) -> list[dict]:
+    """Forward and forward + backward rows of one attention shape and bias layout."""
+    import torch
+
+    b, n, m = q.shape[0], q.shape[2], k.shape[2]
+
+    def bias():
+        e = w.expand(b, -1, -1, -1)
+        return e.contiguous() if kind == "contiguous" else e  # (B, H, n, m)
+
+    def fwd(f):
+        with torch.no_grad():
+            return f(q, k, v, bias())
+
+    def fwd_bwd(f):
+        qq = q.clone().requires_grad_(True)
+        return torch.autograd.grad(f(qq, k, v, bias()).square().sum(), (qq, w))
+
+    diff = float((fwd(explicit) - fwd(sdpa)).abs().max())
+    rows = []
+    for pass_, run in (("forward", fwd), ("forward+backward", fwd_bwd)):
+        te = timeit(lambda run=run: run(explicit), repeats=10)
+        ts = timeit(lambda run=run: run(sdpa), repeats=10)
+        rows.append(
+            {
+                "attention": name,
+                "pass": pass_,
+                "logits": f"{n}x{m}",
+                "bias": kind,
+                "explicit_ms": te * 1e3,
+                "sdpa_ms": ts * 1e3,
+                "ratio": te / ts,
+                "max_abs_diff": diff,
+            }
+        )
+    return rows
+
+
 def main(argv=None) -> int:
     import torch
     import torch.nn.functional as F
@@ -47,38 +85,8 @@ def main(argv=None) -> int:
         q = torch.randn(b, h, n, d, generator=g)
         k, v = torch.randn(b, h, m, d, generator=g), torch.randn(b, h, m, d, generator=g)
         w = torch.randn(1, h, n, m, generator=g, requires_grad=True)  # learned NEA weights -> bias
-
-        def make_bias(kind):
-            e = w.expand(b, -1, -1, -1)
-            return e.contiguous() if kind == "contiguous" else e  # (B, H, n, m)
-
         for kind in ("contiguous", "broadcast"):
-
-            def fwd(f):
-                with torch.no_grad():
-                    return f(q, k, v, make_bias(kind))
-
-            def fwd_bwd(f):
-                qq = q.clone().requires_grad_(True)
-                out = f(qq, k, v, make_bias(kind))
-                return torch.autograd.grad(out.square().sum(), (qq, w))
-
-            diff = float((fwd(explicit) - fwd(sdpa)).abs().max())
-            for pass_, run in (("forward", fwd), ("forward+backward", fwd_bwd)):
-                te = timeit(lambda: run(explicit), repeats=10)
-                ts = timeit(lambda: run(sdpa), repeats=10)
-                rows.append(
-                    {
-                        "attention": name,
-                        "pass": pass_,
-                        "logits": f"{n}x{m}",
-                        "bias": kind,
-                        "explicit_ms": te * 1e3,
-                        "sdpa_ms": ts * 1e3,
-                        "ratio": te / ts,
-                        "max_abs_diff": diff,
-                    }
-                )
+            rows += _measure(name, kind, q, k, v, w, explicit, sdpa)
     print_table(rows, COLUMNS, f"Biased attention, batch {b}, {h} heads x {d} ({machine()['cpu']})")
     write_json(args.json, rows, torch=torch.__version__, threads=torch.get_num_threads())
     return 0

@@ -407,9 +407,10 @@ def attention(q, k, v, bias: torch.Tensor | None, dropout_p: float = 0.0) -> tor
     additive logit bias (B or 1, H, Lq, Lk).
 
     ``F.scaled_dot_product_attention`` with the bias as its float ``attn_mask`` (gradients flow to the bias).
-    Measured on 2 CPU cores with torch 2.13 at batch 64, 4 heads, head size 24 (``bench/attention.py``): it is
-    faster than forming the logits explicitly, for self-attention (128 x 128 logits) and cross-attention
-    (128 x 256), forward and backward.
+    ``python bench/attention.py`` (2 CPU cores, torch 2.13, batch 64, 4 heads of 24, one bias per sample as
+    :class:`Context` holds it): forward 1.3-1.5x faster than forming the logits explicitly for self-attention
+    (128 x 128) and 3.5-5x for cross-attention (128 x 256); forward + backward of self-attention within 15 %
+    either way, of cross-attention 1.3-1.6x faster.
     """
     return F.scaled_dot_product_attention(q, k, v, attn_mask=bias, dropout_p=dropout_p)
 
