@@ -6,8 +6,8 @@ grasp (sample + IK), peak memory.
 
 ``--ckpt`` defaults to the shipped checkpoint (data/checkpoints/intermash-dit-cpu/model.ckpt). Conditions are the
 built-in test objects; one object's condition is repeated to fill the batch. Samples per second is the batch
-size divided by the wall time of one ``Generator.sample`` call (condition encoding included); end-to-end adds
-the ``patch`` IK of the batch. Peak memory is the process's resident-set growth during the call (CPU) or
+size divided by the wall time of one ``Generator.sample`` call (condition encoding included; the median of
+``--repeats`` calls); end-to-end adds the ``patch`` IK of the batch (median of as many calls). Peak memory is the process's resident-set growth during the call (CPU) or
 ``torch.cuda.max_memory_allocated`` (GPU).
 
 JSON layout: ``{"rows": [{"sampler", "guidance", "batch", "steps", "samples_per_s",
@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import resource
+import statistics
 import time
 from pathlib import Path
 
@@ -57,6 +58,7 @@ def main(argv=None) -> int:
     ap.add_argument("--ddim-steps", type=int, default=0, help="default: the checkpoint's")
     ap.add_argument("--ddpm-steps", type=int, default=1000)
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    ap.add_argument("--repeats", type=int, default=3, help="timed calls per row (median reported)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
 
@@ -93,13 +95,16 @@ def main(argv=None) -> int:
         if args.device.startswith("cuda"):
             torch.cuda.reset_peak_memory_stats()
         rss0 = _rss_mb()
-        t = time.perf_counter()
-        tokens = gen.sample(cond, tpl, args.batch, torch.Generator().manual_seed(1), sampling=s,
-                            guidance_loss=guidance if guided else None)[0]  # fmt: skip
-        t_sample = time.perf_counter() - t
-        t = time.perf_counter()
-        ik.solve(hand, rep, tokens.double(), [oid] * args.batch, np.ones(args.batch))
-        t_ik = time.perf_counter() - t
+        t_samples, t_iks = [], []
+        for _ in range(max(1, args.repeats)):  # the same seed each time: the same work, timed again
+            t = time.perf_counter()
+            tokens = gen.sample(cond, tpl, args.batch, torch.Generator().manual_seed(1), sampling=s,
+                                guidance_loss=guidance if guided else None)[0]  # fmt: skip
+            t_samples.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            ik.solve(hand, rep, tokens.double(), [oid] * args.batch, np.ones(args.batch))
+            t_iks.append(time.perf_counter() - t)
+        t_sample, t_ik = statistics.median(t_samples), statistics.median(t_iks)
         mem = (
             (torch.cuda.max_memory_allocated() / 2**20)
             if args.device.startswith("cuda")

@@ -77,3 +77,31 @@ def asset_hands(shared_assets, tmp_path_factory):
         paths[name] = mp
     reset_plugin_manager()
     return paths
+
+
+# The longest test files, longest first (measured: `pytest -n 2 --dist loadfile --durations=40`, idle 2-core
+# machine). `make test` hands whole files to its two processes in collection order; starting with the long ones
+# keeps one process from running the last long file alone at the end (longest-first scheduling). Only the order
+# of files changes; the tests inside a file keep theirs.
+LONG_FILES_FIRST = (
+    "tests/reliability/test_kill_resume.py",
+    "tests/representation/test_contracts.py",
+    "tests/evaluation/test_sapien.py",
+    "tests/data/test_synthesis.py",
+    "tests/generator/test_dit.py",
+    "tests/pipeline/test_quickstart.py",
+    "tests/data/test_tokens.py",
+    "tests/data/test_dataset.py",
+    "tests/reliability/test_findings.py",
+    "tests/data/test_formats.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {f: i for i, f in enumerate(LONG_FILES_FIRST)}
+
+    def key(item):
+        rel = Path(str(item.fspath)).resolve().relative_to(REPO).as_posix()
+        return rank.get(rel, len(rank))
+
+    items.sort(key=key)  # stable: the order within a file, and of the other files, is kept

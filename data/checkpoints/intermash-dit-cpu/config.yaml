@@ -16,7 +16,7 @@ diffusion:
   clip_x0: null
 sampling:
   sampler: ddim
-  steps: 50
+  steps: 16
   eta: 0.0
   guidance: false
   guidance_scale: 1.0

@@ -10,4 +10,4 @@ checkpoint_every: 200
 val_every: 200
 sampling:
   sampler: ddim
-  steps: 50
+  steps: 16  # DDIM: 16-step samples of the shipped checkpoint score as the 50-step ones (docs/generator.md)
