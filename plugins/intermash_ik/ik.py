@@ -273,7 +273,10 @@ def _chamfer_nn(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """(B, P, 3), (B, Q, 3) -> (B,) L1 Chamfer for reporting (k-d trees on the CPU, chunked cdist on a GPU)."""
     if a.device.type == "cpu":
         return torch.as_tensor(
-            [chamfer_l1_np(x, y, workers=-1) for x, y in zip(a.double().numpy(), b.double().numpy())],
+            [
+                chamfer_l1_np(x, y, workers=torch.get_num_threads())
+                for x, y in zip(a.double().numpy(), b.double().numpy())
+            ],
             dtype=a.dtype,
         )
     return torch.cat([chamfer_l1(a[i : i + 1], b[i : i + 1]) for i in range(a.shape[0])])
