@@ -151,11 +151,45 @@ def main(argv: Sequence[str] | None = None) -> int:
     die of SIGINT and report a finished run as interrupted.
     """
     console_script = argv is None
+    if console_script:
+        _interrupt_outside_imports()
     try:
         return _main(list(sys.argv[1:] if argv is None else argv))
     finally:
         if console_script:
             _ignore_sigint_from_now_on()
+
+
+def _interrupt_outside_imports() -> None:
+    """Raise Ctrl-C's ``KeyboardInterrupt`` only outside module imports; one during an import comes right after.
+
+    A ``KeyboardInterrupt`` raised while a module is being imported can turn into something else: a C extension
+    whose initialisation it interrupts reports ``ImportError: initialization failed``, and libraries that import
+    optional parts under ``except ImportError`` then swallow it; the run goes on to the end as if Ctrl-C had never
+    been pressed, or fails later with an unrelated error. So while the main thread is inside the import machinery
+    the interrupt is re-sent to this process 50 ms later, until it lands outside an import.
+    """
+    import os
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        return  # someone chose another handler (or SIG_IGN): keep it
+
+    def handler(signum, frame):
+        f = frame
+        while f is not None:
+            if f.f_code.co_filename.startswith("<frozen importlib"):
+                t = threading.Timer(0.05, os.kill, (os.getpid(), signum))
+                t.daemon = True
+                t.start()
+                return
+            f = f.f_back
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, handler)
 
 
 def _ignore_sigint_from_now_on() -> None:

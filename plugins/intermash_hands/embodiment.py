@@ -18,10 +18,7 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
-import pytorch_kinematics as pk
 import torch
-from pytorch_kinematics import frame as pkf
-from pytorch_kinematics import transforms as tf
 
 from intermash_core.errors import HandAssetError, UsageError
 from intermash_core.files import sha256_file
@@ -31,6 +28,7 @@ from intermash_core.interfaces.embodiment import KEYPOINT_NAMES, HandEmbodiment,
 from .derive import SPREAD_ALIGNMENT, fill_manifest
 from .description import load_description
 from .geometry import link_meshes, merge, sample_surface
+from .kinematics_backend import pk, pkf, tf
 from .manifest import HandManifest, load_manifest
 from .mirror import mirror_description
 from .robot_model import RobotDescription

@@ -8,6 +8,7 @@ import hashlib
 import multiprocessing as mp
 import os
 from collections.abc import Callable, Mapping
+from multiprocessing import resource_tracker
 from multiprocessing.connection import wait
 
 import numpy as np
@@ -92,8 +93,10 @@ def _worker_main(conn, hand, spec, seed):
 
     import torch
 
-    # Ctrl-C reaches the whole process group: the parent stops the workers, they must not print tracebacks
+    # Ctrl-C reaches the whole process group: the parent stops the workers, they must not print tracebacks.
+    # SIGINT arrives blocked (inherited from the parent, _sigint_blocked); ignoring it discards one pending.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
     torch.set_num_threads(1)  # one core per worker: the workers are the parallelism
     ev = _Evaluation(hand, spec, seed)
@@ -109,27 +112,43 @@ def _worker_main(conn, hand, spec, seed):
 
 
 @contextlib.contextmanager
-def _sigint_ignored():
-    """Ignore SIGINT in this process while a worker starts (the main thread only; elsewhere a no-op)."""
+def _sigint_blocked():
+    """Block SIGINT in this thread while a worker starts; a Ctrl-C in that window is delivered afterwards.
+
+    The spawned interpreter inherits the blocked mask, so a Ctrl-C sent to the process group while it starts
+    stays pending in the worker until :func:`_worker_main` ignores SIGINT (which discards it): the worker never
+    prints a traceback. The parent keeps its own pending Ctrl-C (ignoring SIGINT here instead would drop it, and
+    an interrupted run would silently go on to the end). A no-op off the main thread.
+    """
     import signal
     import threading
 
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    prev = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, prev)
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)  # a pending Ctrl-C arrives now: KeyboardInterrupt
+
+
+def start_with_sigint_blocked(proc) -> None:
+    """Start the spawned process ``proc`` with SIGINT blocked in it (it inherits the mask; see _sigint_blocked).
+
+    multiprocessing starts its resource tracker on the first spawn of a process and then *unblocks* SIGINT (it
+    does not restore the previous mask): the tracker is started first, so the block holds while ``proc`` starts.
+    """
+    resource_tracker.ensure_running()
+    with _sigint_blocked():
+        proc.start()
 
 
 class _Worker:
     def __init__(self, ctx, hand, spec, seed):
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_worker_main, args=(child, hand, spec, seed), daemon=True)
-        with _sigint_ignored():  # inherited by the spawned interpreter: ignored from its first instruction on
-            self.proc.start()
+        start_with_sigint_blocked(self.proc)
         child.close()
         self.objects: set[str] = set()
         self.inflight: int | None = None

@@ -105,3 +105,15 @@ def test_each_module_imports_first(pkg):
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
+
+
+def test_building_a_hand_starts_no_opengl_probe_and_leaves_the_environment_alone():
+    # pytorch-kinematics imports MuJoCo, whose OpenGL lookup starts a Python subprocess (glfw) in every process
+    # that builds a hand; kinematics_backend imports it with MuJoCo's GL disabled and restores the environment
+    code = (
+        "import os, sys; from intermash_core import create; h = create('hands', 'barrett'); "
+        "print('glfw' in sys.modules, 'mujoco' in sys.modules, 'MUJOCO_GL' in os.environ)"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.split() == ["False", "True", "False"], r.stdout

@@ -40,9 +40,20 @@ def _run(cmd, timeout=600):
 
 
 def interrupt_repeatedly(
-    cmd, span_s: float, kills: int, seed: int, progress, first=signal.SIGKILL, window=(0.1, 0.95)
+    cmd,
+    span_s: float,
+    kills: int,
+    seed: int,
+    progress,
+    first=signal.SIGKILL,
+    window=(0.1, 0.95),
+    kill_when=None,
 ) -> list[dict]:
     """Start ``cmd`` ``kills`` times, each time killing it at a random moment in ``window * span_s``.
+
+    With ``kill_when`` (a predicate on the progress made by this attempt), the kill instead comes the moment it
+    holds, polled every 20 ms: a kill that must land mid-run then does not depend on how fast this attempt runs
+    against the reference (a reference run that paid for cold caches or shared its cores runs slower).
 
     The signals alternate, starting with ``first``: SIGINT sent to the process group (what Ctrl-C does) and
     SIGKILL of the main process (a crash, an OOM kill, a pulled plug). Returns what each attempt saw: the signal, the exit code, the
@@ -58,9 +69,19 @@ def interrupt_repeatedly(
         proc = subprocess.Popen(
             cmd, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
         )
-        try:
-            proc.wait(timeout=delay)
-        except subprocess.TimeoutExpired:
+        if kill_when is None:
+            try:
+                proc.wait(timeout=delay)
+                due = False
+            except subprocess.TimeoutExpired:
+                due = True
+        else:
+            t0 = time.perf_counter()
+            while proc.poll() is None and not kill_when(before, progress()):
+                time.sleep(0.02)
+            due = proc.poll() is None
+            delay = time.perf_counter() - t0
+        if due:
             if sig == signal.SIGINT:
                 os.killpg(proc.pid, signal.SIGINT)
             else:
@@ -91,7 +112,7 @@ def _check_interrupts(log):
     for a in log:
         if a["signal"] == "SIGINT" and a["rc"] != 0:
             # Ctrl-C: one line and exit 130, never a traceback (from the main process or from a worker)
-            assert a["rc"] == 130, a
+            assert a["rc"] == 130, f"Ctrl-C gave exit code {a['rc']}, not 130: {a}\n{a['stderr']}"
             assert "Traceback" not in a["stderr"], a["stderr"]
     assert any(a["rc"] != 0 for a in log), f"no attempt was interrupted: {log}"
 
@@ -130,7 +151,13 @@ def test_eval_killed_repeatedly_equals_an_uninterrupted_run(eval_case, tmp_path,
     out = tmp_path / "run"
     results = out / "results.jsonl"
     log = interrupt_repeatedly(
-        cmd + ["--out", str(out)], span, kills, seed=kills, progress=lambda: len(_rows(results))
+        cmd + ["--out", str(out)],
+        span,
+        kills,
+        seed=kills,
+        progress=lambda: len(_rows(results)),
+        # the reference may have paid for cold caches: keep the first kill well inside a faster attempt
+        window=(0.1, 0.6) if kills == 2 else (0.1, 0.95),
     )
     _check_interrupts(log)
     before = _rows(results)
@@ -241,8 +268,9 @@ def test_synth_killed_repeatedly_equals_an_uninterrupted_run(synth_case, tmp_pat
         seed=20 + kills,
         progress=lambda: len(list((out / "raw").glob("chunk_*.grasps.safetensors"))),
         first=signal.SIGINT,
-        # a single kill must land before the end even when this attempt runs faster than the reference did
-        window=(0.1, 0.6) if kills == 1 else (0.1, 0.95),
+        # a single kill must land mid-run however fast this attempt runs against the reference: Ctrl-C the
+        # moment the first of the four chunks is on disk (the random-time kills are the slow variant's)
+        kill_when=(lambda before, now: now >= 1) if kills == 1 else None,
     )
     _check_interrupts(log)
     _run(cmd + ["--out", str(out)])
