@@ -168,7 +168,7 @@ def test_two_processes_give_the_same_merged_output_as_one(tmp_path):
     common = [
         "data", "synth", "--hand", "barrett", "--per-object", "4",
         "max_objects=2", "batch_objects=1", "workers=0", "threads=1", "recheck=false",
-        "synthesis.iterations=200",
+        "synthesis.iterations=120",  # 2 of 8 accepted: enough to compare
     ]  # fmt: skip
     exe = [sys.executable, "-m", "intermash_core.cli"]
     one = subprocess.run([*exe, *common, "--out", str(tmp_path / "one")], capture_output=True, text=True)

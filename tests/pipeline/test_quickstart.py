@@ -25,7 +25,7 @@ def test_quickstart_tiny_runs_every_stage_and_resumes(tmp_path):
         [],
         [
             f"out={tmp_path}",
-            "grasps_per_hand=16",
+            "grasps_per_hand=8",
             "finetune_steps=2",
             "samples=2",
             "test_objects=2",
@@ -37,7 +37,7 @@ def test_quickstart_tiny_runs_every_stage_and_resumes(tmp_path):
     report = run_quickstart(cfg, progress=messages.append)
     st = report["stages"]
     assert list(st) == ["tokens", "finetune", "sample", "pictures"]
-    assert st["tokens"]["result"]["tokens"] == {"allegro": 16, "barrett": 16}
+    assert st["tokens"]["result"]["tokens"] == {"allegro": 8, "barrett": 8}
     success = {}
     for h in ("allegro", "barrett"):
         r = st["sample"]["result"][h]

@@ -43,15 +43,25 @@ def grasp_like(hand_name: str, n: int = 4, seed: int = 0):
 
 @pytest.fixture(scope="session")
 def trained_vae(tmp_path_factory):
-    """A patch VAE trained briefly (with Lightning) on the patches of grasp-like poses of two hands."""
+    """A patch VAE trained briefly (with Lightning) on the patches of grasp-like poses of two hands.
+
+    Half the default width (hidden 64), batches of 128 and a higher learning rate: 12 s of training instead of 53 s
+    for the default network at 300 steps; the contract's round trip measured 13-15 mm (tolerance 30 mm) against
+    8-9 mm for the default network.
+    """
     from intermash_vae.representation import VAEConfig, VAERepresentation, collect_patches, train_vae
 
-    rep = VAERepresentation(VAEConfig())
+    rep = VAERepresentation(VAEConfig(hidden=64, batch_size=128))
     data, objects = [], None
     for name in ("allegro", "barrett"):
         hand, g, objects = grasp_like(name, 4)
         data.append((hand, g))
     patches = collect_patches(rep, data, objects)
     return train_vae(
-        patches, tmp_path_factory.mktemp("vae") / "vae.safetensors", rep.cfg, max_steps=300, accelerator="cpu"
+        patches,
+        tmp_path_factory.mktemp("vae") / "vae.safetensors",
+        rep.cfg,
+        max_steps=300,
+        lr=2e-3,
+        accelerator="cpu",
     )

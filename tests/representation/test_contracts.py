@@ -41,7 +41,7 @@ class TestBPS(RepresentationContract):
 
 
 class TestVAE(RepresentationContract):
-    round_trip_tol_m = 0.03  # a VAE trained for 300 steps in the test
+    round_trip_tol_m = 0.03  # a small VAE trained for 300 steps in the test (measured 13-15 mm)
 
     weights = None
 
