@@ -300,6 +300,32 @@ class EmbodimentContract:
         n = hand.palm_normal
         assert n.shape == (3,) and abs(float(n.norm()) - 1) < 1e-6
 
+    def test_palm_normal_points_to_the_side_the_fingers_curl_to(self, hand):
+        """At the template pose (fingers slightly curled) every non-thumb fingertip lies on the palm normal's side
+        of its finger base, and the normal is across the palm, not along it (wrist -> finger bases).
+
+        Measured on every built-in and ../shared/assets hand: tips 30-109 mm ahead of their bases along the normal,
+        |cos(palm axis, normal)| at most 0.24 (Barrett's tilted palm); a flipped normal gives -30 mm or less.
+        """
+        import torch
+
+        from intermash_core.interfaces.embodiment import KEYPOINT_NAMES
+
+        names = list(KEYPOINT_NAMES)
+        n = hand.palm_normal
+        with torch.no_grad():
+            kp = hand.keypoints(hand.template_q[None])[0]  # (K, 3) in the base frame
+        have = {k for k, m in zip(names, hand.keypoint_mask.tolist(), strict=True) if m}
+        fingers = [f for f in ("index", "middle", "ring", "little") if {f"{f}_base", f"{f}_tip"} <= have]
+        assert fingers, f"{hand.name}: no finger with both a base and a tip keypoint"
+        for f in fingers:
+            ahead = float((kp[names.index(f"{f}_tip")] - kp[names.index(f"{f}_base")]) @ n)
+            assert ahead > 0.005, f"{hand.name}: the {f} tip is {ahead * 1000:.1f} mm along the palm normal"
+        if "wrist" in have:
+            axis = kp[names.index(f"{fingers[0]}_base")] - kp[names.index("wrist")]
+            cos = float(axis @ n / axis.norm())
+            assert abs(cos) < 0.5, f"{hand.name}: the palm normal is along the palm (cos {cos:.2f})"
+
     def test_info_has_the_declared_keys(self, hand):
         import json
 
