@@ -44,6 +44,7 @@ def _new_file_mode() -> int:
 _UMASK_LOCK = threading.Lock()
 
 __all__ = [
+    "canonical_safetensors",
     "atomic_write_bytes",
     "atomic_write_text",
     "atomic_write_json",
@@ -82,6 +83,23 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
             os.unlink(tmp)
         raise
     return path
+
+
+def canonical_safetensors(data: bytes) -> bytes:
+    """The same safetensors file with its JSON header in sorted key order (byte-identical across processes).
+
+    The safetensors writer keeps the header in a hash map whose order changes from one process to the next, so
+    the same tensors and metadata gave different bytes (and checksums) on every run. Tensor data offsets count
+    from the end of the header, so re-serialising the header (padded to 8 bytes, as the format requires) leaves
+    the data untouched.
+    """
+    import struct
+
+    (n,) = struct.unpack("<Q", data[:8])
+    header = json.loads(data[8 : 8 + n])
+    text = json.dumps(header, sort_keys=True, separators=(",", ":"), ensure_ascii=False).encode()
+    text += b" " * (-len(text) % 8)
+    return struct.pack("<Q", len(text)) + text + data[8 + n :]
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:

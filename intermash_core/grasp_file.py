@@ -18,7 +18,7 @@ import json
 from pathlib import Path
 
 from .errors import DataFormatError, SchemaVersionError
-from .files import atomic_write_bytes
+from .files import atomic_write_bytes, canonical_safetensors
 from .types import GraspBatch
 
 __all__ = [
@@ -59,7 +59,7 @@ def save_grasps(path: str | Path, batch: GraspBatch) -> Path:
         "object_ids": json.dumps(list(batch.object_ids)),
         "meta": json.dumps(batch.meta, default=str),
     }
-    return atomic_write_bytes(path, save(tensors, metadata=meta))
+    return atomic_write_bytes(path, canonical_safetensors(save(tensors, metadata=meta)))
 
 
 def read_schema_file(

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from intermash_core.errors import DataFormatError
-from intermash_core.files import atomic_write_bytes
+from intermash_core.files import atomic_write_bytes, canonical_safetensors
 from intermash_core.grasp_file import read_schema_file
 
 __all__ = ["TokenShard", "save_tokens", "load_tokens", "SCHEMA", "SCHEMA_VERSION", "SUFFIX"]
@@ -87,7 +87,7 @@ def save_tokens(path: str | Path, s: TokenShard) -> Path:
         "failed": json.dumps(s.failed),
         "objects": json.dumps(s.objects),
     }
-    return atomic_write_bytes(path, save(t, metadata=meta))
+    return atomic_write_bytes(path, canonical_safetensors(save(t, metadata=meta)))
 
 
 def load_tokens(path: str | Path) -> TokenShard:

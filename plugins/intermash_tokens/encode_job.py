@@ -184,7 +184,7 @@ def _finalise(out: Path, plan, rep) -> dict:
     from safetensors.torch import save
 
     from intermash_core import create
-    from intermash_core.files import atomic_write_bytes
+    from intermash_core.files import atomic_write_bytes, canonical_safetensors
     from intermash_core.tokens import TokenStats
 
     shards = [load_tokens(_shard_path(out, f, s)) for f, s, _ in plan]
@@ -200,7 +200,8 @@ def _finalise(out: Path, plan, rep) -> dict:
         h: rep.template_tokens(create("hands", h, {"dtype": "float64"})).float().contiguous() for h in hands
     }
     atomic_write_bytes(
-        out / "templates.safetensors", save(templates, metadata={"schema": "intermash.templates"})
+        out / "templates.safetensors",
+        canonical_safetensors(save(templates, metadata={"schema": "intermash.templates"})),
     )
     index = {
         "schema": INDEX_SCHEMA,

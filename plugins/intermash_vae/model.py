@@ -90,17 +90,15 @@ def save_vae(net: PatchVAENet, path: str | Path, extra: dict) -> Path:
     """Weights (safetensors) with their config (a JSON next to them), written atomically."""
     from safetensors.torch import save
 
-    from intermash_core.files import atomic_write_bytes, atomic_write_json
+    from intermash_core.files import atomic_write_bytes, atomic_write_json, canonical_safetensors
 
     path = Path(path)
     cfg = {"points": net.points, "latent": net.latent, "hidden": net.hidden, **extra}
-    atomic_write_bytes(
-        path,
-        save(
-            {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()},
-            metadata={"config": json.dumps(cfg)},
-        ),
+    data = save(
+        {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()},
+        metadata={"config": json.dumps(cfg)},
     )
+    atomic_write_bytes(path, canonical_safetensors(data))
     atomic_write_json(path.with_suffix(".json"), cfg)
     return path
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -95,3 +96,22 @@ def test_concatenate_and_select():
     c = GraspBatch.concatenate([b.select([0, 1]), b.select([2, 3])])
     np.testing.assert_array_equal(c.joints, b.joints)
     assert c.object_ids == b.object_ids
+
+
+def test_the_same_batch_gives_the_same_bytes_in_every_process(tmp_path):
+    # safetensors keeps its header in a hash map whose order changes per process: without the canonical header,
+    # the same grasps had a different sha256 on every run (and `data pack` checksums with them)
+    import subprocess
+    import sys
+
+    tests = str(Path(__file__).resolve().parents[1])
+    code = (
+        f"import sys; sys.path.insert(0, {tests!r}); from core.test_grasp_file import _batch; "
+        "from intermash_core import save_grasps; save_grasps(sys.argv[1], _batch())"
+    )
+    paths = [tmp_path / f"{k}.grasps.safetensors" for k in range(4)]
+    for p in paths:
+        subprocess.run([sys.executable, "-c", code, str(p)], check=True, timeout=120)
+    data = [p.read_bytes() for p in paths]
+    assert all(d == data[0] for d in data[1:]), "the bytes differ between processes"
+    assert load_grasps(paths[0]).meta == {"source": "test"}
