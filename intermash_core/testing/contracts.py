@@ -301,11 +301,13 @@ class EmbodimentContract:
         assert n.shape == (3,) and abs(float(n.norm()) - 1) < 1e-6
 
     def test_palm_normal_points_to_the_side_the_fingers_curl_to(self, hand):
-        """At the template pose (fingers slightly curled) every non-thumb fingertip lies on the palm normal's side
-        of its finger base, and the normal is across the palm, not along it (wrist -> finger bases).
+        """The normal is across the palm (perpendicular to wrist -> finger bases and to the row of finger bases);
+        where the template pose curls the fingers, every non-thumb tip lies on the normal's side of its base.
 
         Measured on every built-in and ../shared/assets hand: tips 30-109 mm ahead of their bases along the normal,
-        |cos(palm axis, normal)| at most 0.24 (Barrett's tilted palm); a flipped normal gives -30 mm or less.
+        |cos(palm axis, normal)| at most 0.24 (Barrett's tilted palm); a flipped normal gives -30 mm or less. A
+        template with straight fingers (MANO's flat rest pose: tips within 5 mm of the palm plane) has no side to
+        check, only the perpendicularity.
         """
         import torch
 
@@ -318,13 +320,20 @@ class EmbodimentContract:
         have = {k for k, m in zip(names, hand.keypoint_mask.tolist(), strict=True) if m}
         fingers = [f for f in ("index", "middle", "ring", "little") if {f"{f}_base", f"{f}_tip"} <= have]
         assert fingers, f"{hand.name}: no finger with both a base and a tip keypoint"
-        for f in fingers:
-            ahead = float((kp[names.index(f"{f}_tip")] - kp[names.index(f"{f}_base")]) @ n)
-            assert ahead > 0.005, f"{hand.name}: the {f} tip is {ahead * 1000:.1f} mm along the palm normal"
+        bases = [kp[names.index(f"{f}_base")] for f in fingers]
+        axes = []
         if "wrist" in have:
-            axis = kp[names.index(f"{fingers[0]}_base")] - kp[names.index("wrist")]
+            axes.append(("wrist -> finger base", bases[0] - kp[names.index("wrist")]))
+        if len(bases) > 1:
+            axes.append(("the row of finger bases", bases[-1] - bases[0]))
+        for what, axis in axes:
             cos = float(axis @ n / axis.norm())
-            assert abs(cos) < 0.5, f"{hand.name}: the palm normal is along the palm (cos {cos:.2f})"
+            assert abs(cos) < 0.5, f"{hand.name}: the palm normal is along {what} (cos {cos:.2f})"
+        ahead = {f: float((kp[names.index(f"{f}_tip")] - b) @ n) for f, b in zip(fingers, bases, strict=True)}
+        if max(abs(v) for v in ahead.values()) < 0.005:
+            return  # straight fingers at the template pose: no side to compare
+        for f, v in ahead.items():
+            assert v > 0.005, f"{hand.name}: the {f} tip is {v * 1000:.1f} mm along the palm normal"
 
     def test_info_has_the_declared_keys(self, hand):
         import json
