@@ -79,21 +79,30 @@ def asset_hands(shared_assets, tmp_path_factory):
     return paths
 
 
-# The longest test files, longest first (measured: `pytest -n 2 --dist loadfile --durations=40`, idle 2-core
-# machine). `make test` hands whole files to its two processes in collection order; starting with the long ones
-# keeps one process from running the last long file alone at the end (longest-first scheduling). Only the order
-# of files changes; the tests inside a file keep theirs.
+# The longest test files, longest first (seconds per file summed from `pytest -n 2 --dist loadfile --durations=0`
+# on the idle 2-core machine, 2026-12-17). `make test` hands whole files to its two processes in collection order
+# (`--no-loadscope-reorder`: pytest-xdist would otherwise order files by their number of tests, which sends the
+# long files with few tests last); starting with the long ones keeps one process from running the last long file
+# alone at the end (longest-first scheduling). Only the order of files changes; the tests inside a file keep theirs.
 LONG_FILES_FIRST = (
-    "tests/reliability/test_kill_resume.py",
-    "tests/representation/test_contracts.py",
-    "tests/evaluation/test_sapien.py",
-    "tests/data/test_synthesis.py",
-    "tests/generator/test_dit.py",
-    "tests/pipeline/test_quickstart.py",
-    "tests/data/test_tokens.py",
-    "tests/data/test_dataset.py",
-    "tests/reliability/test_findings.py",
-    "tests/data/test_formats.py",
+    "tests/reliability/test_kill_resume.py",  # 98 s
+    "tests/evaluation/test_sapien.py",  # 84 s
+    "tests/data/test_synthesis.py",  # 61 s
+    "tests/generator/test_dit.py",  # 54 s
+    "tests/representation/test_contracts.py",  # 42 s
+    "tests/representation/test_intermash.py",  # 30 s
+    "tests/pipeline/test_quickstart.py",  # 30 s
+    "tests/data/test_tokens.py",  # 26 s
+    "tests/evaluation/test_scale_out.py",
+    "tests/data/test_dataset.py",  # 20 s
+    "tests/hands/test_imports.py",  # 17 s
+    "tests/viewer/test_viewer.py",  # 17 s
+    "tests/data/test_formats.py",  # 15 s
+    "tests/core/test_example_plugin.py",  # 13 s
+    "tests/ik/test_ik.py",  # 13 s
+    "tests/hands/test_contract.py",  # 12 s
+    "tests/core/test_cli.py",  # 12 s
+    "tests/reliability/test_findings.py",  # 11 s
 )
 
 

@@ -170,9 +170,10 @@ def test_two_processes_give_the_same_merged_output_as_one(tmp_path):
         "max_objects=2", "batch_objects=1", "workers=0", "threads=1", "recheck=false",
         "synthesis.iterations=120",  # 2 of 8 accepted: enough to compare
     ]  # fmt: skip
+    from intermash_core.cli import main
+
+    assert main([*common, "--out", str(tmp_path / "one")]) == 0  # one process: this one
     exe = [sys.executable, "-m", "intermash_core.cli"]
-    one = subprocess.run([*exe, *common, "--out", str(tmp_path / "one")], capture_output=True, text=True)
-    assert one.returncode == 0, one.stderr[-2000:]
     two = subprocess.run(
         [*exe, *common, "--devices", "2", "--out", str(tmp_path / "two")], capture_output=True, text=True
     )
