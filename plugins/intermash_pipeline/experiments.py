@@ -146,9 +146,12 @@ PAPER = {
 
 
 def _data_subset(dataset, hand: str, n: int, out: Path) -> Path:
-    """The hand's accepted grasps (``n`` spread round-robin over objects; 0: all) as one grasp file."""
+    """The hand's accepted grasps (``n`` spread round-robin over objects; 0: all) as one grasp file (all: the
+    dataset's own file, already checksummed by :func:`open_dataset`)."""
     from intermash_core import save_grasps
 
+    if not n:
+        return dataset.grasp_file(hand)
     path = out / "data" / f"{hand}.grasps.safetensors"
     if path.is_file():
         return path
@@ -169,10 +172,31 @@ def _data_subset(dataset, hand: str, n: int, out: Path) -> Path:
     return path
 
 
-def _tokens(dataset, hand: str, rep: str, preset: Preset, out: Path, rep_opts: list[str]) -> Path:
-    folder = out / "tokens" / rep / hand
-    if not (folder / "index.json").is_file():
-        data = _data_subset(dataset, hand, preset.grasps_per_hand, out)
+def _token_key(data: Path, rep: str, rep_opts: list[str]) -> str:
+    """What a token folder is made from: the grasp file's bytes, the representation and its options (a weights
+    file by its bytes, not its path), so that experiments can share one folder of encoded hands."""
+    from intermash_core.files import sha256_bytes, sha256_file
+
+    parts = [sha256_file(data), rep]
+    for o in rep_opts:
+        k, _, v = o.partition("=")
+        parts.append(f"{k}={sha256_file(v)}" if k == "weights" else o)
+    return sha256_bytes("\n".join(parts).encode())[:12]
+
+
+def _tokens(
+    dataset, hand: str, rep: str, preset: Preset, out: Path, rep_opts: list[str], tokens: Path | None = None
+) -> Path:
+    """The hand's token folder: ``out/tokens/REP/HAND``, or with a shared ``tokens`` folder
+    ``tokens/REP/HAND-KEY`` (KEY from :func:`_token_key`), encoded once and reused by every experiment."""
+    data = _data_subset(dataset, hand, preset.grasps_per_hand, out)
+    if tokens is None:
+        folder = out / "tokens" / rep / hand
+    else:
+        folder = Path(tokens) / rep / f"{hand}-{_token_key(data, rep, rep_opts)}"
+    # a shared folder may have been written by another experiment: encode checks that it was made from the same
+    # grasps and settings (refusing a mismatch) and says it is already done; a private one is ours
+    if tokens is not None or not (folder / "index.json").is_file():
         run_command(["encode", "--representation", rep, "--data", str(data), "--out", str(folder), *rep_opts])
     return folder
 
@@ -290,8 +314,14 @@ def _slug(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
 
 
-def run_experiment(name: str, preset_name: str, out: Path, progress=print) -> list[dict]:
-    """Run (or resume) an experiment; returns its table rows (also ``out/table.json`` and ``out/table.md``)."""
+def run_experiment(
+    name: str, preset_name: str, out: Path, progress=print, tokens: Path | None = None
+) -> list[dict]:
+    """Run (or resume) an experiment; returns its table rows (also ``out/table.json`` and ``out/table.md``).
+
+    ``tokens``: a token folder shared between experiments (each hand and representation encoded once, keyed by
+    what it is made from); default ``out/tokens``.
+    """
     from intermash_core.dataset import default_dataset, open_dataset
 
     if name not in EXPERIMENTS:
@@ -313,7 +343,7 @@ def run_experiment(name: str, preset_name: str, out: Path, progress=print) -> li
         rep_opts = []
         if arm.representation == "vae":
             rep_opts = [f"weights={_vae_weights(dataset, preset, out)}"]
-        folders = [_tokens(dataset, h, arm.representation, preset, out, rep_opts) for h in arm.hands]
+        folders = [_tokens(dataset, h, arm.representation, preset, out, rep_opts, tokens) for h in arm.hands]
         steps = _arm_steps(preset, factor, arm)
         init = ckpts.get(arm.init_from)
         progress(f"[{name}] arm {arm.name}: {steps} steps on {', '.join(arm.hands)}")

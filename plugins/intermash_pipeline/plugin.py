@@ -26,7 +26,8 @@ def _cmd_experiment(args) -> int:
     from .experiments import run_experiment
 
     out = Path(args.out or f"runs/experiments/{args.name}-{args.preset}")
-    rows = run_experiment(args.name, args.preset, out, progress=lambda m: print(m, flush=True))
+    tokens = Path(args.tokens) if args.tokens else None
+    rows = run_experiment(args.name, args.preset, out, progress=lambda m: print(m, flush=True), tokens=tokens)
     print((out / "table.md").read_text())
     print(f"table: {out / 'table.md'} ({len(rows)} rows), {out / 'table.json'}")
     return 0
@@ -45,6 +46,11 @@ def register_commands(subparsers):
     )
     p.add_argument(
         "--out", default=None, help="output folder (default runs/experiments/NAME-PRESET); resumes"
+    )
+    p.add_argument(
+        "--tokens",
+        default=None,
+        help="a token folder shared by experiments (each hand encoded once; default OUT/tokens)",
     )
     p.set_defaults(func=_cmd_experiment)
 

@@ -61,3 +61,33 @@ def test_unknown_design_or_preset_lists_the_known_ones(tmp_path, capsys):
         run_experiment("components", "huge", tmp_path / "b")
     assert sorted(e.value.known) == ["cpu", "paper", "tiny"]
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()  # nothing written
+
+
+def test_a_shared_token_folder_is_keyed_by_what_the_tokens_are_made_from(tmp_path):
+    """Experiments share `--tokens DIR`: the same grasps and options map to the same folder, anything that changes
+    the tokens (grasp bytes, representation, an option, a VAE weights file's bytes, not its path) to another."""
+    from intermash_core import load_grasps, save_grasps
+    from intermash_core.dataset import open_dataset
+    from intermash_pipeline.experiments import PRESETS, _data_subset, _token_key
+
+    ds = open_dataset(default_dataset())
+    tiny = PRESETS["tiny"]
+    a = _data_subset(ds, "allegro", tiny.grasps_per_hand, tmp_path / "exp_a")
+    b = _data_subset(ds, "allegro", tiny.grasps_per_hand, tmp_path / "exp_b")
+    assert a != b and _token_key(a, "intermash", []) == _token_key(b, "intermash", [])
+    assert len(load_grasps(a)) == tiny.grasps_per_hand
+    other = tmp_path / "fewer.grasps.safetensors"
+    save_grasps(other, load_grasps(a).select(list(range(tiny.grasps_per_hand - 1))))
+    keys = {
+        _token_key(a, "intermash", []),
+        _token_key(other, "intermash", []),
+        _token_key(a, "bps", []),
+        _token_key(a, "intermash", ["n_anchors=64"]),
+    }
+    assert len(keys) == 4
+    w1, w2, w3 = (tmp_path / n for n in ("w1.safetensors", "w2.safetensors", "w3.safetensors"))
+    w1.write_bytes(b"weights one")
+    w2.write_bytes(b"weights one")
+    w3.write_bytes(b"weights two")
+    k = [_token_key(a, "vae", [f"weights={w}"]) for w in (w1, w2, w3)]
+    assert k[0] == k[1] != k[2]
