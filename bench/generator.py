@@ -45,9 +45,10 @@ def main(argv=None) -> int:
     import torch
 
     from intermash_core import create
+    from intermash_core.geometry.sdf_grid import SdfBank
     from intermash_core.interfaces import resolve_object_set
     from intermash_dit.generator import DiTGenerator, centres
-    from intermash_dit.physics import ObjectFields, PhysicsConfig, PhysicsLoss
+    from intermash_dit.physics import PhysicsConfig, PhysicsLoss
     from intermash_dit.pipeline import hand_template
     from intermash_pipeline.quickstart import default_checkpoint
 
@@ -70,7 +71,7 @@ def main(argv=None) -> int:
     hand = create("hands", args.hand, {"dtype": "float32", "device": args.device})
     tpl, _ = hand_template(gen, create("hands", args.hand, {"dtype": "float64"}))
     gcfg = PhysicsConfig(**gen.config.get("guidance_physics", {}))
-    fields = ObjectFields(objects, [oid], gcfg.sdf_resolution)
+    fields = SdfBank(objects, [oid], gcfg.sdf_resolution)
     phys = PhysicsLoss(rep, gcfg)
     tc = centres(rep, gen.codec.template_tokens(tpl[None]), "hand").double()
     sdf = fields.stack([oid] * args.batch, device=args.device, dtype=torch.float64)

@@ -12,7 +12,7 @@ import hashlib
 import numpy as np
 import torch
 
-__all__ = ["SdfGrid", "SdfStack", "build_sdf_grid"]
+__all__ = ["SdfGrid", "SdfStack", "SdfBank", "build_sdf_grid"]
 
 
 @dataclasses.dataclass
@@ -152,3 +152,34 @@ def build_sdf_grid(
     np.savez(buf, values=sdf, lo=lo, hi=hi)
     atomic_write_bytes(path, buf.getvalue())
     return SdfGrid(torch.as_tensor(sdf), torch.as_tensor(lo), torch.as_tensor(hi))
+
+
+class SdfBank:
+    """SDF grids of a set of objects, built once per object, gathered per grasp into an :class:`SdfStack`.
+
+    Parameters
+    ----------
+    objects : mapping
+        Object id -> mesh (``vertices``, ``faces``), e.g. an object set.
+    ids : list of str
+        The objects needed (duplicates are fine; each grid is built once).
+    resolution : int
+        Grid nodes per axis.
+    """
+
+    def __init__(self, objects, ids, resolution: int = 32):
+        self.ids = sorted(set(ids))
+        self.pos = {o: i for i, o in enumerate(self.ids)}
+        grids = [
+            build_sdf_grid(objects[o].vertices, objects[o].faces, resolution=resolution) for o in self.ids
+        ]
+        self.bank = SdfStack.stack(grids) if grids else None  # (K, R, R, R)
+
+    def stack(self, object_ids, device=None, dtype=torch.float32) -> SdfStack:
+        """The grids of ``object_ids`` (B,), one per row (a ``KeyError`` names ids the bank does not hold)."""
+        unknown = sorted({o for o in object_ids if o not in self.pos})
+        if unknown:
+            raise KeyError(f"no SDF grid for objects {unknown[:5]}; known: {self.ids[:5]}...")
+        idx = torch.as_tensor([self.pos[o] for o in object_ids], dtype=torch.long)
+        b = self.bank
+        return SdfStack(b.values[idx], b.lo[idx], b.hi[idx]).to(device=device, dtype=dtype)

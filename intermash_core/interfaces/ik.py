@@ -32,6 +32,7 @@ class IKSolver(abc.ABC):
         object_scales: np.ndarray | Sequence[float],
         meta: dict[str, Any] | None = None,
         progress: Callable[[int, int], None] | None = None,
+        objects: Any = None,
     ) -> GraspBatch:
         """Solve every token sequence.
 
@@ -45,6 +46,9 @@ class IKSolver(abc.ABC):
             Stored as the result's ``meta`` (e.g. the object-set reference).
         progress : callable, optional
             ``progress(done, total)``.
+        objects : ObjectSet or mapping, optional
+            Object id -> mesh for the ``object_ids``: a solver that can use the object's geometry (e.g. to keep
+            the hand out of it) does so when it is given; others ignore it.
 
         Returns
         -------

@@ -46,6 +46,14 @@ def add_commands(subparsers) -> None:
         default=None,
         help="also write the sampled tokens as a token shard (for `intermash ik`)",
     )
+    p.add_argument(
+        "--ik",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an option of the patch IK solver (repeatable), e.g. --ik penetration=1 --ik contact=1 "
+        "(the object-aware phase)",
+    )
     p.set_defaults(func=_cmd_sample)
 
 
@@ -83,6 +91,7 @@ def _cmd_sample(args) -> int:
 
     import numpy as np
     import torch
+    import yaml
 
     from intermash_core import create, save_grasps
     from intermash_core.errors import UsageError
@@ -114,7 +123,14 @@ def _cmd_sample(args) -> int:
     if args.guidance:
         over["guidance"] = args.guidance == "on"
     s = dataclasses.replace(s, **over)
-    res = sample_grasps(gen, args.hand, objects, ids, args.num, args.seed, s)
+    ik_opts = {}
+    for item in args.ik:
+        key, eq, value = item.partition("=")
+        if not eq or not key:
+            raise UsageError(f"--ik {item!r}: give KEY=VALUE, e.g. --ik penetration=1")
+        ik_opts[key.strip()] = yaml.safe_load(value)
+    create("ik_solvers", "patch", ik_opts)  # an unknown key or a bad value fails here, before any sampling
+    res = sample_grasps(gen, args.hand, objects, ids, args.num, args.seed, s, ik_config=ik_opts or None)
     save_grasps(args.out, res.grasps)
     if args.tokens is not None:
         from intermash_core.token_file import TokenShard, save_tokens

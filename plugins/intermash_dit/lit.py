@@ -26,10 +26,11 @@ from pathlib import Path
 import torch
 
 from intermash_core.errors import ConfigError
+from intermash_core.geometry.sdf_grid import SdfBank
 
 from .diffusion import DiffusionConfig, NoiseSchedule, training_loss
 from .generator import DiTGenerator, SamplingConfig, TokenCodec, centres
-from .physics import ObjectFields, PhysicsConfig, PhysicsLoss
+from .physics import PhysicsConfig, PhysicsLoss
 
 __all__ = ["TrainConfig", "GraspDataModule", "GraspDiffusionModule", "train"]
 
@@ -243,7 +244,7 @@ class GraspDiffusionModule(_lightning().LightningModule):
 
             ids, refs = dm.train_set.object_ids, dm.train_set.objects_refs
             objects = resolve_object_set(None, {"objects": refs[0]})
-            self._fields = ObjectFields(objects, ids, self.cfg.physics.sdf_resolution)
+            self._fields = SdfBank(objects, ids, self.cfg.physics.sdf_resolution)
 
     def training_step(self, batch, batch_idx):
         x0, cond, cond_raw, tpl, nea, h = self._inputs(batch)

@@ -13,7 +13,8 @@ For a batch of predicted clean tokens (raw units, full layout) the representatio
   ``self_separation`` apart (c = decoded patch centres), divided by the number of such pairs.
 
 Everything is differentiable in the tokens; the object fields are an :class:`~intermash_core.geometry.sdf_grid.
-SdfStack` gathered per grasp from a bank built once per object (:class:`ObjectFields`).
+SdfStack` gathered per grasp from a bank built once per object
+(:class:`~intermash_core.geometry.sdf_grid.SdfBank`).
 """
 
 from __future__ import annotations
@@ -22,9 +23,9 @@ import dataclasses
 
 import torch
 
-from intermash_core.geometry.sdf_grid import SdfStack, build_sdf_grid
+from intermash_core.geometry.sdf_grid import SdfStack
 
-__all__ = ["PhysicsConfig", "ObjectFields", "PhysicsLoss"]
+__all__ = ["PhysicsConfig", "PhysicsLoss"]
 
 
 @dataclasses.dataclass
@@ -39,27 +40,6 @@ class PhysicsConfig:
     self_margin: float = 0.01  # m: far-apart patches closer than this are penetrating
     self_separation: float = 0.04  # m: template centres at least this far apart count as "far apart"
     sdf_resolution: int = 32  # object SDF grids (built once per object, cached on disk)
-
-
-class ObjectFields:
-    """SDF grids of a dataset's objects, gathered per grasp into an :class:`SdfStack` (one grid per row)."""
-
-    def __init__(self, objects, ids: list[str], resolution: int = 32):
-        self.ids = sorted(set(ids))
-        self.pos = {o: i for i, o in enumerate(self.ids)}
-        grids = [
-            build_sdf_grid(objects[o].vertices, objects[o].faces, resolution=resolution) for o in self.ids
-        ]
-        self.bank = SdfStack.stack(grids) if grids else None  # (K, R, R, R)
-
-    def stack(self, object_ids: list[str], device=None, dtype=torch.float32) -> SdfStack:
-        """The grids of ``object_ids`` (B,), one per row."""
-        unknown = sorted({o for o in object_ids if o not in self.pos})
-        if unknown:
-            raise KeyError(f"no SDF grid for objects {unknown[:5]}; known: {self.ids[:5]}...")
-        idx = torch.as_tensor([self.pos[o] for o in object_ids], dtype=torch.long)
-        b = self.bank
-        return SdfStack(b.values[idx], b.lo[idx], b.hi[idx]).to(device=device, dtype=dtype)
 
 
 class PhysicsLoss:

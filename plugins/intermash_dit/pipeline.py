@@ -14,9 +14,10 @@ import torch
 
 from intermash_core import GraspBatch, create
 from intermash_core.errors import UsageError
+from intermash_core.geometry.sdf_grid import SdfBank
 
 from .generator import DiTGenerator, SamplingConfig, centres
-from .physics import ObjectFields, PhysicsConfig, PhysicsLoss
+from .physics import PhysicsConfig, PhysicsLoss
 
 __all__ = ["SampleResult", "sample_grasps", "hand_template"]
 
@@ -66,7 +67,7 @@ def sample_grasps(
     guidance = None
     fields = None
     if s.guidance:
-        fields = ObjectFields(
+        fields = SdfBank(
             objects, object_ids, PhysicsConfig(**gen.config.get("guidance_physics", {})).sdf_resolution
         )
         phys = PhysicsLoss(rep, PhysicsConfig(**gen.config.get("guidance_physics", {})))
@@ -102,8 +103,9 @@ def sample_grasps(
         "checkpoint_hands": gen.hands,
         "seed": seed,
         "sampling": dataclasses.asdict(s),
+        "ik": dict(ik_config or {}),
     }
-    grasps = ik.solve(hand, rep, tokens.double(), ids_rep, np.ones(len(ids_rep)), meta)
+    grasps = ik.solve(hand, rep, tokens.double(), ids_rep, np.ones(len(ids_rep)), meta, objects=objects)
     t_ik = time.perf_counter() - t2
     secs = {
         "condition": t_cond,

@@ -48,6 +48,21 @@ class IKConfig:
     batch_size: int = 64  # samples solved together
     patchless_points: int = 512  # surface points for representations without a patch correspondence (BPS)
     patchless_rotations: int = 16  # initial root rotations tried for them
+    # object-aware phase (off unless a weight is set and the objects are given): after the patch fit,
+    # `physics_iterations` more steps also push hand points out of the object and pull the hand points near its
+    # surface onto it, on the object's SDF grid
+    penetration: float = 0.0  # weight of the mean depth of hand points inside the object
+    contact: float = (
+        0.0  # weight of the gap of hand points within contact_radius outside the surface (mean over all)
+    )
+    contact_radius: float = 0.01  # m
+    physics_iterations: int = 40
+    physics_points: int = 512  # hand surface samples for the physics terms
+    sdf_resolution: int = 48
+
+    @property
+    def physics(self) -> bool:
+        return self.penetration > 0 or self.contact > 0
 
 
 @dataclasses.dataclass
@@ -100,6 +115,11 @@ class PatchIK:
         self.hi = h.reduce(h.upper[None].to(self.device, self.dtype))[0]
         self.q0 = h.reduce(h.template_q[None].to(self.device, self.dtype))[0]
         self._res_samples = h.surface_samples(cfg.residual_points, seed=cfg.seed + 3)
+        ps = h.surface_samples(cfg.physics_points, seed=cfg.seed + 7)
+        self._phys_link, self._phys_local = (
+            ps.link_index.to(self.device),
+            ps.local.to(self.device, self.dtype),
+        )
         with torch.no_grad():  # template patch centres (template pose, base frame), for the closed-form root
             self._template_centres = self.template_patches(
                 self.hand.template_q[None].to(self.device, self.dtype), None
@@ -139,8 +159,12 @@ class PatchIK:
         T = self.hand.link_poses(q, root)
         return pose_link_points(T, self._link, self._local).reshape(q.shape[0], self.n, self.k, 3)
 
-    def solve_points(self, target: torch.Tensor) -> IKResult:
-        """IK for decoded hand patches ``target`` (B, n, R, 3) (anchor order)."""
+    def solve_points(self, target: torch.Tensor, sdf=None) -> IKResult:
+        """IK for decoded hand patches ``target`` (B, n, R, 3) (anchor order).
+
+        ``sdf``: the objects' :class:`~intermash_core.geometry.sdf_grid.SdfStack` (one grid per row); with it and
+        a physics weight set, the fit ends with the object-aware phase (see :class:`IKConfig`).
+        """
         cfg = self.cfg
         t0 = time.perf_counter()
         target = target.to(self.device, self.dtype)
@@ -168,14 +192,18 @@ class PatchIK:
         opt = torch.optim.Adam([r6, t, z], lr=cfg.lr)
         sched = torch.optim.lr_scheduler.StepLR(opt, 10, gamma=cfg.lr_decay)
         tgt_flat = target.reshape(B, -1, 3)
-        for _ in range(cfg.iterations):
+        physics = sdf is not None and cfg.physics
+        if physics:
+            sdf = sdf.to(device=self.device, dtype=self.dtype)
+        for it in range(cfg.iterations + (cfg.physics_iterations if physics else 0)):
             opt.zero_grad(set_to_none=True)
             qd = self.lo + (self.hi - self.lo) * torch.sigmoid(z)
             q = self.hand.expand(qd)
             root = torch.eye(4, dtype=self.dtype, device=self.device).repeat(B, 1, 1)
             root[:, :3, :3] = rot6d_to_matrix(r6)
             root[:, :3, 3] = t
-            pts = self.template_patches(q, root)  # (B, n, k, 3)
+            T = self.hand.link_poses(q, root)
+            pts = pose_link_points(T, self._link, self._local).reshape(B, self.n, self.k, 3)  # (B, n, k, 3)
             if self.patchless:
                 loss = _one_sided(tgt_flat, pts.reshape(B, -1, 3))
             elif cfg.method == "patch":
@@ -187,6 +215,10 @@ class PatchIK:
             else:
                 loss = chamfer_l1(pts.reshape(B, -1, 3), tgt_flat)
             loss = loss + cfg.reg * ((qd - self.q0) ** 2).sum(-1)
+            if physics and it >= cfg.iterations:
+                d = sdf(pose_link_points(T, self._phys_link, self._phys_local))  # (B, P) signed distances
+                near = ((d > 0) & (d < cfg.contact_radius)).to(d.dtype)
+                loss = loss + cfg.penetration * torch.relu(-d).mean(-1) + cfg.contact * (d * near).mean(-1)
             loss.sum().backward()
             opt.step()
             sched.step()
@@ -204,10 +236,10 @@ class PatchIK:
             root.double().cpu().numpy(), q.double().cpu().numpy(), r, r < cfg.success_threshold_m, secs
         )
 
-    def solve(self, tokens: torch.Tensor, resolution: int = 64) -> IKResult:
-        """IK for (B, n, D) tokens of the representation."""
+    def solve(self, tokens: torch.Tensor, resolution: int = 64, sdf=None) -> IKResult:
+        """IK for (B, n, D) tokens of the representation (``sdf``: see :meth:`solve_points`)."""
         dec = self.rep.decode(tokens.to(torch.float64), resolution=resolution)
-        return self.solve_points(dec.hand_points)
+        return self.solve_points(dec.hand_points, sdf)
 
     def to_grasps(self, res: IKResult, object_ids, object_scales, meta=None) -> GraspBatch:
         return GraspBatch(
@@ -246,12 +278,20 @@ class PatchIKSolver(IKSolver):
             self._solvers = {key: PatchIK(hand, representation, self.cfg)}  # keep one: callers solve in runs
         return self._solvers[key]
 
-    def solve(self, hand, representation, tokens, object_ids, object_scales, meta=None, progress=None):
+    def solve(
+        self, hand, representation, tokens, object_ids, object_scales, meta=None, progress=None, objects=None
+    ):
         ik = self._ik(hand, representation)
         n, bs = tokens.shape[0], self.cfg.batch_size
+        bank = None
+        if objects is not None and self.cfg.physics:
+            from intermash_core.geometry.sdf_grid import SdfBank
+
+            bank = SdfBank(objects, list(object_ids), self.cfg.sdf_resolution)
         out = []
         for s in range(0, n, bs):
-            res = ik.solve(tokens[s : s + bs])
+            sdf = None if bank is None else bank.stack(list(object_ids)[s : s + bs])
+            res = ik.solve(tokens[s : s + bs], sdf=sdf)
             out.append(
                 ik.to_grasps(res, list(object_ids)[s : s + bs], np.asarray(object_scales)[s : s + bs], meta)
             )

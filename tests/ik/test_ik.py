@@ -84,3 +84,48 @@ def test_ik_cli(tmp_path):
     assert main(["ik", str(tmp_path / "tok"), "--out", str(tmp_path / "ik.grasps.safetensors")]) == 0
     out = load_grasps(tmp_path / "ik.grasps.safetensors")
     assert len(out) == 3 and out.extras["ik_success"].all() and out.hand == "allegro"
+
+
+def test_the_object_aware_phase_pulls_a_penetrating_hand_out():
+    """Target patches posed 15 mm inside the object (a shipped grasp pushed along its palm normal): the plain fit
+    reproduces the penetration; with the objects' SDF and a penetration weight the last phase pushes it out."""
+    from pathlib import Path
+
+    from intermash_core.geometry.sdf_grid import SdfBank
+    from intermash_core.interfaces import resolve_object_set
+    from intermash_ik.ik import IKConfig, PatchIK
+
+    src = (
+        Path(__file__).resolve().parents[2]
+        / "data"
+        / "intermash-synth-v1"
+        / "allegro"
+        / "grasps.grasps.safetensors"
+    )
+    g = load_grasps(src)
+    g = g.select(np.arange(0, 40, 10))  # 4 grasps
+    objects = resolve_object_set(None, g.meta)
+    h = create("hands", "allegro", {"dtype": "float32"})
+    rep = create("representations", "intermash")
+    root = torch.as_tensor(g.root_pose, dtype=torch.float32).clone()
+    root[:, :3, 3] += 0.015 * root[:, :3, :3] @ h.palm_normal.float()
+    cfg = dict(iterations=60, physics_iterations=40)
+    ik = PatchIK(h, rep, IKConfig(penetration=300.0, **cfg))
+    target = ik.template_patches(
+        torch.as_tensor(g.joints, dtype=torch.float32), root
+    ).detach()  # (4, n, k, 3)
+    sdf = SdfBank(objects, list(g.object_ids), 48).stack(list(g.object_ids))
+    probe = h.surface_samples(2048, seed=11)
+
+    def depth(res):  # (4,) deepest hand point inside the object (m)
+        pts = h.surface_points(
+            torch.as_tensor(res.joints, dtype=torch.float32), probe, torch.as_tensor(res.root_pose).float()
+        )
+        return torch.relu(-sdf(pts)).amax(-1).numpy()
+
+    plain = ik.solve_points(target)  # a physics weight but no SDF: the plain fit (the phase does not run)
+    assert np.median(depth(plain)) > 0.008, depth(plain)
+    assert plain.residual_m.mean() < 0.012  # it found the (penetrating) target
+    out = ik.solve_points(target, sdf)
+    assert np.median(depth(out)) < 0.5 * np.median(depth(plain)), (depth(plain), depth(out))
+    assert out.residual_m.mean() < 0.03  # still near the target patches
