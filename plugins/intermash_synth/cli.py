@@ -1,4 +1,4 @@
-"""``intermash data synth``."""
+"""``intermash data synth``, ``intermash data refine`` and ``intermash data pack``."""
 
 from __future__ import annotations
 
@@ -27,6 +27,18 @@ def add_commands(subparsers) -> None:
         "overrides", nargs="*", help="key=value overrides (e.g. synthesis.iterations=3000 split=test)"
     )
     p.set_defaults(func=_cmd_synth)
+
+    p = g.add_parser(
+        "refine", help="optimise given grasps (e.g. sampled ones) further with the synthesis energy"
+    )
+    p.add_argument("grasps", type=Path, help="a .grasps.safetensors file")
+    p.add_argument("--out", type=Path, required=True, help="the refined .grasps.safetensors file")
+    p.add_argument("--objects", default=None, help="object set name or mesh folder (default: from the file)")
+    p.add_argument("--config", action="append", help="YAML config file(s) (RefineConfig)")
+    p.add_argument(
+        "overrides", nargs="*", help="key=value overrides (e.g. iterations=300 synthesis.step_size=0.002)"
+    )
+    p.set_defaults(func=_cmd_refine)
 
     p = g.add_parser(
         "pack", help="pack finished synthesis runs (one per hand) into a versioned dataset folder"
@@ -78,6 +90,45 @@ def _cmd_synth(args) -> int:
 
         summary = run_synthesis(cfg, args.out, progress)
     print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _cmd_refine(args) -> int:
+    import numpy as np
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    from intermash_core import load_grasps, save_grasps
+    from intermash_core.cli import console
+    from intermash_core.config import load_config
+    from intermash_core.files import check_output_file
+    from intermash_core.interfaces import resolve_object_set
+
+    from .refine import RefineConfig, refine_grasps
+
+    check_output_file(args.out, "--out", ".grasps.safetensors file")  # before any work
+    cfg, _ = load_config(RefineConfig, args.config or [], list(args.overrides))
+    cfg.validate()
+    grasps = load_grasps(args.grasps)
+    objects = resolve_object_set(args.objects, grasps.meta)
+    with Progress(
+        "refine", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console(), transient=True
+    ) as prog:
+        task = prog.add_task("refine", total=len(grasps))
+        out = refine_grasps(grasps, objects, cfg, progress=lambda d, n: prog.update(task, completed=d))
+    save_grasps(args.out, out)
+    e = out.extras.get("E")
+    print(
+        json.dumps(
+            {
+                "grasps": len(out),
+                "iterations": cfg.iterations,
+                "seconds": out.meta["refine"]["seconds"],
+                "energy_mean": float(np.nanmean(e)) if e is not None and len(e) else None,
+                "out": str(args.out),
+            },
+            indent=2,
+        )
+    )
     return 0
 
 

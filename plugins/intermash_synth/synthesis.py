@@ -256,6 +256,59 @@ class GraspSynthesizer:
         sdf = sdf.to(device=dev, dtype=torch.float32)
         init = [self.initial(hp, hn, M, g) for hp, hn, g in zip(hull_points, hull_normals, generators)]
         t, r6, qd = (torch.cat([x[i] for x in init]).to(dev) for i in range(3))  # (B, .)
+        return self._anneal(sdf, t, r6, qd, M, generators, cfg.iterations, progress)
+
+    def refine(
+        self,
+        sdf: SdfStack,
+        root_pose: np.ndarray,
+        joints: np.ndarray,
+        M: int,
+        generators: list[torch.Generator],
+        iterations: int | None = None,
+        progress=None,
+    ) -> SynthesisResult:
+        """Optimise given grasps further (e.g. generated ones): the same energy and annealing from their poses.
+
+        Parameters
+        ----------
+        sdf : SdfStack
+            K SDF grids.
+        root_pose : ndarray
+            (K M, 4, 4) the grasps' root poses, object-major (the M grasps of object 0 first).
+        joints : ndarray
+            (K M, J) their joint angles (mimic joints follow their leaders; limits are a soft energy term).
+        M : int
+            Grasps per object.
+        generators : list of torch.Generator
+            One per object (contact choices and annealing draws).
+        iterations : int, optional
+            Steps (default: the config's ``iterations``).
+
+        Returns
+        -------
+        SynthesisResult
+            K M grasps, object-major.
+        """
+        K = len(sdf)
+        if root_pose.shape[0] != K * M or joints.shape[0] != K * M or len(generators) != K:
+            raise ValueError(
+                f"{K} SDF grids x {M} grasps each need {K * M} poses and {K} generators; "
+                f"got {root_pose.shape[0]} poses, {joints.shape[0]} joint rows and {len(generators)} generators"
+            )
+        dev = self.device
+        root = torch.as_tensor(root_pose, dtype=torch.float32, device=dev)  # (B, 4, 4)
+        q = torch.as_tensor(joints, dtype=torch.float32, device=dev)  # (B, J)
+        qd = self.hand.reduce(q)  # (B, D); limits are the energy's E_joints term, as in optimize
+        t, r6 = root[:, :3, 3].clone(), matrix_to_rot6d(root[:, :3, :3])  # (B, 3), (B, 6)
+        sdf = sdf.to(device=dev, dtype=torch.float32)
+        n_it = self.cfg.iterations if iterations is None else iterations
+        return self._anneal(sdf, t, r6, qd, M, generators, n_it, progress)
+
+    def _anneal(self, sdf, t, r6, qd, M, generators, iterations, progress) -> SynthesisResult:
+        """Simulated-annealing RMSProp steps from (B, 3), (B, 6), (B, D) poses; per-object statistics."""
+        cfg, dev = self.cfg, self.device
+        K = len(sdf)
         B = K * M
         nc = cfg.n_contact
         contacts = torch.cat([torch.randint(self.n_cand, (M, nc), generator=g) for g in generators]).to(dev)
@@ -271,7 +324,7 @@ class GraspSynthesizer:
         E, terms = self.energy(*split(x), contacts, sdf)
         (g,) = torch.autograd.grad(E.sum(), x)
         v = torch.zeros_like(x)
-        for step in range(cfg.iterations):
+        for step in range(iterations):
             s = cfg.step_size * cfg.step_decay ** (step // cfg.step_decay_every)
             temp = cfg.temperature * cfg.temperature_decay ** (step // cfg.temperature_decay_every)
             g2 = (g**2).reshape(K, M, -1).mean(1, keepdim=True).expand(K, M, -1).reshape(B, -1)  # per object
@@ -290,7 +343,7 @@ class GraspSynthesizer:
                 E = torch.where(accept, E_new, E)
                 terms = {k: torch.where(accept, terms_new[k], terms[k]) for k in terms}
             if progress is not None and (step + 1) % 50 == 0:
-                progress(step + 1, cfg.iterations)
+                progress(step + 1, iterations)
         with torch.no_grad():
             t, r6, qd = split(x)
             root = torch.eye(4).repeat(B, 1, 1)

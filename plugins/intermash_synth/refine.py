@@ -1,0 +1,133 @@
+"""``intermash data refine``: optimise given grasps (e.g. generated ones) further with the synthesis energy.
+
+The grasps of a file are grouped by object; objects with the same number of grasps are optimised together,
+``batch_objects`` at a time, from the grasps' own poses (:meth:`GraspSynthesizer.refine`: force closure, contact
+distance, penetration, self-penetration and joint limits, with the synthesizer's annealed RMSProp steps). Each
+object draws from its own generator, seeded by ``(seed, position of the object in the file)``, so a grasp's result
+does not depend on the batch it was refined in. The output keeps the input's order, objects and metadata.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+import torch
+
+from intermash_core.errors import ConfigError
+from intermash_core.types import GraspBatch
+
+from .synthesis import GraspSynthesizer, SynthesisConfig
+
+__all__ = ["RefineConfig", "refine_grasps"]
+
+
+@dataclasses.dataclass
+class RefineConfig:
+    """Options of ``intermash data refine`` (every field can be given as ``key=value``)."""
+
+    iterations: int = 200  # annealing steps from the given poses
+    batch_objects: int = 16  # objects refined together
+    seed: int = 0
+    device: str = "cpu"
+    threads: int = 0  # torch threads (0: torch's default)
+    synthesis: SynthesisConfig = dataclasses.field(default_factory=SynthesisConfig)  # energy and schedule
+
+    def validate(self) -> None:
+        """Raise :class:`ConfigError` naming the first invalid field."""
+        for key, ok, why in [
+            ("iterations", self.iterations >= 0, "must be >= 0"),
+            ("batch_objects", self.batch_objects >= 1, "must be >= 1"),
+            ("threads", self.threads >= 0, "must be >= 0 (0: automatic)"),
+            ("synthesis.n_contact", self.synthesis.n_contact >= 1, "must be >= 1"),
+            ("synthesis.sdf_resolution", self.synthesis.sdf_resolution >= 8, "must be >= 8"),
+        ]:
+            if not ok:
+                raise ConfigError(f"data refine: {key} {why}, got {getattr(self, key.split('.')[-1], '?')!r}")
+
+
+def _generator(seed: int, index: int) -> torch.Generator:
+    return torch.Generator().manual_seed(int(np.random.SeedSequence([seed, index]).generate_state(1)[0]))
+
+
+def refine_grasps(grasps: GraspBatch, objects, cfg: RefineConfig | None = None, progress=None) -> GraspBatch:
+    """Refine every grasp of ``grasps`` on its object (``objects``: the object set the grasps refer to).
+
+    Returns
+    -------
+    GraspBatch
+        The same grasps (order, objects, scales), with refined ``root_pose`` and ``joints``; extras ``E`` and
+        its terms (``E_fc``, ``E_dis``, ``E_pen``, ...) after refinement; ``meta["refine"]`` records the options.
+    """
+    from intermash_core import create
+    from intermash_core.geometry.sdf_grid import SdfStack, build_sdf_grid
+
+    cfg = cfg or RefineConfig()
+    cfg.validate()
+    t0 = time.perf_counter()
+    hand = create("hands", grasps.hand, {"dtype": "float32", "device": cfg.device})
+    if list(grasps.joint_names) != list(hand.joint_names):
+        raise ConfigError(
+            f"data refine: the grasps' {len(grasps.joint_names)} joints are not hand {hand.name!r}'s "
+            f"{len(hand.joint_names)} joints in its order"
+        )
+    if not np.allclose(np.asarray(grasps.object_scales), 1.0):
+        raise ConfigError("data refine: grasps on scaled objects (object_scales != 1) are not supported yet")
+    synth = GraspSynthesizer(hand, cfg.synthesis, device=cfg.device)
+    order = list(dict.fromkeys(grasps.object_ids))  # objects in order of first appearance
+    rows = {o: np.flatnonzero(np.asarray(grasps.object_ids) == o) for o in order}
+    by_size: dict[int, list[str]] = {}
+    for o in order:
+        by_size.setdefault(len(rows[o]), []).append(o)
+    root = np.array(grasps.root_pose, dtype=np.float64)  # (N, 4, 4)
+    joints = np.array(grasps.joints, dtype=np.float64)  # (N, J)
+    energy: dict[str, np.ndarray] = {}
+    prev = torch.get_num_threads()
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    try:
+        done = 0
+        for M, objs in by_size.items():
+            for a in range(0, len(objs), cfg.batch_objects):
+                chunk = objs[a : a + cfg.batch_objects]
+                idx = np.concatenate([rows[o] for o in chunk])  # (K M,) object-major
+                grids = [
+                    build_sdf_grid(
+                        objects[o].vertices, objects[o].faces, resolution=cfg.synthesis.sdf_resolution
+                    )
+                    for o in chunk
+                ]
+                res = synth.refine(
+                    SdfStack.stack(grids),
+                    root[idx],
+                    joints[idx],
+                    M,
+                    [_generator(cfg.seed, order.index(o)) for o in chunk],
+                    iterations=cfg.iterations,
+                )
+                root[idx], joints[idx] = res.root_pose, res.joints
+                for k, v in res.energy.items():
+                    energy.setdefault(k, np.full(len(grasps), np.nan))[idx] = v
+                done += len(idx)
+                if progress is not None:
+                    progress(done, len(grasps))
+    finally:
+        torch.set_num_threads(prev)
+    meta = dict(grasps.meta)
+    meta["refine"] = {
+        "iterations": cfg.iterations,
+        "seed": cfg.seed,
+        "synthesis": dataclasses.asdict(cfg.synthesis),
+        "seconds": time.perf_counter() - t0,
+    }
+    return GraspBatch(
+        grasps.hand,
+        list(grasps.joint_names),
+        list(grasps.object_ids),
+        np.asarray(grasps.object_scales),
+        root,
+        joints,
+        extras=energy,
+        meta=meta,
+    )
