@@ -4,6 +4,7 @@
         [--samples 16] [--out runs/generator_quality] [--rows trained,guided,untrained,random,synth]
         [--label NAME]   # an ablation's checkpoint: its rows are named NAME (and NAME guided)
         [--ddim-steps N] # sample with N DDIM steps instead of the checkpoint's (name the rows with --label)
+        [--refine-iterations 200]  # for the rows trained+refine and random+refine
 
 For each hand, ``--samples`` grasps per test object of the ``primitives`` set (11 objects), all simulated under
 ``dro`` (the figures of docs/evaluation.md: success rate, Suc.6, Suc.1, penetration, joint diversity):
@@ -14,6 +15,9 @@ For each hand, ``--samples`` grasps per test object of the ``primitives`` set (1
 * ``random``: random valid hand poses near the object (the synthesizer's initialisation: palm towards the object
   from a random direction 1-4 cm off its hull, joints at the recipe's initial pose plus noise, within limits;
   no optimisation);
+* ``trained+refine``, ``random+refine``: the ``trained`` / ``random`` grasps optimised further by
+  ``intermash data refine`` (the synthesis energy with the hand's recipe, ``--refine-iterations`` steps from the
+  grasps' own poses); the pair tells how much of a refined result the generator's starting poses contribute;
 * ``synth``: the optimisation synthesizer (``intermash data synth``, the hand's recipe in
   ``data/recipes/intermash-synth-v1``) with its iterations cut so that it spends the trained generator's seconds
   per grasp (measured in this run).
@@ -66,6 +70,37 @@ def _generator_row(gen, hand, objects, ids, n, seed, guidance, out_dir, workers,
     save_grasps(out_dir / "grasps.grasps.safetensors", res.grasps)
     s = _evaluate(hand, res.grasps, objects, out_dir / "eval", workers)
     return s, res.seconds["per_grasp"]
+
+
+def _recipe_synthesis(hand) -> dict:
+    import yaml
+
+    recipe = yaml.safe_load((ROOT / "data" / "recipes" / "intermash-synth-v1" / f"{hand}.yaml").read_text())
+    return dict(recipe.get("synthesis", {}))
+
+
+def _refine_row(hand, grasps, objects, iterations, out_dir, workers, seed):
+    """``grasps`` refined with the hand's recipe energy for ``iterations`` steps, then simulated."""
+    from intermash_core import save_grasps
+    from intermash_synth.refine import RefineConfig, refine_grasps
+    from intermash_synth.synthesis import SynthesisConfig
+
+    syn = {k: v for k, v in _recipe_synthesis(hand).items() if k != "iterations"}
+    cfg = RefineConfig(iterations=iterations, seed=seed, threads=1, synthesis=SynthesisConfig(**syn))
+    t = time.perf_counter()
+    ref = refine_grasps(grasps, objects, cfg)
+    secs = (time.perf_counter() - t) / len(ref)
+    save_grasps(out_dir / "grasps.grasps.safetensors", ref)
+    return _evaluate(hand, ref, objects, out_dir / "eval", workers), secs
+
+
+def _raw_grasps(out_dir):
+    from intermash_core import load_grasps
+    from intermash_core.types import GraspBatch
+
+    return GraspBatch.concatenate(
+        [load_grasps(f) for f in sorted((out_dir / "raw").glob("chunk_*.grasps.safetensors"))]
+    )
 
 
 def _synth_row(hand, n, iterations, out_dir, workers, seed):
@@ -126,6 +161,7 @@ def main(argv=None) -> int:
         help="name the checkpoint's rows LABEL and LABEL+guided (an ablation's checkpoint: --label 'nea off')",
     )
     ap.add_argument("--ddim-steps", type=int, default=0, help="sampling steps (default: the checkpoint's)")
+    ap.add_argument("--refine-iterations", type=int, default=200, help="steps of the +refine rows")
     args = ap.parse_args(argv)
 
     from intermash_core import create
@@ -177,6 +213,21 @@ def main(argv=None) -> int:
                     )
                 elif row == "random":
                     s, spg = _synth_row(hand, args.samples, 0, d, args.workers, args.seed)
+                elif row in ("trained+refine", "random+refine"):
+                    from intermash_core import load_grasps
+
+                    base = row.split("+")[0]
+                    src = args.out / hand / base
+                    if not (args.out / hand / f"{base}.json").is_file():
+                        raise SystemExit(f"the {row} row needs the {base} row first (its grasps)")
+                    g = (
+                        load_grasps(src / "grasps.grasps.safetensors")
+                        if base == "trained"
+                        else _raw_grasps(src)
+                    )
+                    s, spg = _refine_row(hand, g, objects, args.refine_iterations, d, args.workers, args.seed)
+                    spg += json.loads((args.out / hand / f"{base}.json").read_text())["s_per_grasp"]
+                    row = f"{row} ({args.refine_iterations} it.)"
                 elif row == "synth":
                     if per_grasp is None:
                         trained = args.out / hand / "trained.json"

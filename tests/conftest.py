@@ -90,16 +90,17 @@ LONG_FILES_FIRST = (
     "tests/data/test_synthesis.py",  # 61 s
     "tests/generator/test_dit.py",  # 54 s
     "tests/representation/test_contracts.py",  # 42 s
+    "tests/ik/test_ik.py",  # 35 s
     "tests/representation/test_intermash.py",  # 30 s
     "tests/pipeline/test_quickstart.py",  # 30 s
     "tests/data/test_tokens.py",  # 26 s
-    "tests/evaluation/test_scale_out.py",
+    "tests/evaluation/test_scale_out.py",  # 26 s
+    "tests/data/test_refine.py",  # 25 s
     "tests/data/test_dataset.py",  # 20 s
     "tests/hands/test_imports.py",  # 17 s
     "tests/viewer/test_viewer.py",  # 17 s
     "tests/data/test_formats.py",  # 15 s
     "tests/core/test_example_plugin.py",  # 13 s
-    "tests/ik/test_ik.py",  # 13 s
     "tests/hands/test_contract.py",  # 12 s
     "tests/core/test_cli.py",  # 12 s
     "tests/reliability/test_findings.py",  # 11 s

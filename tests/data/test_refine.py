@@ -38,8 +38,10 @@ def pushed_in():
 def _refine(g, **kw):
     from intermash_core.interfaces import resolve_object_set
     from intermash_synth.refine import RefineConfig, refine_grasps
+    from intermash_synth.synthesis import SynthesisConfig
 
-    return refine_grasps(g, resolve_object_set(None, g.meta), RefineConfig(**kw))
+    syn = SynthesisConfig(hand_points=512)  # a quarter of the default penetration samples: a faster test
+    return refine_grasps(g, resolve_object_set(None, g.meta), RefineConfig(synthesis=syn, **kw))
 
 
 def test_refinement_lowers_the_energy_and_the_penetration(pushed_in):
