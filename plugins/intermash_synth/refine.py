@@ -44,7 +44,10 @@ class RefineConfig:
             ("synthesis.sdf_resolution", self.synthesis.sdf_resolution >= 8, "must be >= 8"),
         ]:
             if not ok:
-                raise ConfigError(f"data refine: {key} {why}, got {getattr(self, key.split('.')[-1], '?')!r}")
+                value = self
+                for part in key.split("."):
+                    value = getattr(value, part)
+                raise ConfigError(f"data refine: {key} {why}, got {value!r}")
 
 
 def _generator(seed: int, index: int) -> torch.Generator:
