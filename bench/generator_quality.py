@@ -105,8 +105,6 @@ def _raw_grasps(out_dir):
 
 def _synth_row(hand, n, iterations, out_dir, workers, seed):
     """The synthesizer on the test split (``iterations=0``: its random initial poses), all candidates evaluated."""
-    import yaml
-
     from intermash_core import load_grasps
     from intermash_core.types import GraspBatch, GraspResult
     from intermash_sapien.metrics import summarize
@@ -114,8 +112,7 @@ def _synth_row(hand, n, iterations, out_dir, workers, seed):
     from intermash_synth.job import SynthJobConfig, run_synthesis
     from intermash_synth.synthesis import SynthesisConfig
 
-    recipe = yaml.safe_load((ROOT / "data" / "recipes" / "intermash-synth-v1" / f"{hand}.yaml").read_text())
-    syn = {**recipe.get("synthesis", {}), "iterations": int(iterations)}
+    syn = {**_recipe_synthesis(hand), "iterations": int(iterations)}
     cfg = SynthJobConfig(
         hand=hand, split="test", per_object=n, seed=seed, workers=workers, threads=1, recheck=False,
         batch_objects=11, synthesis=SynthesisConfig(**syn),

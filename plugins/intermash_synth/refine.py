@@ -18,6 +18,7 @@ import torch
 from intermash_core.errors import ConfigError
 from intermash_core.types import GraspBatch
 
+from .job import _object_generator
 from .synthesis import GraspSynthesizer, SynthesisConfig
 
 __all__ = ["RefineConfig", "refine_grasps"]
@@ -50,10 +51,6 @@ class RefineConfig:
                 raise ConfigError(f"data refine: {key} {why}, got {value!r}")
 
 
-def _generator(seed: int, index: int) -> torch.Generator:
-    return torch.Generator().manual_seed(int(np.random.SeedSequence([seed, index]).generate_state(1)[0]))
-
-
 def refine_grasps(grasps: GraspBatch, objects, cfg: RefineConfig | None = None, progress=None) -> GraspBatch:
     """Refine every grasp of ``grasps`` on its object (``objects``: the object set the grasps refer to).
 
@@ -79,6 +76,7 @@ def refine_grasps(grasps: GraspBatch, objects, cfg: RefineConfig | None = None, 
         raise ConfigError("data refine: grasps on scaled objects (object_scales != 1) are not supported yet")
     synth = GraspSynthesizer(hand, cfg.synthesis, device=cfg.device)
     order = list(dict.fromkeys(grasps.object_ids))  # objects in order of first appearance
+    position = {o: i for i, o in enumerate(order)}
     rows = {o: np.flatnonzero(np.asarray(grasps.object_ids) == o) for o in order}
     by_size: dict[int, list[str]] = {}
     for o in order:
@@ -106,7 +104,7 @@ def refine_grasps(grasps: GraspBatch, objects, cfg: RefineConfig | None = None, 
                     root[idx],
                     joints[idx],
                     M,
-                    [_generator(cfg.seed, order.index(o)) for o in chunk],
+                    [_object_generator(cfg.seed, position[o]) for o in chunk],
                     iterations=cfg.iterations,
                 )
                 root[idx], joints[idx] = res.root_pose, res.joints
