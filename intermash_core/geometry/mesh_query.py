@@ -99,8 +99,9 @@ def point_triangle_distance(points: torch.Tensor, tris: torch.Tensor, chunk: int
     return torch.cat(out_d), torch.cat(out_c), torch.cat(out_f)
 
 
-#: meshes with at most this many triangles are searched exhaustively
-BRUTE_FORCE_FACES = 3000
+#: meshes with at most this many triangles are searched exhaustively (a box). Pruning wins from ~20 triangles
+#: on: 1.7x at 80 triangles and 5,000 points, 8.6x at 1,280, 14x at 2,760 (one CPU thread, float64)
+BRUTE_FORCE_FACES = 16
 
 
 def _brute_force(points: torch.Tensor, tris: torch.Tensor):

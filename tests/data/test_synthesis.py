@@ -168,7 +168,7 @@ def test_two_processes_give_the_same_merged_output_as_one(tmp_path):
     common = [
         "data", "synth", "--hand", "barrett", "--per-object", "4",
         "max_objects=2", "batch_objects=1", "workers=0", "threads=1", "recheck=false",
-        "synthesis.iterations=120",  # 2 of 8 accepted: enough to compare
+        "synthesis.iterations=120",
     ]  # fmt: skip
     from intermash_core.cli import main
 
@@ -178,15 +178,21 @@ def test_two_processes_give_the_same_merged_output_as_one(tmp_path):
         [*exe, *common, "--devices", "2", "--out", str(tmp_path / "two")], capture_output=True, text=True
     )
     assert two.returncode == 0, two.stderr[-2000:]
-    a = load_grasps(tmp_path / "one" / "grasps.grasps.safetensors")
-    b = load_grasps(tmp_path / "two" / "grasps.grasps.safetensors")
-    assert a.object_ids == b.object_ids
-    np.testing.assert_array_equal(a.joints, b.joints)
-    np.testing.assert_array_equal(a.root_pose, b.root_pose)
+    # every candidate (raw/, before the filter) and the accepted ones: how many pass the filter at 120 iterations
+    # depends on the CPU's floating point (0 to 3 of 8 seen), so the comparison does not rest on the accepted alone
+    rels = ["grasps.grasps.safetensors"] + sorted(
+        p.relative_to(tmp_path / "one").as_posix()
+        for p in (tmp_path / "one" / "raw").glob("*.grasps.safetensors")
+    )
+    assert sum(len(load_grasps(tmp_path / "one" / r)) for r in rels[1:]) == 8  # 2 objects x 4 candidates
+    for rel in rels:
+        a, b = load_grasps(tmp_path / "one" / rel), load_grasps(tmp_path / "two" / rel)
+        assert a.object_ids == b.object_ids, rel
+        np.testing.assert_array_equal(a.joints, b.joints, err_msg=rel)
+        np.testing.assert_array_equal(a.root_pose, b.root_pose, err_msg=rel)
     sa = json.loads((tmp_path / "one" / "summary.json").read_text())
     sb = json.loads((tmp_path / "two" / "summary.json").read_text())
-    assert sa["accepted"] > 0  # something to compare
-    for k in ("candidates", "accepted", "diversity", "penetration_mm_mean"):
-        assert sa[k] == sb[k], k
+    for k in ("candidates", "accepted", "success_before", "diversity", "penetration_mm_mean"):
+        assert sa[k] == sb[k] or (sa[k] != sa[k] and sb[k] != sb[k]), k  # NaN (nothing accepted) equals NaN
     # each rank wrote its own chunks: rank 1 took the odd ones
     assert json.loads((tmp_path / "two" / "eval" / "timing_rank1_of_2.json").read_text())["optimize_s"] > 0

@@ -14,6 +14,8 @@ from intermash_hands.description import load_description
 from intermash_hands.manifest import HandManifest, load_manifest
 from intermash_hands.registry import builtin_hands_dir
 
+from .tree_close import assert_tree_close
+
 #: (step, the manifest field it derives), in pipeline order
 STEP_FIELDS = [
     (derive.derive_fingers, "fingers"),
@@ -60,7 +62,8 @@ def test_each_step_alone_reproduces_its_field(builtin, k):
         setattr(m, earlier, copy.deepcopy(getattr(stored, earlier)))
     ctx = DerivationContext.at_zero_pose(m, desc, virtual_root_joints(desc))
     step(m, ctx)
-    assert getattr(m, field) == getattr(stored, field)
+    # floats to 1e-12: a unit normal's zero component comes out as 1e-19 on one CPU and 1e-22 on another
+    assert_tree_close(getattr(m, field), getattr(stored, field), field, atol=1e-12)
     empty = _empty(stored)
     for _, later in STEP_FIELDS[k + 1 :]:
         assert getattr(m, later) == getattr(empty, later), f"{step.__name__} changed {later}"
@@ -84,7 +87,7 @@ def test_fill_manifest_is_the_pipeline(builtin):
     m = _empty(stored)
     m.description = stored.description
     fill_manifest(m, desc)
-    assert m.to_yaml_dict() == stored.to_yaml_dict()
+    assert_tree_close(m.to_yaml_dict(), stored.to_yaml_dict(), stored.name, atol=1e-12)
 
 
 VIRTUAL = """<robot name="virtual">

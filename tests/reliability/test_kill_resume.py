@@ -285,9 +285,10 @@ def test_synth_killed_repeatedly_equals_an_uninterrupted_run(synth_case, tmp_pat
         np.testing.assert_array_equal(a.root_pose, b.root_pose, err_msg=rel)
         assert list(a.object_ids) == list(b.object_ids), rel
     s, ref = (json.loads((f / "summary.json").read_text()) for f in (out, reference))
-    assert ref["accepted"] > 0, "the reference run accepted nothing: too few iterations to compare much"
+    # the raw chunks above hold every candidate; how many pass the filter depends on the CPU's floating point
+    assert ref["candidates"] == 16
     for k in ("candidates", "accepted", "success_before", "accepted_per_object", "diversity"):
-        assert s[k] == ref[k], k
+        assert s[k] == ref[k] or (s[k] != s[k] and ref[k] != ref[k]), k  # NaN (one or no grasp) equals NaN
     for chunk in sorted((reference / "eval").glob("chunk_*")):
         rows = _rows(out / "eval" / chunk.name / "results.jsonl")
         ref_rows = _rows(chunk / "results.jsonl")
