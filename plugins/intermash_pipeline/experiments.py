@@ -44,7 +44,10 @@ class Preset:
 
 PRESETS = {
     "tiny": Preset("tiny", 20, 8, 24, 2, 2, 4, 0, 30),
-    "cpu": Preset("cpu", 1500, 64, 0, 64, 0, 25, 2, 1500),
+    # cpu: 400 grasps per hand (an encode is ~5 min, not 15) and 32 samples per test object (352 grasps per hand,
+    # ~4.5 min of dro): the designs run on 2026-12-17 (human-prior, zero-shot) used every grasp and 64 samples
+    # (their table.json records the sizes) and took 85 and 114 minutes
+    "cpu": Preset("cpu", 1500, 64, 400, 32, 0, 25, 2, 1500),
     "paper": Preset("paper", 200_000, 256, 0, 64, 0, 50, 8, 20_000),
 }
 
@@ -69,7 +72,7 @@ EXPERIMENTS: dict[str, tuple[str, list[Arm], float]] = {
     "single-hand": (
         "per hand, one model trained on that hand alone (paper Table 1 layout)",
         [Arm(h, (h,), (h,)) for h in ("allegro", "barrett", "shadow", "human")],
-        0.5,
+        0.2,  # four arms: 300 steps each at the cpu preset (10 minutes)
     ),
     "cross-embodiment": (
         "Shadow alone vs Shadow + Barrett (+ Allegro) joint training, evaluated on Shadow (and Barrett)",
