@@ -81,7 +81,7 @@ EXPERIMENTS: dict[str, tuple[str, list[Arm], float]] = {
             Arm("shadow+barrett", ("shadow", "barrett"), ("shadow", "barrett")),
             Arm("shadow+barrett+allegro", ("shadow", "barrett", "allegro"), ("shadow", "barrett")),
         ],
-        0.6,
+        0.2,  # three arms, the same 300 steps each (a joint arm sees fewer Shadow grasps per step)
     ),
     "human-prior": (
         "robot only vs robot + human data 1:1 fine-tuning (from the robot model), evaluated on the robot",
@@ -127,7 +127,7 @@ EXPERIMENTS: dict[str, tuple[str, list[Arm], float]] = {
             ),
             Arm("+NEA", ("barrett", "shadow"), ("barrett", "shadow"), train=(("model.nea", "true"),)),
         ],  # fmt: skip
-        0.5,
+        0.2,  # three trained arms of 300 steps at the cpu preset
     ),
     "zero-shot": (
         "train without hand X, sample X from its template tokens alone (X: a mirrored hand, a hand with a "
