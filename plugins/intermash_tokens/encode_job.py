@@ -175,7 +175,15 @@ def _run_encode(job: EncodeJob, data: Path, out: Path, rank: int, world_size: in
             progress(k + 1, len(plan), f"{f.name}[{s}:{e}]")
     summary = {"shards": len(plan), "encoded_now": done, "already_done": skipped, "failed": failed_total}
     if rank == 0 and all(_shard_path(out, f, s).is_file() for f, s, _ in plan):
-        summary.update(_finalise(out, plan, rep))
+        index = out / "index.json"  # written last by _finalise: a folder with it and nothing new is complete
+        ix = json.loads(index.read_text()) if done == 0 and index.is_file() else {}
+        if ix.get("schema_version") == INDEX_VERSION:
+            # a rerun of a finished folder (experiments share token folders) leaves its files as they are
+            summary.update(
+                {"tokens": ix["tokens"], "per_hand": ix["per_hand"], "failed_left_out": ix["failed"]}
+            )
+        else:
+            summary.update(_finalise(out, plan, rep))
     return summary
 
 

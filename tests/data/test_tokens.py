@@ -31,9 +31,19 @@ def test_encode_shards_resume_and_stats(grasp_dir, tmp_path, capsys):
     assert (out / "stats.json").is_file() and (out / "encode_config.yaml").is_file()
     shard = next(out.rglob("*.tokens.safetensors"))
     t0 = shard.stat().st_mtime_ns
+    finished = {
+        f: (out / f).stat().st_mtime_ns for f in ("index.json", "stats.json", "templates.safetensors")
+    }
     capsys.readouterr()
     assert main(["encode", "--data", str(grasp_dir), "--out", str(out), "--shard-size", "3"]) == 0
     assert shard.stat().st_mtime_ns == t0  # finished shards are not redone
+    # nor is a finished folder's index, stats and templates (experiments share folders; one may be reading it)
+    assert {f: (out / f).stat().st_mtime_ns for f in finished} == finished
+    # a missing shard is encoded again and the folder finalised again
+    (out / index["shards"][-1]).unlink()
+    assert main(["encode", "--data", str(grasp_dir), "--out", str(out), "--shard-size", "3"]) == 0
+    assert (out / "index.json").stat().st_mtime_ns != finished["index.json"]
+    assert json.loads((out / "index.json").read_text()) == index
     from intermash_core.token_file import load_tokens
 
     sh = load_tokens(shard)
