@@ -179,9 +179,7 @@ def _run_encode(job: EncodeJob, data: Path, out: Path, rank: int, world_size: in
         ix = json.loads(index.read_text()) if done == 0 and index.is_file() else {}
         if ix.get("schema_version") == INDEX_VERSION:
             # a rerun of a finished folder (experiments share token folders) leaves its files as they are
-            summary.update(
-                {"tokens": ix["tokens"], "per_hand": ix["per_hand"], "failed_left_out": ix["failed"]}
-            )
+            summary.update(_index_summary(ix))
         else:
             summary.update(_finalise(out, plan, rep))
     return summary
@@ -228,7 +226,12 @@ def _finalise(out: Path, plan, rep) -> dict:
     }
     index["objects"] = [json.loads(o) for o in index["objects"]]
     atomic_write_json(out / "index.json", index)
-    return {"tokens": index["tokens"], "per_hand": per_hand, "failed_left_out": index["failed"]}
+    return _index_summary(index)
+
+
+def _index_summary(index: dict) -> dict:
+    """What an encode run reports of a finished folder, read from its ``index.json``."""
+    return {"tokens": index["tokens"], "per_hand": index["per_hand"], "failed_left_out": index["failed"]}
 
 
 def _fabric_main(fabric, job: EncodeJob, data: Path, out: Path):  # pragma: no cover - launched by Fabric

@@ -1,7 +1,7 @@
 """``scripts/author_builtin_hands.py`` still produces ``hands/``.
 
-The URDFs come back byte for byte. Meshes and manifests come back up to the CPU's floating point: numpy's
-``sin``/``cos`` differ in the last bit between SIMD code paths (AVX-512 on one machine, AVX2 on another), qhull
+The URDFs come back byte for byte. Meshes and manifests come back up to the CPU's floating point: on another
+CPU the capsules' sphere points differ in the last bit (most likely numpy's SIMD ``sin``/``cos``; not traced), qhull
 then triangulates the coplanar facets of a capsule differently, and the surface samples behind the contact
 candidates and collision spheres follow the triangles. So meshes are compared as solids (volume, area, bounds),
 manifests field by field with a float tolerance, and the triangulation-dependent fields as what they must be:
