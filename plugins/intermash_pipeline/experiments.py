@@ -84,7 +84,8 @@ EXPERIMENTS: dict[str, tuple[str, list[Arm], float]] = {
         0.2,  # three arms, the same 300 steps each (a joint arm sees fewer Shadow grasps per step)
     ),
     "human-prior": (
-        "robot only vs robot + human data 1:1 fine-tuning (from the robot model), evaluated on the robot",
+        "robot only vs robot + human data 1:1 fine-tuning (from the robot model), evaluated on the robot; the "
+        "control fine-tunes the robot model for the same steps on robot data alone",
         [
             Arm("shadow", ("shadow",), ("shadow",)),
             Arm(
@@ -95,8 +96,9 @@ EXPERIMENTS: dict[str, tuple[str, list[Arm], float]] = {
                 init_from="shadow",
                 steps_factor=0.5,
             ),
+            Arm("shadow fine-tune (control)", ("shadow",), ("shadow",), init_from="shadow", steps_factor=0.5),
         ],  # fmt: skip
-        1.0,
+        0.2,  # 300 steps, then two 150-step fine-tunes of that model at the cpu preset
     ),
     "representation": (
         "InterMASH vs BPS vs VAE tokens at 128 anchors, same model and budget (no physics, no NEA)",
@@ -104,7 +106,7 @@ EXPERIMENTS: dict[str, tuple[str, list[Arm], float]] = {
             Arm(f"{r}", ROBOTS, ROBOTS, representation=r, train=(("model.nea", "false"),))
             for r in ("intermash", "bps", "vae")
         ],
-        0.6,
+        0.2,  # three arms of 300 steps at the cpu preset (each evaluated on three hands; BPS/VAE encodes too)
     ),
     "components": (
         "physics-guided training, physics-guided sampling, NEA switched on one at a time",
@@ -133,7 +135,7 @@ EXPERIMENTS: dict[str, tuple[str, list[Arm], float]] = {
         "train without hand X, sample X from its template tokens alone (X: a mirrored hand, a hand with a "
         "finger removed, a real hand that is not built in)",
         [Arm("robots", ROBOTS, ("allegro_left", "allegro_3f", "asset_shadow_sr"))],
-        1.0,
+        0.2,  # one model of 300 steps at the cpu preset, evaluated on three hands
     ),
 }
 
