@@ -5,6 +5,8 @@
         [--label NAME]   # an ablation's checkpoint: its rows are named NAME (and NAME guided)
         [--ddim-steps N] # sample with N DDIM steps instead of the checkpoint's (name the rows with --label)
         [--refine-iterations 200]  # for the rows trained+refine and random+refine
+        [--ik penetration=30]      # a patch-IK option for the generator rows (repeatable; names the rows
+                                   # "... + IK penetration=30": the IK's object-aware phase)
 
 For each hand, ``--samples`` grasps per test object of the ``primitives`` set (11 objects), all simulated under
 ``dro`` (the figures of docs/evaluation.md: success rate, Suc.6, Suc.1, penetration, joint diversity):
@@ -59,14 +61,14 @@ def _evaluate(hand_name, grasps, objects, out_dir, workers):
         return ev.evaluate(hand, grasps, objects, out_dir=out_dir).summary
 
 
-def _generator_row(gen, hand, objects, ids, n, seed, guidance, out_dir, workers, steps=0):
+def _generator_row(gen, hand, objects, ids, n, seed, guidance, out_dir, workers, steps=0, ik=None):
     import dataclasses
 
     from intermash_core import save_grasps
     from intermash_dit.pipeline import sample_grasps
 
     sampling = dataclasses.replace(gen.sampling, guidance=guidance, steps=steps or gen.sampling.steps)
-    res = sample_grasps(gen, hand, objects, ids, n, seed=seed, sampling=sampling)
+    res = sample_grasps(gen, hand, objects, ids, n, seed=seed, sampling=sampling, ik_config=ik)
     save_grasps(out_dir / "grasps.grasps.safetensors", res.grasps)
     s = _evaluate(hand, res.grasps, objects, out_dir / "eval", workers)
     return s, res.seconds["per_grasp"]
@@ -159,7 +161,21 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--ddim-steps", type=int, default=0, help="sampling steps (default: the checkpoint's)")
     ap.add_argument("--refine-iterations", type=int, default=200, help="steps of the +refine rows")
+    ap.add_argument(
+        "--ik",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a patch-IK option of the trained, guided and untrained rows (repeatable), e.g. penetration=30",
+    )
     args = ap.parse_args(argv)
+    ik = {}
+    for kv in args.ik:
+        k, sep, v = kv.partition("=")
+        if not sep:
+            raise SystemExit(f"--ik {kv!r}: expected KEY=VALUE")
+        ik[k] = float(v) if k in ("penetration", "contact", "contact_radius") else int(v)
+    ik_suffix = (" + IK " + " ".join(args.ik)) if ik else ""
 
     from intermash_core import create
     from intermash_dit.generator import DiTGenerator
@@ -190,6 +206,7 @@ def main(argv=None) -> int:
                         d,
                         args.workers,
                         args.ddim_steps,
+                        ik or None,
                     )
                 elif row == "untrained":
                     fresh = DiTGenerator(
@@ -207,6 +224,7 @@ def main(argv=None) -> int:
                         d,
                         args.workers,
                         args.ddim_steps,
+                        ik or None,
                     )
                 elif row == "random":
                     s, spg = _synth_row(hand, args.samples, 0, d, args.workers, args.seed)
@@ -243,13 +261,15 @@ def main(argv=None) -> int:
                     raise SystemExit(f"unknown row {row!r}")
                 if args.label and row in ("trained", "guided"):
                     row = args.label + (" guided" if row == "guided" else "")
+                if row in ("trained", "guided", "untrained") or (args.label and row.startswith(args.label)):
+                    row += ik_suffix
                 r = {"hand": hand, "row": row, "n": s.n, "success_rate": s.success_rate, "suc6": s.suc6,
                      "suc1": s.suc1, "penetration_mm_mean": s.penetration_mm_mean, "diversity": s.diversity,
                      "s_per_grasp": spg}  # fmt: skip
                 from intermash_core.files import atomic_write_json
 
                 atomic_write_json(done, r)
-            if r["row"] == (args.label or "trained"):
+            if r["row"] == (args.label or "trained") + ik_suffix:
                 per_grasp = r["s_per_grasp"]
             table.append(r)
             print(json.dumps(r), flush=True)
