@@ -7,10 +7,12 @@ grasp (sample + IK), peak memory.
 ``--ckpt`` defaults to the shipped checkpoint (data/checkpoints/intermash-dit-cpu/model.ckpt). Conditions are the
 built-in test objects; one object's condition is repeated to fill the batch. Samples per second is the batch
 size divided by the wall time of one ``Generator.sample`` call (condition encoding included; the median of
-``--repeats`` calls); end-to-end adds the ``patch`` IK of the batch (median of as many calls). Peak memory is the process's resident-set growth during the call (CPU) or
+``--repeats`` calls); end-to-end adds the ``patch`` IK of the batch (median of as many calls) with the sampling
+pipeline's IK options (``intermash_dit.pipeline.DEFAULT_IK``: the object-aware phase on; one more DDIM row with the
+plain fit, ``ik`` = ``plain``). Peak memory is the process's resident-set growth during the call (CPU) or
 ``torch.cuda.max_memory_allocated`` (GPU).
 
-JSON layout: ``{"rows": [{"sampler", "guidance", "batch", "steps", "samples_per_s",
+JSON layout: ``{"rows": [{"sampler", "guidance", "ik", "batch", "steps", "samples_per_s",
 "end_to_end_seconds_per_grasp", "peak_memory_mb"}], "machine": {...}}``.
 """
 
@@ -28,6 +30,7 @@ from common import machine, print_table, write_json
 COLUMNS = [
     "sampler",
     "guidance",
+    "ik",
     "batch",
     "steps",
     "samples_per_s",
@@ -49,7 +52,7 @@ def main(argv=None) -> int:
     from intermash_core.interfaces import resolve_object_set
     from intermash_dit.generator import DiTGenerator, centres
     from intermash_dit.physics import PhysicsConfig, PhysicsLoss
-    from intermash_dit.pipeline import hand_template
+    from intermash_dit.pipeline import DEFAULT_IK, hand_template
     from intermash_pipeline.quickstart import default_checkpoint
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -79,19 +82,30 @@ def main(argv=None) -> int:
     def guidance(raw):
         return phys(raw.double(), sdf, tc.expand(raw.shape[0], -1, -1).to(sdf.values.device)).float()
 
-    ik = create("ik_solvers", "patch", {"device": args.device, "batch_size": args.batch})
+    iks = {
+        "object-aware": create(
+            "ik_solvers", "patch", {**DEFAULT_IK, "device": args.device, "batch_size": args.batch}
+        ),
+        "plain": create(
+            "ik_solvers", "patch", {"device": args.device, "batch_size": args.batch, "penetration": 0}
+        ),
+    }
     ddim_steps = args.ddim_steps or gen.sampling.steps
     rows = []
     configs = [
-        ("ddim", False, ddim_steps),
-        ("ddim", True, ddim_steps),
-        ("ddpm", False, args.ddpm_steps),
-        ("ddpm", True, args.ddpm_steps),
+        ("ddim", False, ddim_steps, "object-aware"),
+        ("ddim", True, ddim_steps, "object-aware"),
+        ("ddpm", False, args.ddpm_steps, "object-aware"),
+        ("ddpm", True, args.ddpm_steps, "object-aware"),
+        ("ddim", False, ddim_steps, "plain"),
     ]
     # warm-up (first-call allocations, lazily built caches)
     s0 = dataclasses.replace(gen.sampling, sampler="ddim", steps=2, guidance=False)
-    gen.sample(cond, tpl, 2, torch.Generator().manual_seed(0), sampling=s0)
-    for sampler, guided, steps in configs:
+    warm = gen.sample(cond, tpl, 2, torch.Generator().manual_seed(0), sampling=s0)[0]
+    iks["object-aware"].solve(
+        hand, rep, warm.double(), [oid] * 2, np.ones(2), objects=objects
+    )  # the SDF grid
+    for sampler, guided, steps, ik_kind in configs:
         s = dataclasses.replace(gen.sampling, sampler=sampler, steps=steps, guidance=guided)
         if args.device.startswith("cuda"):
             torch.cuda.reset_peak_memory_stats()
@@ -103,7 +117,9 @@ def main(argv=None) -> int:
                                 guidance_loss=guidance if guided else None)[0]  # fmt: skip
             t_samples.append(time.perf_counter() - t)
             t = time.perf_counter()
-            ik.solve(hand, rep, tokens.double(), [oid] * args.batch, np.ones(args.batch))
+            iks[ik_kind].solve(
+                hand, rep, tokens.double(), [oid] * args.batch, np.ones(args.batch), objects=objects
+            )
             t_iks.append(time.perf_counter() - t)
         t_sample, t_ik = statistics.median(t_samples), statistics.median(t_iks)
         mem = (
@@ -115,6 +131,7 @@ def main(argv=None) -> int:
             {
                 "sampler": sampler,
                 "guidance": guided,
+                "ik": ik_kind,
                 "batch": args.batch,
                 "steps": steps,
                 "samples_per_s": args.batch / t_sample,
@@ -123,7 +140,7 @@ def main(argv=None) -> int:
                 "peak_memory_mb": mem,
             }
         )
-        print_table(rows[-1:], COLUMNS, f"{sampler} guidance={guided}")
+        print_table(rows[-1:], COLUMNS, f"{sampler} guidance={guided} ik={ik_kind}")
     print_table(
         rows, COLUMNS, f"Generator ({args.ckpt.name}, {args.hand}, {machine()['cpu']}, device {args.device})"
     )

@@ -51,8 +51,8 @@ def add_commands(subparsers) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="an option of the patch IK solver (repeatable), e.g. --ik penetration=1 --ik contact=1 "
-        "(the object-aware phase)",
+        help="an option of the patch IK solver (repeatable), merged over the default penetration=30 (the "
+        "IK's object-aware phase); --ik penetration=0 gives the plain fit",
     )
     p.set_defaults(func=_cmd_sample)
 
@@ -98,7 +98,7 @@ def _cmd_sample(args) -> int:
     from intermash_core.interfaces import resolve_object_set
 
     from .generator import DiTGenerator
-    from .pipeline import sample_grasps
+    from .pipeline import DEFAULT_IK, sample_grasps
 
     if args.out.is_dir():
         raise UsageError(f"--out {args.out} is a folder; give a .grasps.safetensors file path")
@@ -129,7 +129,7 @@ def _cmd_sample(args) -> int:
         if not eq or not key:
             raise UsageError(f"--ik {item!r}: give KEY=VALUE, e.g. --ik penetration=1")
         ik_opts[key.strip()] = yaml.safe_load(value)
-    create("ik_solvers", "patch", ik_opts)  # an unknown key or a bad value fails here, before any sampling
+    create("ik_solvers", "patch", {**DEFAULT_IK, **ik_opts})  # a bad key or value fails here, before sampling
     res = sample_grasps(gen, args.hand, objects, ids, args.num, args.seed, s, ik_config=ik_opts or None)
     save_grasps(args.out, res.grasps)
     if args.tokens is not None:

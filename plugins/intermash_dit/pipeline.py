@@ -19,7 +19,13 @@ from intermash_core.geometry.sdf_grid import SdfBank
 from .generator import DiTGenerator, SamplingConfig, centres
 from .physics import PhysicsConfig, PhysicsLoss
 
-__all__ = ["SampleResult", "sample_grasps", "hand_template"]
+__all__ = ["DEFAULT_IK", "SampleResult", "sample_grasps", "hand_template"]
+
+#: The ``patch`` IK options :func:`sample_grasps` (and ``intermash sample``) use unless told otherwise: the IK's
+#: object-aware phase on (40 more steps pushing hand points out of the object, weight 30; docs/ik.md). Measured on
+#: the shipped checkpoint (docs/generator.md, "Object-aware IK"): allegro 5.3 % -> 26.8 % `dro` success, 704
+#: grasps. ``ik_config={"penetration": 0}`` (``--ik penetration=0``) gives the plain fit.
+DEFAULT_IK: dict = {"penetration": 30.0}
 
 
 @dataclasses.dataclass
@@ -54,6 +60,7 @@ def sample_grasps(
     """``num`` grasps of ``hand_name`` per object (sampled, then solved by the ``patch`` IK solver).
 
     Deterministic for a given ``seed``: object ``k`` draws from a generator seeded with ``(seed, k)``.
+    ``ik_config`` is merged over :data:`DEFAULT_IK` (pass ``{"penetration": 0}`` for the plain fit).
     """
     if num < 1:
         raise UsageError(f"sample: --num must be >= 1, got {num}")
@@ -93,7 +100,8 @@ def sample_grasps(
             progress(min(len(object_ids), a + batch_objects), len(object_ids))
     tokens = torch.cat(toks)  # (K num, n, D)
     t_sample = time.perf_counter() - t1
-    ik = create("ik_solvers", "patch", ik_config)
+    ik_opts = {**DEFAULT_IK, **dict(ik_config or {})}
+    ik = create("ik_solvers", "patch", ik_opts)
     t2 = time.perf_counter()
     ids_rep = [o for o in object_ids for _ in range(num)]
     meta = {
@@ -103,7 +111,7 @@ def sample_grasps(
         "checkpoint_hands": gen.hands,
         "seed": seed,
         "sampling": dataclasses.asdict(s),
-        "ik": dict(ik_config or {}),
+        "ik": ik_opts,
     }
     grasps = ik.solve(hand, rep, tokens.double(), ids_rep, np.ones(len(ids_rep)), meta, objects=objects)
     t_ik = time.perf_counter() - t2

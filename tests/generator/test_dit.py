@@ -237,3 +237,19 @@ def test_sampling_a_hand_never_trained_on_is_zero_shot(token_folder):
     _, zs_allegro = hand_template(gen, create("hands", "allegro", {"dtype": "float64"}))
     assert not zs_allegro
     assert not np.allclose(tpl.numpy(), gen.templates["allegro"].numpy())
+
+
+def test_sampling_uses_the_object_aware_ik_by_default(token_folder):
+    """``sample_grasps`` solves IK with :data:`DEFAULT_IK` (the object-aware phase); ``penetration=0`` is the
+    plain fit, which leaves different joints on the same samples."""
+    from intermash_dit.pipeline import DEFAULT_IK, sample_grasps
+
+    gen = _generator(token_folder)
+    objects = create("object_sets", "primitives")
+    oid = objects.ids("test")[:1]
+    assert DEFAULT_IK["penetration"] > 0
+    a = sample_grasps(gen, "allegro", objects, oid, 2, seed=3)
+    b = sample_grasps(gen, "allegro", objects, oid, 2, seed=3, ik_config={"penetration": 0})
+    assert a.grasps.meta["ik"] == DEFAULT_IK and b.grasps.meta["ik"] == {"penetration": 0}
+    assert torch.equal(a.tokens, b.tokens)  # the same samples ...
+    assert not np.allclose(a.grasps.joints, b.grasps.joints)  # ... solved differently
