@@ -311,6 +311,9 @@ def _evaluate(arm: Arm, hand: str, ck: Path, preset: Preset, out: Path, test_ids
     printed = run_command(argv)
     res = json.loads(printed[printed.index("{") :])
     res["wall_s"] = time.perf_counter() - t
+    from intermash_core import load_grasps
+
+    res["ik"] = load_grasps(grasps).meta.get("ik")  # the patch-IK options the samples were solved with
     atomic_write_json(report, res)
     return res
 
@@ -371,6 +374,7 @@ def run_experiment(
                     "diversity": e["diversity"],
                     "seconds_per_grasp": r["seconds"]["per_grasp"],
                     "train_steps": steps,
+                    "ik": r.get("ik"),  # None: a report written before the options were recorded
                 }
             )
     doc = {"experiment": name, "preset": preset_name, "what": what, "paper": PAPER[name],
