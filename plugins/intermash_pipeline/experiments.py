@@ -296,16 +296,27 @@ def _train(arm: Arm, preset: Preset, steps: int, folders: list[Path], out: Path,
     return ck
 
 
-def _evaluate(arm: Arm, hand: str, ck: Path, preset: Preset, out: Path, test_ids_arg: list[str]) -> dict:
+def _evaluate(
+    arm: Arm, hand: str, ck: Path, preset: Preset, out: Path, test_ids_arg: list[str], ik: dict
+) -> dict:
+    from intermash_dit.pipeline import DEFAULT_IK
+
     res_dir = out / "arms" / _slug(arm.name) / "eval"
     grasps = res_dir / f"{hand}.grasps.safetensors"
     report = res_dir / f"{hand}.json"
+    want = {**DEFAULT_IK, **ik}
     if report.is_file():
-        return json.loads(report.read_text())
+        res = json.loads(report.read_text())
+        if res.get("ik") is not None and res["ik"] != want:
+            raise UsageError(
+                f"{report}: these samples were solved with IK options {res['ik']}, not the requested {want}; "
+                "use another --out folder (or the same --ik as before)"
+            )
+        return res
     argv = [
         "sample", "--ckpt", str(ck), "--hand", hand, "--num", str(preset.samples), "--out", str(grasps),
         "--eval", "dro", "--workers", str(preset.eval_workers), "--guidance", "on" if arm.guidance else "off",
-        "--steps", str(preset.sample_steps), *test_ids_arg,
+        "--steps", str(preset.sample_steps), *test_ids_arg, *(f"--ik={k}={v}" for k, v in ik.items()),
     ]  # fmt: skip
     t = time.perf_counter()
     printed = run_command(argv)
@@ -323,12 +334,19 @@ def _slug(name: str) -> str:
 
 
 def run_experiment(
-    name: str, preset_name: str, out: Path, progress=print, tokens: Path | None = None
+    name: str,
+    preset_name: str,
+    out: Path,
+    progress=print,
+    tokens: Path | None = None,
+    ik: dict | None = None,
 ) -> list[dict]:
     """Run (or resume) an experiment; returns its table rows (also ``out/table.json`` and ``out/table.md``).
 
     ``tokens``: a token folder shared between experiments (each hand and representation encoded once, keyed by
-    what it is made from); default ``out/tokens``.
+    what it is made from); default ``out/tokens``. ``ik``: patch-IK options for sampling, merged over
+    ``intermash_dit.pipeline.DEFAULT_IK`` (``{"penetration": 0}``: the plain fit, as the designs run before
+    2026-12-18 used).
     """
     from intermash_core.dataset import default_dataset, open_dataset
 
@@ -359,7 +377,7 @@ def run_experiment(
         ckpts[arm.name] = ck
         for h in arm.eval_hands:
             progress(f"[{name}] arm {arm.name}: evaluating {h}")
-            r = _evaluate(arm, h, ck, preset, out, test_ids_arg)
+            r = _evaluate(arm, h, ck, preset, out, test_ids_arg, dict(ik or {}))
             e = r["eval"]
             rows.append(
                 {

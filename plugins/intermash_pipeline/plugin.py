@@ -26,8 +26,20 @@ def _cmd_experiment(args) -> int:
     from .experiments import run_experiment
 
     out = Path(args.out or f"runs/experiments/{args.name}-{args.preset}")
+    import yaml
+
+    from intermash_core.errors import UsageError
+
     tokens = Path(args.tokens) if args.tokens else None
-    rows = run_experiment(args.name, args.preset, out, progress=lambda m: print(m, flush=True), tokens=tokens)
+    ik = {}
+    for item in args.ik:
+        key, eq, value = item.partition("=")
+        if not eq or not key:
+            raise UsageError(f"--ik {item!r}: give KEY=VALUE, e.g. --ik penetration=0")
+        ik[key.strip()] = yaml.safe_load(value)
+    rows = run_experiment(
+        args.name, args.preset, out, progress=lambda m: print(m, flush=True), tokens=tokens, ik=ik
+    )
     print((out / "table.md").read_text())
     print(f"table: {out / 'table.md'} ({len(rows)} rows), {out / 'table.json'}")
     return 0
@@ -51,6 +63,14 @@ def register_commands(subparsers):
         "--tokens",
         default=None,
         help="a token folder shared by experiments (each hand encoded once; default OUT/tokens)",
+    )
+    p.add_argument(
+        "--ik",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a patch-IK option for sampling (repeatable), passed to `intermash sample --ik`; "
+        "penetration=0 is the plain fit the designs run before 2026-12-18 used",
     )
     p.set_defaults(func=_cmd_experiment)
 

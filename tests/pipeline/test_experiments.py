@@ -25,6 +25,7 @@ def test_tiny_preset_runs_and_writes_its_table(name, tmp_path, request):
         pytest.skip(
             "`make test-all` runs the six designs (the quickstart test covers the pipeline by default)"
         )
+    from intermash_dit.pipeline import DEFAULT_IK
     from intermash_pipeline.experiments import EXPERIMENTS, PRESETS, _slug, run_experiment
 
     rows = run_experiment(name, "tiny", tmp_path, progress=lambda m: None)
@@ -42,9 +43,26 @@ def test_tiny_preset_runs_and_writes_its_table(name, tmp_path, request):
         assert r["grasps"] == p.samples * p.test_objects
         ev = json.loads((tmp_path / "arms" / _slug(r["arm"]) / "eval" / f"{r['hand']}.json").read_text())
         assert ev["eval"]["success_rate"] == r["success"] and ev["grasps"] == r["grasps"]
+        assert r["ik"] == DEFAULT_IK  # the options the samples were solved with, read from their grasp file
     # a rerun resumes: nothing is trained or sampled again, the same table comes back
     again = run_experiment(name, "tiny", tmp_path, progress=lambda m: None)
     assert again == rows
+
+
+def test_a_resumed_evaluation_refuses_other_ik_options(tmp_path):
+    """A finished arm evaluation is reused only for the IK options it was solved with."""
+    from intermash_core.errors import UsageError
+    from intermash_dit.pipeline import DEFAULT_IK
+    from intermash_pipeline.experiments import EXPERIMENTS, PRESETS, _evaluate, _slug
+
+    arm = EXPERIMENTS["single-hand"][1][0]
+    report = tmp_path / "arms" / _slug(arm.name) / "eval" / f"{arm.name}.json"
+    report.parent.mkdir(parents=True)
+    report.write_text(json.dumps({"grasps": 4, "ik": dict(DEFAULT_IK)}))
+    args = (arm, arm.name, tmp_path / "unused.ckpt", PRESETS["tiny"], tmp_path, [])
+    assert _evaluate(*args, {})["grasps"] == 4  # the default: the same options, reused
+    with pytest.raises(UsageError, match=str(report).replace(".", r"\.")):
+        _evaluate(*args, {"penetration": 0})
 
 
 def test_unknown_design_or_preset_lists_the_known_ones(tmp_path, capsys):
