@@ -1,7 +1,7 @@
 data:
-- runs/exp/human-prior-cpu/tokens/intermash/shadow
+- runs/exp/tokens/intermash/shadow-4761d21834c1
 ratios: []
-out: runs/exp/human-prior-cpu/arms/shadow/train
+out: runs/exp/human-prior-cpu2/arms/shadow/train
 seed: 0
 preset: cpu
 model: {}
@@ -21,7 +21,7 @@ sampling:
   guidance_t_min: 0
   guidance_t_max: 400
 batch_size: 64
-max_steps: 1500
+max_steps: 300
 max_minutes: 60.0
 stop_at_step: 0
 keep_steps: []
@@ -54,8 +54,8 @@ guidance_physics:
   self_separation: 0.04
   sdf_resolution: 32
 holdout: 10
-val_every: 375
-checkpoint_every: 375
+val_every: 75
+checkpoint_every: 75
 init_from: ''
 accelerator: auto
 devices: 1

@@ -1,10 +1,10 @@
 data:
-- runs/exp/human-prior-cpu/tokens/intermash/shadow
-- runs/exp/human-prior-cpu/tokens/intermash/human
+- runs/exp/tokens/intermash/shadow-4761d21834c1
+- runs/exp/tokens/intermash/human-444f637f79ba
 ratios:
 - 1.0
 - 1.0
-out: runs/exp/human-prior-cpu/arms/shadow_human_1_1_fine-tune/train
+out: runs/exp/human-prior-cpu2/arms/shadow_human_1_1_fine-tune/train
 seed: 0
 preset: cpu
 model: {}
@@ -24,7 +24,7 @@ sampling:
   guidance_t_min: 0
   guidance_t_max: 400
 batch_size: 64
-max_steps: 750
+max_steps: 150
 max_minutes: 60.0
 stop_at_step: 0
 keep_steps: []
@@ -57,9 +57,9 @@ guidance_physics:
   self_separation: 0.04
   sdf_resolution: 32
 holdout: 10
-val_every: 187
-checkpoint_every: 187
-init_from: runs/exp/human-prior-cpu/arms/shadow/train/model.ckpt
+val_every: 37
+checkpoint_every: 37
+init_from: runs/exp/human-prior-cpu2/arms/shadow/train/model.ckpt
 accelerator: auto
 devices: 1
 num_nodes: 1
