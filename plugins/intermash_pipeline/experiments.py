@@ -299,18 +299,15 @@ def _train(arm: Arm, preset: Preset, steps: int, folders: list[Path], out: Path,
 def _evaluate(
     arm: Arm, hand: str, ck: Path, preset: Preset, out: Path, test_ids_arg: list[str], ik: dict
 ) -> dict:
-    from intermash_dit.pipeline import DEFAULT_IK
-
     res_dir = out / "arms" / _slug(arm.name) / "eval"
     grasps = res_dir / f"{hand}.grasps.safetensors"
     report = res_dir / f"{hand}.json"
-    want = {**DEFAULT_IK, **ik}
     if report.is_file():
         res = json.loads(report.read_text())
-        if res.get("ik") is not None and res["ik"] != want:
+        if "ik_requested" in res and res["ik_requested"] != ik:
             raise UsageError(
-                f"{report}: these samples were solved with IK options {res['ik']}, not the requested {want}; "
-                "use another --out folder (or the same --ik as before)"
+                f"{report}: these samples were solved with --ik {res['ik_requested']} (effective {res.get('ik')}), "
+                f"not the requested {ik}; use another --out folder (or the same --ik as before)"
             )
         return res
     argv = [
@@ -324,6 +321,7 @@ def _evaluate(
     res["wall_s"] = time.perf_counter() - t
     from intermash_core import load_grasps
 
+    res["ik_requested"] = ik  # what --ik asked for (merged by `intermash sample` over its defaults)
     res["ik"] = load_grasps(grasps).meta.get("ik")  # the patch-IK options the samples were solved with
     atomic_write_json(report, res)
     return res
@@ -344,9 +342,9 @@ def run_experiment(
     """Run (or resume) an experiment; returns its table rows (also ``out/table.json`` and ``out/table.md``).
 
     ``tokens``: a token folder shared between experiments (each hand and representation encoded once, keyed by
-    what it is made from); default ``out/tokens``. ``ik``: patch-IK options for sampling, merged over
-    ``intermash_dit.pipeline.DEFAULT_IK`` (``{"penetration": 0}``: the plain fit, as the designs run before
-    2026-12-18 used).
+    what it is made from); default ``out/tokens``. ``ik``: patch-IK options for sampling, passed to
+    ``intermash sample --ik`` (merged there over its defaults; ``{"penetration": 0}``: the plain fit, as the
+    designs run before 2026-12-18 used).
     """
     from intermash_core.dataset import default_dataset, open_dataset
 

@@ -58,7 +58,7 @@ def test_a_resumed_evaluation_refuses_other_ik_options(tmp_path):
     arm = EXPERIMENTS["single-hand"][1][0]
     report = tmp_path / "arms" / _slug(arm.name) / "eval" / f"{arm.name}.json"
     report.parent.mkdir(parents=True)
-    report.write_text(json.dumps({"grasps": 4, "ik": dict(DEFAULT_IK)}))
+    report.write_text(json.dumps({"grasps": 4, "ik_requested": {}, "ik": dict(DEFAULT_IK)}))
     args = (arm, arm.name, tmp_path / "unused.ckpt", PRESETS["tiny"], tmp_path, [])
     assert _evaluate(*args, {})["grasps"] == 4  # the default: the same options, reused
     with pytest.raises(UsageError, match=str(report).replace(".", r"\.")):
