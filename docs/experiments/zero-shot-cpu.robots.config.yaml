@@ -1,9 +1,9 @@
 data:
-- runs/exp/tokens/intermash/allegro-1ac1d46e1f08
-- runs/exp/tokens/intermash/barrett-8cff0c3dda13
-- runs/exp/tokens/intermash/shadow-402cf6dfe647
+- runs/exp/tokens/intermash/allegro-6ea30bcbd91f
+- runs/exp/tokens/intermash/barrett-435f248fe15f
+- runs/exp/tokens/intermash/shadow-4761d21834c1
 ratios: []
-out: runs/exp/zero-shot-cpu/arms/robots/train
+out: runs/exp/zero-shot-cpu2/arms/robots/train
 seed: 0
 preset: cpu
 model: {}
@@ -23,7 +23,7 @@ sampling:
   guidance_t_min: 0
   guidance_t_max: 400
 batch_size: 64
-max_steps: 1500
+max_steps: 300
 max_minutes: 60.0
 stop_at_step: 0
 keep_steps: []
@@ -56,8 +56,8 @@ guidance_physics:
   self_separation: 0.04
   sdf_resolution: 32
 holdout: 10
-val_every: 375
-checkpoint_every: 375
+val_every: 75
+checkpoint_every: 75
 init_from: ''
 accelerator: auto
 devices: 1
