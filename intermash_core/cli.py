@@ -118,6 +118,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def key_values(items: Sequence[str], flag: str) -> dict:
+    """``["a=1", "b=x"]`` (a repeatable ``FLAG KEY=VALUE`` option) -> ``{"a": 1, "b": "x"}``, values read as YAML.
+
+    Raises :class:`UsageError` naming ``flag`` and the item for one without ``=`` or a key.
+    """
+    import yaml
+
+    out = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip():
+            raise UsageError(f"{flag} {item!r}: give KEY=VALUE, e.g. {flag} penetration=0")
+        out[key.strip()] = yaml.safe_load(value)
+    return out
+
+
 def run_command(argv: Sequence[str], quiet: bool = True) -> str:
     """Run an ``intermash`` command in this process (how pipelines compose commands, which are public).
 

@@ -91,9 +91,9 @@ def _cmd_sample(args) -> int:
 
     import numpy as np
     import torch
-    import yaml
 
     from intermash_core import create, save_grasps
+    from intermash_core.cli import key_values
     from intermash_core.errors import UsageError
     from intermash_core.interfaces import resolve_object_set
 
@@ -123,12 +123,7 @@ def _cmd_sample(args) -> int:
     if args.guidance:
         over["guidance"] = args.guidance == "on"
     s = dataclasses.replace(s, **over)
-    ik_opts = {}
-    for item in args.ik:
-        key, eq, value = item.partition("=")
-        if not eq or not key:
-            raise UsageError(f"--ik {item!r}: give KEY=VALUE, e.g. --ik penetration=1")
-        ik_opts[key.strip()] = yaml.safe_load(value)
+    ik_opts = key_values(args.ik, "--ik")
     create("ik_solvers", "patch", {**DEFAULT_IK, **ik_opts})  # a bad key or value fails here, before sampling
     res = sample_grasps(gen, args.hand, objects, ids, args.num, args.seed, s, ik_config=ik_opts or None)
     save_grasps(args.out, res.grasps)

@@ -26,17 +26,10 @@ def _cmd_experiment(args) -> int:
     from .experiments import run_experiment
 
     out = Path(args.out or f"runs/experiments/{args.name}-{args.preset}")
-    import yaml
-
-    from intermash_core.errors import UsageError
+    from intermash_core.cli import key_values
 
     tokens = Path(args.tokens) if args.tokens else None
-    ik = {}
-    for item in args.ik:
-        key, eq, value = item.partition("=")
-        if not eq or not key:
-            raise UsageError(f"--ik {item!r}: give KEY=VALUE, e.g. --ik penetration=0")
-        ik[key.strip()] = yaml.safe_load(value)
+    ik = key_values(args.ik, "--ik")
     rows = run_experiment(
         args.name, args.preset, out, progress=lambda m: print(m, flush=True), tokens=tokens, ik=ik
     )

@@ -6,6 +6,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from intermash_core.cli import main
 
 
@@ -71,3 +73,19 @@ def test_console_script_ignores_a_ctrl_c_after_the_command_returned():
 
     assert main(["plugins", "--json"]) == 0
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_key_values_reads_yaml_values_and_names_the_flag_on_a_bad_item():
+    from intermash_core.cli import key_values
+    from intermash_core.errors import UsageError
+
+    assert key_values(["penetration=0", "contact=1.5", "method=global", "x=[1, 2]"], "--ik") == {
+        "penetration": 0,
+        "contact": 1.5,
+        "method": "global",
+        "x": [1, 2],
+    }
+    assert key_values([], "--ik") == {}
+    for bad in ("penetration", "=3"):
+        with pytest.raises(UsageError, match=rf"--ik '{bad}': give KEY=VALUE"):
+            key_values([bad], "--ik")
