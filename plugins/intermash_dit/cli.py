@@ -147,6 +147,7 @@ def _cmd_sample(args) -> int:
         "trained_hands": gen.hands,
         "seconds": res.seconds,
         "ik_residual_mm_mean": float(res.grasps.extras["ik_residual_m"].mean() * 1000),
+        "ik": res.grasps.meta["ik"],  # the patch-IK options the samples were solved with
         "out": str(args.out),
     }
     if args.eval:

@@ -319,10 +319,7 @@ def _evaluate(
     printed = run_command(argv)
     res = json.loads(printed[printed.index("{") :])
     res["wall_s"] = time.perf_counter() - t
-    from intermash_core import load_grasps
-
     res["ik_requested"] = ik  # what --ik asked for (merged by `intermash sample` over its defaults)
-    res["ik"] = load_grasps(grasps).meta.get("ik")  # the patch-IK options the samples were solved with
     atomic_write_json(report, res)
     return res
 

@@ -43,7 +43,7 @@ def test_tiny_preset_runs_and_writes_its_table(name, tmp_path, request):
         assert r["grasps"] == p.samples * p.test_objects
         ev = json.loads((tmp_path / "arms" / _slug(r["arm"]) / "eval" / f"{r['hand']}.json").read_text())
         assert ev["eval"]["success_rate"] == r["success"] and ev["grasps"] == r["grasps"]
-        assert r["ik"] == DEFAULT_IK  # the options the samples were solved with, read from their grasp file
+        assert r["ik"] == DEFAULT_IK  # the options the samples were solved with, as `intermash sample` reports them
     # a rerun resumes: nothing is trained or sampled again, the same table comes back
     again = run_experiment(name, "tiny", tmp_path, progress=lambda m: None)
     assert again == rows
