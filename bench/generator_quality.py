@@ -7,6 +7,8 @@
         [--refine-iterations 200]  # for the rows trained+refine and random+refine
         [--ik penetration=30]      # a patch-IK option for the generator rows (repeatable; names the rows
                                    # "... + IK penetration=30": the IK's object-aware phase)
+        [--tokens runs/tok/intermash]  # encode folders <DIR>/<hand> of the dataset, for the encoded and
+                                       # retrieval rows
 
 For each hand, ``--samples`` grasps per test object of the ``primitives`` set (11 objects), all simulated under
 ``dro`` (the figures of docs/evaluation.md: success rate, Suc.6, Suc.1, penetration, joint diversity):
@@ -20,6 +22,13 @@ For each hand, ``--samples`` grasps per test object of the ``primitives`` set (1
 * ``trained+refine``, ``random+refine``: the ``trained`` / ``random`` grasps optimised further by
   ``intermash data refine`` (the synthesis energy with the hand's recipe, ``--refine-iterations`` steps from the
   grasps' own poses); the pair tells how much of a refined result the generator's starting poses contribute;
+* ``encoded`` (the ceiling): dataset grasps of 11 train objects (one per kind, ``--samples`` grasps each where
+  there are that many), encoded (``--tokens``), solved by the patch IK with the sampling defaults (the same
+  options as the generator rows) and simulated: what the representation and the IK keep of real grasps, so what
+  a perfect generator could reach;
+* ``retrieval`` (a memoriser): for each test object, the encoded grasps of the train object whose condition
+  tokens are nearest, with their object channels replaced by the test object's, solved by the same IK on the
+  test object: what a generator that returns the grasps of the closest training object would reach;
 * ``synth``: the optimisation synthesizer (``intermash data synth``, the hand's recipe in
   ``data/recipes/intermash-synth-v1``) with its iterations cut so that it spends the trained generator's seconds
   per grasp (measured in this run).
@@ -72,6 +81,69 @@ def _generator_row(gen, hand, objects, ids, n, seed, guidance, out_dir, workers,
     save_grasps(out_dir / "grasps.grasps.safetensors", res.grasps)
     s = _evaluate(hand, res.grasps, objects, out_dir / "eval", workers)
     return s, res.seconds["per_grasp"]
+
+
+def _tokens_row(hand, tokens, ids, objects, out_dir, workers, ik):
+    """Raw (N, n, D) tokens for ``ids`` solved by the patch IK with the sampling defaults and simulated."""
+    import numpy as np
+
+    from intermash_core import create, save_grasps
+    from intermash_dit.pipeline import DEFAULT_IK
+
+    rep = create("representations", "intermash")
+    h = create("hands", hand, {"dtype": "float32"})
+    opts = {**DEFAULT_IK, **dict(ik or {})}
+    t = time.perf_counter()
+    grasps = create("ik_solvers", "patch", opts).solve(
+        h, rep, tokens.double(), ids, np.ones(len(ids)), {"source": "generator_quality", "ik": opts},
+        objects=objects,
+    )  # fmt: skip
+    secs = (time.perf_counter() - t) / len(ids)
+    save_grasps(out_dir / "grasps.grasps.safetensors", grasps)
+    return _evaluate(hand, grasps, objects, out_dir / "eval", workers), secs
+
+
+def _dataset_tokens(folder):
+    from intermash_core.token_data import open_token_folder
+
+    shards = open_token_folder(folder).shards()
+    return torch.cat([s.tokens for s in shards]), [o for s in shards for o in s.object_ids]
+
+
+def _encoded_row(hand, folder, objects, n, out_dir, workers, ik):
+    """The ceiling: ``n`` encoded dataset grasps on each of 11 train objects (one per kind)."""
+    tokens, oids = _dataset_tokens(folder)
+    train = [o for o in objects.ids("train") if o in set(oids)]
+    kinds: dict[str, str] = {}
+    for o in train:  # the first train object of each kind (ids are KIND_NN)
+        kinds.setdefault(o.rsplit("_", 1)[0], o)
+    pick = []
+    for o in kinds.values():
+        pick += [i for i, x in enumerate(oids) if x == o][:n]
+    return _tokens_row(hand, tokens[pick], [oids[i] for i in pick], objects, out_dir, workers, ik)
+
+
+def _retrieval_row(hand, folder, objects, test_ids, n, out_dir, workers, ik):
+    """A memoriser: the nearest train object's encoded grasps (by condition tokens), on each test object."""
+    from intermash_core import create
+
+    rep = create("representations", "intermash")
+    cond = rep.layout.indices("condition")
+    tokens, oids = _dataset_tokens(folder)
+    train = sorted(set(oids) & set(objects.ids("train")))
+    ct = {o: rep.condition_tokens(objects[o], 1.0).float() for o in train + list(test_ids)}
+    out_tok, out_ids, nearest = [], [], {}
+    for o in test_ids:
+        near = min(train, key=lambda x: float((ct[x] - ct[o]).pow(2).mean()))
+        nearest[o] = near
+        sel = [i for i, x in enumerate(oids) if x == near]
+        sel = [sel[k % len(sel)] for k in range(n)]
+        tok = tokens[sel].clone()
+        tok[..., cond] = ct[o].to(tok)
+        out_tok.append(tok)
+        out_ids += [o] * n
+    print(json.dumps({"hand": hand, "retrieval_nearest": nearest}), flush=True)
+    return _tokens_row(hand, torch.cat(out_tok), out_ids, objects, out_dir, workers, ik)
 
 
 def _recipe_synthesis(hand) -> dict:
@@ -162,6 +234,12 @@ def main(argv=None) -> int:
     ap.add_argument("--ddim-steps", type=int, default=0, help="sampling steps (default: the checkpoint's)")
     ap.add_argument("--refine-iterations", type=int, default=200, help="steps of the +refine rows")
     ap.add_argument(
+        "--tokens",
+        type=Path,
+        default=ROOT / "runs" / "tok" / "intermash",
+        help="folder of `intermash encode` folders <hand>/ of the dataset (encoded and retrieval rows)",
+    )
+    ap.add_argument(
         "--ik",
         action="append",
         default=[],
@@ -228,6 +306,12 @@ def main(argv=None) -> int:
                     )
                 elif row == "random":
                     s, spg = _synth_row(hand, args.samples, 0, d, args.workers, args.seed)
+                elif row == "encoded":
+                    s, spg = _encoded_row(hand, args.tokens / hand, objects, args.samples, d, args.workers, ik)
+                elif row == "retrieval":
+                    s, spg = _retrieval_row(
+                        hand, args.tokens / hand, objects, ids, args.samples, d, args.workers, ik
+                    )
                 elif row in ("trained+refine", "random+refine"):
                     from intermash_core import load_grasps
 
@@ -261,7 +345,9 @@ def main(argv=None) -> int:
                     raise SystemExit(f"unknown row {row!r}")
                 if args.label and row in ("trained", "guided"):
                     row = args.label + (" guided" if row == "guided" else "")
-                if row in ("trained", "guided", "untrained") or (args.label and row.startswith(args.label)):
+                if row in ("trained", "guided", "untrained", "encoded", "retrieval") or (
+                    args.label and row.startswith(args.label)
+                ):
                     row += ik_suffix
                 r = {"hand": hand, "row": row, "n": s.n, "success_rate": s.success_rate, "suc6": s.suc6,
                      "suc1": s.suc1, "penetration_mm_mean": s.penetration_mm_mean, "diversity": s.diversity,

@@ -1,14 +1,20 @@
 """The diffusion process: noise schedule, epsilon loss, DDPM/DDIM schedulers, a guided sampling loop.
 
-The network is passed in as a callable ``model_fn(x_t, t) -> eps_hat`` (bind the condition with a closure,
-e.g. ``lambda x, t: net(x, t, context)``); nothing here knows its architecture.
+The network is passed in as a callable ``model_fn(x_t, t) -> output`` (bind the condition with a closure,
+e.g. ``lambda x, t: net(x, t, context)``); nothing here knows its architecture. What the output means is the
+config's ``prediction``: the noise (``"epsilon"``), the velocity ``v = sqrt(abar) eps - sqrt(1 - abar) x0``
+(``"v"``) or the clean sample (``"x0"``); :meth:`NoiseSchedule.split_output` turns any of them into
+``(x0_hat, eps_hat)``, and every sampler and loss goes through it.
 
 Shapes: ``B`` samples, ``...`` any per-sample feature shape (e.g. (n, Dg)), ``T`` training timesteps.
 
 Sources: DDPM (Ho et al. 2020, https://arxiv.org/abs/2006.11239), DDIM (Song et al. 2021,
 https://arxiv.org/abs/2010.02502), the cosine schedule (Nichol & Dhariwal 2021,
 https://arxiv.org/abs/2102.09672), "trailing" timestep spacing (Lin et al. 2024,
-https://arxiv.org/abs/2305.08891); the scheduler interface follows diffusers
+https://arxiv.org/abs/2305.08891), v-prediction (Salimans & Ho 2022, https://arxiv.org/abs/2202.00512),
+min-SNR-gamma loss weighting (Hang et al. 2023, https://arxiv.org/abs/2303.09556), classifier-free guidance (Ho &
+Salimans 2022, https://arxiv.org/abs/2207.12598), the normalised guidance step (DexGrasp Anything,
+protocols.md section 3.3); the scheduler interface follows diffusers
 (https://github.com/huggingface/diffusers/blob/main/src/diffusers/schedulers/scheduling_ddpm.py).
 """
 
@@ -31,6 +37,7 @@ __all__ = [
     "DDPMScheduler",
     "DDIMScheduler",
     "Guidance",
+    "classifier_free",
     "sample",
     "randn",
 ]
@@ -56,8 +63,16 @@ class DiffusionConfig:
         ``abar(t) = cos^2(((t / T) + 0.008) / 1.008 * pi / 2)``, betas clipped at 0.999 (improved DDPM).
     beta_start, beta_end : float
         Linear-schedule endpoints (ignored by ``"cosine"``).
-    prediction : {"epsilon"}
-        What the network predicts; only epsilon for now.
+    prediction : {"epsilon", "v", "x0"}
+        What the network predicts: the noise, the velocity ``sqrt(abar) eps - sqrt(1 - abar) x0`` or the clean
+        sample.
+    loss_weighting : {"none", "min_snr"}
+        ``"none"``: the plain mean squared error of the prediction. ``"min_snr"``: each sample's error is
+        weighted so that the loss equals ``min(SNR_t, gamma) |x0 - x0_hat|^2`` whatever the prediction
+        (epsilon: ``min(SNR, gamma) / SNR``, v: ``min(SNR, gamma) / (SNR + 1)``, x0: ``min(SNR, gamma)``),
+        ``SNR_t = abar_t / (1 - abar_t)``.
+    min_snr_gamma : float
+        ``gamma`` of ``"min_snr"``.
     clip_x0 : float or None
         Schedulers clamp the predicted clean sample to ``[-clip_x0, clip_x0]`` (normalised units) before
         computing the posterior; None: no clamping. Training losses always see the unclamped ``x0_hat``.
@@ -67,8 +82,13 @@ class DiffusionConfig:
     beta_schedule: Literal["linear", "cosine"] = "linear"
     beta_start: float = 1e-4
     beta_end: float = 0.02
-    prediction: Literal["epsilon"] = "epsilon"
+    prediction: Literal["epsilon", "v", "x0"] = "epsilon"
+    loss_weighting: Literal["none", "min_snr"] = "none"
+    min_snr_gamma: float = 5.0
     clip_x0: float | None = None
+
+
+PREDICTIONS = ("epsilon", "v", "x0")
 
 
 def _gather(arr: torch.Tensor, t: torch.Tensor | int, like: torch.Tensor) -> torch.Tensor:
@@ -99,8 +119,12 @@ class NoiseSchedule:
 
     def __init__(self, cfg: DiffusionConfig | None = None):
         self.cfg = cfg = cfg or DiffusionConfig()
-        if cfg.prediction != "epsilon":
-            raise ValueError(f"prediction = {cfg.prediction!r} is not supported; only 'epsilon'")
+        if cfg.prediction not in PREDICTIONS:
+            raise ValueError(f"prediction = {cfg.prediction!r} is not one of {list(PREDICTIONS)}")
+        if cfg.loss_weighting not in ("none", "min_snr"):
+            raise ValueError(f"loss_weighting = {cfg.loss_weighting!r} is not one of ['none', 'min_snr']")
+        if cfg.min_snr_gamma <= 0:
+            raise ValueError(f"min_snr_gamma must be > 0, got {cfg.min_snr_gamma}")
         T = cfg.num_train_timesteps
         if T < 1:
             raise ValueError(f"num_train_timesteps must be >= 1, got {T}")
@@ -159,6 +183,52 @@ class NoiseSchedule:
         a = self.abar(t, x_t)  # (B, 1, ...)
         return (x_t - (1 - a).sqrt() * eps) / a.sqrt()
 
+    def snr(self, t: torch.Tensor | int, like: torch.Tensor) -> torch.Tensor:
+        """``SNR_t = abar_t / (1 - abar_t)``, shaped (B or 1, 1, ..., 1) like ``like``."""
+        a = self.abar(t, like)
+        return a / (1 - a)
+
+    def split_output(
+        self, output: torch.Tensor, x_t: torch.Tensor, t: torch.Tensor | int
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The network's (B, ...) ``output`` at (B, ...) ``x_t`` -> ``(x0_hat, eps_hat)``, (B, ...) each.
+
+        By ``cfg.prediction``: epsilon ``x0 = (x_t - sqrt(1 - a) eps) / sqrt(a)``; v ``x0 = sqrt(a) x_t -
+        sqrt(1 - a) v``, ``eps = sqrt(1 - a) x_t + sqrt(a) v``; x0 ``eps = (x_t - sqrt(a) x0) / sqrt(1 - a)``.
+        Unclamped.
+        """
+        a = self.abar(t, x_t)  # (B, 1, ...)
+        p = self.cfg.prediction
+        if p == "epsilon":
+            return (x_t - (1 - a).sqrt() * output) / a.sqrt(), output
+        if p == "v":
+            return a.sqrt() * x_t - (1 - a).sqrt() * output, (1 - a).sqrt() * x_t + a.sqrt() * output
+        return output, (x_t - a.sqrt() * output) / (1 - a).sqrt()
+
+    def target(self, x0: torch.Tensor, noise: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        """What the network is trained to output for (B, ...) ``x0`` noised by (B, ...) ``noise`` at (B,) ``t``."""
+        p = self.cfg.prediction
+        if p == "epsilon":
+            return noise
+        if p == "x0":
+            return x0
+        a = self.abar(t, x0)
+        return a.sqrt() * noise - (1 - a).sqrt() * x0  # v
+
+    def loss_weight(self, t: torch.Tensor) -> torch.Tensor:
+        """(B,) per-sample weights of the squared prediction error (see :class:`DiffusionConfig`)."""
+        ones = torch.ones(t.shape[0], dtype=torch.float64, device=t.device)
+        if self.cfg.loss_weighting == "none":
+            return ones
+        snr = self.snr(t, ones).reshape(-1)  # (B,)
+        clipped = snr.clamp(max=self.cfg.min_snr_gamma)
+        p = self.cfg.prediction
+        if p == "epsilon":
+            return clipped / snr
+        if p == "v":
+            return clipped / (snr + 1)
+        return clipped
+
     def posterior_mean(self, x0: torch.Tensor, x_t: torch.Tensor, t: torch.Tensor | int) -> torch.Tensor:
         """Mean of ``q(x_{t-1} | x_t, x_0)``: (B, ...) -> (B, ...).
 
@@ -214,9 +284,11 @@ class LossOutput:
     Attributes
     ----------
     loss : Tensor
-        () scalar to minimise: ``mean(mse + extra_weight * extra)``.
+        () scalar to minimise: ``mean(weighted + extra_weight * extra)``.
     mse : Tensor
-        (B,) per-sample mean squared epsilon error.
+        (B,) per-sample mean squared error of the prediction (channel weights applied, no timestep weight).
+    weighted : Tensor
+        (B,) ``mse`` times the timestep weight of ``cfg.loss_weighting`` (equal to ``mse`` for ``"none"``).
     extra : Tensor or None
         (B,) per-sample extra loss on ``x0_hat`` (None without ``extra_loss``).
     t : Tensor
@@ -230,6 +302,7 @@ class LossOutput:
     extra: torch.Tensor | None
     t: torch.Tensor
     x0_hat: torch.Tensor
+    weighted: torch.Tensor | None = None
 
 
 def training_loss(
@@ -241,13 +314,17 @@ def training_loss(
     generator: torch.Generator | None = None,
     extra_loss: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
     extra_weight: float = 0.0,
+    channel_weights: torch.Tensor | None = None,
 ) -> LossOutput:
-    """Epsilon-prediction loss ``||eps - model_fn(x_t, t)||^2`` plus an optional loss on the predicted x0.
+    """The prediction loss ``w(t) mean(c * (model_fn(x_t, t) - target)^2)`` plus an optional loss on x0_hat.
+
+    The target is the config's ``prediction`` (:meth:`NoiseSchedule.target`), ``w(t)`` its ``loss_weighting``
+    (:meth:`NoiseSchedule.loss_weight`) and ``c`` the optional per-channel weights.
 
     Parameters
     ----------
     model_fn : callable
-        ``(x_t (B, ...), t (B,) int64) -> eps_hat (B, ...)``.
+        ``(x_t (B, ...), t (B,) int64) -> output (B, ...)``.
     schedule : NoiseSchedule
     x0 : Tensor
         (B, ...) clean (normalised) samples.
@@ -258,10 +335,13 @@ def training_loss(
     generator : torch.Generator, optional
         Required when ``t`` or ``noise`` is None.
     extra_loss : callable, optional
-        ``(x0_hat (B, ...), t (B,)) -> (B,)``, e.g. a physics loss on decoded point clouds, evaluated on
-        ``x0_hat = (x_t - sqrt(1 - abar) eps_hat) / sqrt(abar)``.
+        ``(x0_hat (B, ...), t (B,)) -> (B,)``, e.g. a physics loss on decoded point clouds, evaluated on the
+        predicted clean sample (:meth:`NoiseSchedule.split_output`).
     extra_weight : float
         Weight of ``extra_loss`` in ``loss``.
+    channel_weights : Tensor, optional
+        Weights broadcast against ``x0``'s trailing dimensions (e.g. (Dg,) per feature channel); the squared
+        error is averaged as ``sum(c e^2) / sum(c)``, so uniform weights leave the loss unchanged.
 
     Returns
     -------
@@ -279,19 +359,25 @@ def training_loss(
     if noise.shape != x0.shape:
         raise ValueError(f"noise has shape {tuple(noise.shape)}; expected {tuple(x0.shape)}")
     x_t = schedule.q_sample(x0, t, noise)  # (B, ...)
-    eps_hat = model_fn(x_t, t)  # (B, ...)
-    if eps_hat.shape != x0.shape:
-        raise ValueError(f"model_fn returned shape {tuple(eps_hat.shape)}; expected {tuple(x0.shape)}")
-    mse = (eps_hat - noise).pow(2).flatten(1).mean(dim=1)  # (B,)
-    x0_hat = schedule.predict_x0(x_t, t, eps_hat)  # (B, ...)
+    out = model_fn(x_t, t)  # (B, ...)
+    if out.shape != x0.shape:
+        raise ValueError(f"model_fn returned shape {tuple(out.shape)}; expected {tuple(x0.shape)}")
+    err = (out - schedule.target(x0, noise, t)).pow(2)  # (B, ...)
+    if channel_weights is None:
+        mse = err.flatten(1).mean(dim=1)  # (B,)
+    else:
+        c = torch.as_tensor(channel_weights, dtype=err.dtype, device=err.device).expand_as(err[0])  # (...)
+        mse = (err * c).flatten(1).sum(dim=1) / c.sum()  # (B,)
+    weighted = mse * schedule.loss_weight(t).to(mse.dtype)  # (B,)
+    x0_hat, _ = schedule.split_output(out, x_t, t)  # (B, ...)
     extra = None
-    total = mse
+    total = weighted
     if extra_loss is not None:
         extra = extra_loss(x0_hat, t)  # (B,)
         if extra.shape != (b,):
             raise ValueError(f"extra_loss returned shape {tuple(extra.shape)}; expected ({b},)")
-        total = mse + extra_weight * extra
-    return LossOutput(total.mean(), mse, extra, t, x0_hat)
+        total = weighted + extra_weight * extra
+    return LossOutput(total.mean(), mse, extra, t, x0_hat, weighted)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -376,13 +462,14 @@ class Scheduler:
         generator: torch.Generator | None = None,
         guidance_grad: torch.Tensor | None = None,
         guidance_scale: float = 0.0,
+        displacement: torch.Tensor | None = None,
     ) -> StepOutput:
         """One reverse step ``x_t -> x_{t_prev}``.
 
         Parameters
         ----------
         model_output : Tensor
-            (B, ...) predicted epsilon at ``x_t``.
+            (B, ...) the network's output at ``x_t`` (its meaning is the schedule's ``prediction``).
         timestep : int or 0-d Tensor
             ``t``, one of :attr:`timesteps`.
         sample : Tensor
@@ -394,6 +481,8 @@ class Scheduler:
             shifted by ``-guidance_scale * Sigma_t * guidance_grad`` with ``Sigma_t`` =
             :meth:`step_variance`, the DDPM posterior variance of this step (for DDIM too).
         guidance_scale : float
+        displacement : Tensor, optional
+            (B, ...) added to the mean as it is (the normalised guidance step of :func:`sample`).
 
         Returns
         -------
@@ -402,8 +491,7 @@ class Scheduler:
         """
         t = int(timestep)
         a = self._abar(t)
-        x0 = self.schedule.predict_x0(sample, t, model_output)  # (B, ...)
-        eps = model_output
+        x0, eps = self.schedule.split_output(model_output, sample, t)  # (B, ...) each
         clip = self.schedule.cfg.clip_x0
         if clip is not None:
             x0 = x0.clamp(-clip, clip)
@@ -415,6 +503,12 @@ class Scheduler:
                     f"guidance_grad has shape {tuple(guidance_grad.shape)}; expected {tuple(mean.shape)}"
                 )
             mean = mean - guidance_scale * self.step_variance(t) * guidance_grad
+        if displacement is not None:
+            if displacement.shape != mean.shape:
+                raise ValueError(
+                    f"displacement has shape {tuple(displacement.shape)}; expected {tuple(mean.shape)}"
+                )
+            mean = mean + displacement
         if std == 0.0:
             return StepOutput(mean, x0)
         z = randn(sample.shape, generator, sample.device, sample.dtype)  # (B, ...)
@@ -480,18 +574,57 @@ class Guidance:
     Attributes
     ----------
     loss_fn : callable
-        ``(x0_hat (B, ...), t (B,) int64) -> (B,)`` per-sample loss (or a scalar); its gradient w.r.t.
-        ``x_t`` (through the model and ``x0_hat``) shifts each step's mean.
+        ``(x0_hat (B, ...), t (B,) int64) -> (B,)`` per-sample loss (or a scalar).
     scale : float
-        Guidance scale ``s``.
+        ``"posterior"``: the guidance scale ``s``; ``"normalized"``: the step length factor ``k``.
     t_min, t_max : int
         Active for timesteps ``t_min <= t <= t_max`` (low-noise steps are where it helps most).
+    mode : {"posterior", "normalized"}
+        ``"posterior"``: the mean moves by ``-s Sigma_t grad_{x_t} loss`` (``Sigma_t`` the step's DDPM
+        posterior variance; the step to ``t = -1`` has none, so the last step is never guided).
+        ``"normalized"`` (DexGrasp Anything's form, protocols.md section 3.3): the mean moves a fixed length
+        ``k sqrt(d) sigma_t`` along ``-g / |g|`` per sample, ``d`` the sample's dimension and ``sigma_t =
+        sqrt(1 - abar_t)`` the noise level of ``x_t`` (positive at every sampled step, the last included);
+        a sample whose gradient is 0 does not move.
+    grad : {"x0", "x_t"}
+        ``"normalized"`` only: ``g`` is the loss gradient w.r.t. ``x0_hat`` (no backward pass through the
+        network; the cheap default) or w.r.t. ``x_t`` through the network.
     """
 
     loss_fn: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
     scale: float
     t_min: int = 0
     t_max: int = 10**9
+    mode: Literal["posterior", "normalized"] = "posterior"
+    grad: Literal["x0", "x_t"] = "x0"
+
+    def __post_init__(self):
+        if self.mode not in ("posterior", "normalized"):
+            raise ValueError(f"guidance mode must be 'posterior' or 'normalized', got {self.mode!r}")
+        if self.grad not in ("x0", "x_t"):
+            raise ValueError(f"guidance grad must be 'x0' or 'x_t', got {self.grad!r}")
+
+    def active(self, timestep: int) -> bool:
+        return self.scale != 0 and self.t_min <= timestep <= self.t_max
+
+
+def classifier_free(conditional: torch.Tensor, unconditional: torch.Tensor, weight: float) -> torch.Tensor:
+    """Classifier-free guidance: ``u + w (c - u)``, (B, ...) each -> (B, ...).
+
+    ``w = 1`` is the conditional output, ``w = 0`` the unconditional one, ``w > 1`` extrapolates away from
+    the unconditional prediction. Linear in the outputs, so it serves every ``prediction`` type.
+    """
+    if weight == 1.0:
+        return conditional
+    if weight == 0.0:
+        return unconditional
+    return unconditional + weight * (conditional - unconditional)
+
+
+def _unit(g: torch.Tensor) -> torch.Tensor:
+    """(B, ...) -> (B, ...) each sample divided by its norm (zero where the norm is 0)."""
+    norm = g.flatten(1).norm(dim=1).reshape(-1, *([1] * (g.ndim - 1)))  # (B, 1, ...)
+    return torch.where(norm > 0, g / norm.clamp_min(1e-30), torch.zeros_like(g))
 
 
 def sample(
@@ -508,7 +641,7 @@ def sample(
     Parameters
     ----------
     model_fn : callable
-        ``(x_t (B, ...), t (B,) int64) -> eps_hat (B, ...)``.
+        ``(x_t (B, ...), t (B,) int64) -> output (B, ...)`` (what it predicts is the schedule's config).
     shape : sequence of int
         ``(B, ...)``.
     scheduler : Scheduler
@@ -516,8 +649,8 @@ def sample(
     generator : torch.Generator
         Source of all noise (initial and per step); the result is a deterministic function of its state.
     guidance : Guidance, optional
-        Where active, the model runs with gradients and ``grad_{x_t} loss_fn(x0_hat(x_t))`` shifts the
-        step; elsewhere (and without guidance) the model runs under ``torch.no_grad()``.
+        Where active, the step is shifted (:class:`Guidance`); the model runs with gradients only when the
+        gradient is taken w.r.t. ``x_t``, elsewhere under ``torch.no_grad()``.
     device : torch.device or str, optional
         Where the sample lives (default: the generator's device).
     dtype : torch.dtype
@@ -529,22 +662,39 @@ def sample(
     """
     x = randn(shape, generator, device, dtype)  # (B, ...)
     b = x.shape[0]
+    dim = math.prod(x.shape[1:])
+    sched = scheduler.schedule
     for timestep in scheduler.timesteps.tolist():
         t = torch.full((b,), timestep, dtype=torch.long, device=x.device)  # (B,)
-        active = guidance is not None and guidance.scale != 0 and guidance.t_min <= timestep <= guidance.t_max
-        grad = None
-        if active:
+        active = guidance is not None and guidance.active(timestep)
+        grad = disp = None
+        through_model = active and (guidance.mode == "posterior" or guidance.grad == "x_t")
+        if through_model:
             with torch.enable_grad():
                 x_in = x.detach().requires_grad_(True)
-                eps = model_fn(x_in, t)  # (B, ...)
-                loss = guidance.loss_fn(scheduler.schedule.predict_x0(x_in, t, eps), t)  # (B,) or ()
+                out = model_fn(x_in, t)  # (B, ...)
+                loss = guidance.loss_fn(sched.split_output(out, x_in, t)[0], t)  # (B,) or ()
                 (grad,) = torch.autograd.grad(loss.sum(), x_in)  # (B, ...)
-            eps = eps.detach()
+            out = out.detach()
         else:
             with torch.no_grad():
-                eps = model_fn(x, t)  # (B, ...)
-        out = scheduler.step(
-            eps, timestep, x, generator, guidance_grad=grad, guidance_scale=guidance.scale if active else 0.0
+                out = model_fn(x, t)  # (B, ...)
+            if active:  # normalised step, gradient w.r.t. x0_hat
+                with torch.enable_grad():
+                    x0 = sched.split_output(out, x, t)[0].detach().requires_grad_(True)
+                    (grad,) = torch.autograd.grad(guidance.loss_fn(x0, t).sum(), x0)  # (B, ...)
+        if active and guidance.mode == "normalized":
+            sigma = math.sqrt(1.0 - float(sched.alphas_cumprod[timestep]))
+            disp = -guidance.scale * math.sqrt(dim) * sigma * _unit(grad)  # (B, ...)
+            grad = None
+        step = scheduler.step(
+            out,
+            timestep,
+            x,
+            generator,
+            guidance_grad=grad,
+            guidance_scale=guidance.scale if grad is not None else 0.0,
+            displacement=disp,
         )
-        x = out.prev_sample.detach()
+        x = step.prev_sample.detach()
     return x

@@ -27,10 +27,18 @@ from intermash_core.errors import DataFormatError
 from intermash_core.interfaces import Generator, TokenLayout
 from intermash_core.tokens import TokenStats
 
-from .diffusion import DDIMScheduler, DDPMScheduler, DiffusionConfig, Guidance, NoiseSchedule, sample
-from .model import PRESETS, DiTConfig, GraspDiT
+from .diffusion import (
+    DDIMScheduler,
+    DDPMScheduler,
+    DiffusionConfig,
+    Guidance,
+    NoiseSchedule,
+    classifier_free,
+    sample,
+)
+from .model import PRESETS, Context, DiTConfig, GraspDiT
 
-__all__ = ["FORMAT", "TokenCodec", "SamplingConfig", "DiTGenerator", "read_checkpoint"]
+__all__ = ["FORMAT", "TokenCodec", "SamplingConfig", "DiTGenerator", "read_checkpoint", "denoiser"]
 
 FORMAT, VERSION = "intermash.dit", 1
 
@@ -43,9 +51,40 @@ class SamplingConfig:
     steps: int = 50  # reverse steps (ddim); ddpm uses every training step when steps <= 0
     eta: float = 0.0  # ddim stochasticity
     guidance: bool = False  # physics-guided sampling
-    guidance_scale: float = 1.0
+    guidance_scale: float = 1.0  # posterior: s; normalized: the step length factor k
     guidance_t_min: int = 0
     guidance_t_max: int = 400  # guidance acts at low-noise steps only
+    guidance_mode: str = "posterior"  # posterior (mean - s Sigma_t grad) | normalized (DGA's fixed-length step)
+    guidance_grad: str = "x0"  # normalized: the gradient w.r.t. x0_hat (cheap) or x_t (through the network)
+    cfg_scale: float = 1.0  # classifier-free guidance weight on the object (1: conditional only; 0: no object)
+    guidance_weights: dict = dataclasses.field(default_factory=dict)  # PhysicsConfig overrides for guidance
+
+
+def denoiser(model: GraspDiT, context: Context, null_context: Context | None = None, cfg_scale: float = 1.0):
+    """The network bound to its condition as ``model_fn(x_t, t)`` for :mod:`.diffusion`.
+
+    With ``cfg_scale != 1`` (and ``null_context``, the same condition with the object dropped) the output is the
+    classifier-free combination :func:`~.diffusion.classifier_free`; both halves run as one batch.
+    """
+    if cfg_scale == 1.0:
+        return lambda x_t, t: model(x_t, t, context)
+    if null_context is None:
+        raise ValueError("cfg_scale != 1 needs the null-object context")
+    if cfg_scale == 0.0:  # the unconditional model alone
+        return lambda x_t, t: model(x_t, t, null_context)
+    both = None
+
+    def fn(x_t, t):
+        nonlocal both
+        b = x_t.shape[0]
+        if both is None:
+            both = Context.cat([context.expand(b), null_context.expand(b)])
+        t = torch.as_tensor(t, device=x_t.device)
+        t = t.expand(b) if t.ndim == 0 else t
+        out = model(torch.cat([x_t, x_t]), torch.cat([t, t]), both)  # (2 B, ...)
+        return classifier_free(out[:b], out[b:], cfg_scale)
+
+    return fn
 
 
 class TokenCodec:
@@ -264,15 +303,19 @@ class DiTGenerator(Generator):
         if self.model.cfg.nea:
             cond_full = self.codec.decode(torch.zeros(B, n, len(self.codec.gen), device=dev), cond_raw)
             nea = [centres(rep, self.codec.template_tokens(tpl), "hand"), centres(rep, cond_full, "object")]
+        null = None
         with torch.no_grad():
-            ctx = self.model.encode_condition(
-                self.codec.encode_cond(cond_raw), self.codec.encode_template(tpl), nea
-            )
-            ctx = ctx.expand(B * num_samples)
+            cond_n, tpl_n = self.codec.encode_cond(cond_raw), self.codec.encode_template(tpl)
+            ctx = self.model.encode_condition(cond_n, tpl_n, nea).expand(B * num_samples)
+            if s.cfg_scale != 1.0:
+                if not self.model.cfg.null_object:
+                    raise DataFormatError(
+                        f"sampling.cfg_scale = {s.cfg_scale} needs a model trained with a null object "
+                        "(model.null_object=true and cond_dropout > 0); this checkpoint has none: use cfg_scale=1"
+                    )
+                null = self.model.encode_condition(cond_n, tpl_n, nea, drop_object=True).expand(B * num_samples)
         cond_rep = cond_raw.repeat_interleave(num_samples, dim=0)  # (B S, n, Dc)
-
-        def model_fn(x_t, t):
-            return self.model(x_t, t, ctx)
+        model_fn = denoiser(self.model, ctx, null, s.cfg_scale)
 
         guidance = None
         if guidance_loss is not None and s.guidance:
@@ -281,6 +324,8 @@ class DiTGenerator(Generator):
                 s.guidance_scale,
                 s.guidance_t_min,
                 s.guidance_t_max,
+                mode=s.guidance_mode,
+                grad=s.guidance_grad,
             )
         x = sample(
             model_fn, (B * num_samples, n, len(self.codec.gen)), self.scheduler(s), gen, guidance, device=dev

@@ -6,8 +6,18 @@
 * Optimisers: Muon (``torch.optim.Muon``) for the 2-D weights of the DiT blocks, AdamW for everything else
   (embeddings, output projections, biases, norms, NEA weights); manual optimisation steps both. EMA weights are
   kept and used for sampling and saved.
-* Loss: epsilon MSE, plus ``physics_weight * L_phys`` on the predicted clean tokens (physics-guided training)
-  for timesteps up to ``physics_t_max``.
+* Loss: the prediction MSE of ``diffusion.prediction`` (epsilon, v or x0) with its timestep weighting
+  (``diffusion.loss_weighting``) and per-group channel weights (``group_weights``), plus, on the predicted clean
+  tokens, ``geometry_weight`` x the mean squared distance (in ``geometry_scale`` units) between the decoded hand
+  points of the prediction and of the truth (for ``t <= geometry_t_max``) and ``physics_weight * L_phys``
+  (physics-guided training, for ``t <= physics_t_max``). Each term's share of the loss is logged.
+* Condition dropout (``cond_dropout``): the object of a training sample is replaced by the model's learned null
+  object with that probability, so classifier-free guidance can sample (``sampling.cfg_scale``).
+* Validation (every ``val_every``, EMA weights, the held-out objects): the prediction MSE and the epsilon MSE,
+  and the decoded geometry (:mod:`.geometry_metrics`) of one-step predictions at ``val_t`` (radius bias, inside
+  fraction, object sensitivity) and of short DDIM samples (``val_sample_steps``): radius bias, inside fraction,
+  deepest point and the distance to the nearest held-out grasp of the same object and hand. ``model_best.ckpt``
+  keeps the weights with the lowest ``select`` metric.
 * Checkpoints carry the generator dictionary (:mod:`.generator`) under ``"intermash"``: the resolved config,
   layout, statistics, hand vocabulary, templates and EMA weights, so sampling needs the checkpoint alone.
   ``last.ckpt`` resumes training; ``model.ckpt`` is the compact sampling checkpoint.
@@ -28,8 +38,9 @@ import torch
 from intermash_core.errors import ConfigError
 from intermash_core.geometry.sdf_grid import SdfBank
 
-from .diffusion import DiffusionConfig, NoiseSchedule, training_loss
-from .generator import DiTGenerator, SamplingConfig, TokenCodec, centres
+from .diffusion import DDIMScheduler, DiffusionConfig, NoiseSchedule, randn, sample, training_loss
+from .generator import DiTGenerator, SamplingConfig, TokenCodec, centres, denoiser, model_config
+from .geometry_metrics import decoded_hand, hand_geometry, nearest_grasp, sensitivity
 from .physics import PhysicsConfig, PhysicsLoss
 
 __all__ = ["TrainConfig", "GraspDataModule", "GraspDiffusionModule", "train"]
@@ -65,6 +76,12 @@ class TrainConfig:
     warmup_steps: int = 100
     grad_clip: float = 1.0
     ema_decay: float = 0.999
+    cond_dropout: float = 0.0  # P(object condition replaced by the null object) per sample (needs model.null_object)
+    group_weights: dict = dataclasses.field(default_factory=dict)  # generated group -> loss weight (default 1)
+    geometry_weight: float = 0.0  # decoded hand points of x0_hat against the truth's
+    geometry_t_max: int = 1000  # ... for t <= this
+    geometry_points: int = 8  # decoded points per anchor for the geometry loss
+    geometry_scale: float = 0.01  # m: squared distances are in units of this length squared
     physics_train: bool = False  # physics-guided training
     physics_weight: float = 0.1
     physics_t_max: int = 400
@@ -72,6 +89,10 @@ class TrainConfig:
     guidance_physics: PhysicsConfig = dataclasses.field(default_factory=PhysicsConfig)  # sampling weights
     holdout: int = 10  # every k-th object is validation when the data has no test-split objects (0: none)
     val_every: int = 250
+    val_geometry: bool = True  # the decoded-geometry validation metrics (needs the objects' SDFs)
+    val_t: list[int] = dataclasses.field(default_factory=lambda: [200, 500, 800])  # one-step x0_hat metrics
+    val_sample_steps: int = 8  # DDIM steps of the validation samples (0: no samples)
+    select: str = "val/sample/nearest_mm"  # lower is better; model_best.ckpt keeps the best ("" : off)
     checkpoint_every: int = 250
     init_from: str = ""  # a checkpoint to start from (fine-tuning, e.g. the human prior)
     accelerator: str = "auto"
@@ -98,10 +119,28 @@ class TrainConfig:
             ("preset", self.preset in ("tiny", "cpu", "base"), "must be tiny, cpu or base"),
             ("ema_decay", 0 <= self.ema_decay < 1, "must be in [0, 1)"),
             ("sampling.sampler", self.sampling.sampler in ("ddim", "ddpm"), "must be ddim or ddpm"),
+            ("cond_dropout", 0 <= self.cond_dropout < 1, "must be in [0, 1)"),
+            ("geometry_weight", self.geometry_weight >= 0, "must be >= 0"),
+            ("geometry_points", self.geometry_points >= 1, "must be >= 1"),
+            ("val_sample_steps", self.val_sample_steps >= 0, "must be >= 0 (0: no validation samples)"),
+            (
+                "group_weights",
+                all(float(w) >= 0 for w in self.group_weights.values()),
+                "must map group names to weights >= 0",
+            ),
         ]
         for key, ok, why in checks:
             if not ok:
                 raise ConfigError(f"train: {key} {why}")
+        try:
+            mcfg = model_config({"preset": self.preset, "model": dict(self.model)})
+        except TypeError as exc:
+            raise ConfigError(f"train: model has an unknown key ({exc}); see DiTConfig in intermash_dit/model.py")
+        if (self.cond_dropout > 0 or self.sampling.cfg_scale != 1.0) and not mcfg.null_object:
+            raise ConfigError(
+                "train: cond_dropout > 0 and sampling.cfg_scale != 1 need model.null_object=true "
+                "(the learned null object that classifier-free guidance replaces the object with)"
+            )
 
 
 class GraspDataModule(_lightning().LightningDataModule):
@@ -184,8 +223,18 @@ class GraspDiffusionModule(_lightning().LightningModule):
         self.register_buffer("templates_raw", tpl, persistent=False)
         self._noise = None
         self._fields = None
+        self._val_fields = None
+        self._val_reference = None
         self._physics = None
         self._tpl_centres = None
+        self._best = None  # (value, step) of the select metric
+        weights = {g.name: float(cfg.group_weights.get(g.name, 1.0)) for g in self.model.gen_groups}
+        unknown = sorted(set(cfg.group_weights) - set(weights))
+        if unknown:
+            raise ConfigError(f"train: group_weights names {unknown}; the generated groups are {sorted(weights)}")
+        cw = torch.cat([torch.full((g.size,), weights[g.name]) for g in self.model.gen_groups])  # (Dg,)
+        self.register_buffer("channel_weights", cw, persistent=False)
+        self._uniform = bool((cw == 1).all())
 
     # -- inputs --------------------------------------------------------------------------------------------
     def _rep(self):
@@ -238,25 +287,69 @@ class GraspDiffusionModule(_lightning().LightningModule):
     # -- training ------------------------------------------------------------------------------------------
     def on_fit_start(self):
         self._noise = torch.Generator().manual_seed(int(self.cfg.seed) * 1009 + int(self.global_rank))
+        dm = self.trainer.datamodule
         if self.cfg.physics_train and self._fields is None:
-            dm = self.trainer.datamodule
-            from intermash_core.interfaces import resolve_object_set
+            self._fields = _sdf_bank(dm.train_set, self.cfg.physics.sdf_resolution)
+        if self.cfg.val_geometry and self._val_fields is None and len(dm.val_set):
+            self._val_fields = _sdf_bank(dm.val_set, self.cfg.physics.sdf_resolution)
+            self._val_reference = self._reference_centres(dm.val_set)
 
-            ids, refs = dm.train_set.object_ids, dm.train_set.objects_refs
-            objects = resolve_object_set(None, {"objects": refs[0]})
-            self._fields = SdfBank(objects, ids, self.cfg.physics.sdf_resolution)
+    def _reference_centres(self, ds) -> dict:
+        """``{(object_id, hand index): (G, n, 3)}`` decoded patch centres of the held-out grasps."""
+        out: dict = {}
+        raw = ds.raw
+        for a in range(0, len(ds), 256):
+            c = centres(self._rep(), raw[a : a + 256], "hand")  # (b, n, 3)
+            for k in range(c.shape[0]):
+                key = (ds.object_ids[a + k], int(ds.hand_index[a + k]))
+                out.setdefault(key, []).append(c[k])
+        return {k: torch.stack(v) for k, v in out.items()}
+
+    def _extra_fn(self, x0, cond_raw, object_ids, h, drop, parts: dict):
+        """The loss terms on x0_hat (geometry, physics) as one ``extra_loss``; ``parts`` receives each (B,)."""
+        c = self.cfg
+        if c.geometry_weight <= 0 and not c.physics_train:
+            return None
+        truth = None
+        if c.geometry_weight > 0:
+            with torch.no_grad():
+                truth = decoded_hand(self._rep(), self.codec.decode(x0, cond_raw), c.geometry_points)
+        physics = self._physics_fn(cond_raw, object_ids, h) if c.physics_train else None
+
+        def fn(x0_hat, t):
+            total = x0_hat.new_zeros(x0_hat.shape[0])
+            if truth is not None:
+                pts = decoded_hand(self._rep(), self.codec.decode(x0_hat, cond_raw), c.geometry_points)
+                geo = (pts - truth).pow(2).sum(-1).mean(dim=(1, 2)) / c.geometry_scale**2  # (B,)
+                geo = geo * (t <= c.geometry_t_max).to(geo.dtype)
+                parts["geometry"] = c.geometry_weight * geo
+                total = total + parts["geometry"]
+            if physics is not None:
+                phys = physics(x0_hat, t)
+                if drop is not None:  # without its object the model cannot be asked to avoid it
+                    phys = phys * (~drop).to(phys.dtype)
+                parts["physics"] = c.physics_weight * phys
+                total = total + parts["physics"]
+            return total
+
+        return fn
 
     def training_step(self, batch, batch_idx):
         x0, cond, cond_raw, tpl, nea, h = self._inputs(batch)
-        ctx = self.model.encode_condition(cond, tpl, nea)
-        extra = self._physics_fn(cond_raw, batch["object_id"], h) if self.cfg.physics_train else None
+        B = x0.shape[0]
+        drop = None
+        if self.cfg.cond_dropout > 0:
+            drop = (torch.rand(B, generator=self._noise) < self.cfg.cond_dropout).to(x0.device)  # (B,)
+        ctx = self.model.encode_condition(cond, tpl, nea, drop_object=drop)
+        parts: dict = {}
         out = training_loss(
             lambda x_t, t: self.model(x_t, t, ctx),
             self.schedule.to(x0.device),
             x0,
             generator=self._noise,
-            extra_loss=extra,
-            extra_weight=self.cfg.physics_weight,
+            extra_loss=self._extra_fn(x0, cond_raw, batch["object_id"], h, drop, parts),
+            extra_weight=1.0,
+            channel_weights=None if self._uniform else self.channel_weights,
         )
         opts = self.optimizers()
         opts = opts if isinstance(opts, list) else [opts]
@@ -276,11 +369,14 @@ class GraspDiffusionModule(_lightning().LightningModule):
             if s is not None:
                 s.step()
         self._update_ema()
-        self.log("train/loss", out.loss.detach(), prog_bar=True, on_step=True, batch_size=x0.shape[0])
-        self.log("train/mse", out.mse.mean().detach(), on_step=True, batch_size=x0.shape[0])
-        if out.extra is not None:
-            self.log("train/physics", out.extra.mean().detach(), on_step=True, batch_size=x0.shape[0])
-        return out.loss.detach()
+        loss = out.loss.detach()
+        self.log("train/loss", loss, prog_bar=True, on_step=True, batch_size=B)
+        self.log("train/mse", out.mse.mean().detach(), on_step=True, batch_size=B)
+        self.log("train/share_prediction", out.weighted.mean().detach() / loss.clamp_min(1e-12), batch_size=B)
+        for name, v in parts.items():
+            self.log(f"train/{name}", v.mean().detach(), on_step=True, batch_size=B)
+            self.log(f"train/share_{name}", v.mean().detach() / loss.clamp_min(1e-12), batch_size=B)
+        return loss
 
     @torch.no_grad()
     def _update_ema(self):
@@ -296,12 +392,90 @@ class GraspDiffusionModule(_lightning().LightningModule):
         x0, cond, cond_raw, tpl, nea, h = self._inputs(batch)
         ctx = self.ema.encode_condition(cond, tpl, nea)
         B = x0.shape[0]
+        sched = self.schedule.to(x0.device)
         g = torch.Generator().manual_seed(1234 + batch_idx)  # the same noise and timesteps every validation
         t = torch.linspace(0, self.schedule.num_train_timesteps - 1, B).long().to(x0.device)
-        out = training_loss(
-            lambda x_t, tt: self.ema(x_t, tt, ctx), self.schedule.to(x0.device), x0, t, generator=g
-        )
+        noise = randn(x0.shape, g, x0.device, x0.dtype)
+        out = training_loss(lambda x_t, tt: self.ema(x_t, tt, ctx), sched, x0, t, noise=noise)
+        a = sched.abar(t, x0)
+        eps_hat = (sched.q_sample(x0, t, noise) - a.sqrt() * out.x0_hat) / (1 - a).sqrt()
         self.log("val/mse", out.mse.mean(), prog_bar=True, batch_size=B, sync_dist=True)
+        self.log("val/eps_mse", (eps_hat - noise).pow(2).mean(), batch_size=B, sync_dist=True)
+        if self._val_fields is not None:
+            self._validate_geometry(batch, batch_idx, x0, cond, cond_raw, tpl, nea, h, ctx)
+
+    def _validate_geometry(self, batch, batch_idx, x0, cond, cond_raw, tpl, nea, h, ctx):
+        c, rep, B = self.cfg, self._rep(), x0.shape[0]
+        ids = list(batch["object_id"])
+        sdf = self._val_fields.stack(ids, device=self.device)
+        sched = self.schedule.to(x0.device)
+
+        def geometry(xn):
+            pts = decoded_hand(rep, self.codec.decode(xn, cond_raw).double(), 16)
+            return hand_geometry(pts, sdf.to(dtype=torch.float64))
+
+        truth = geometry(x0)
+        log = {}
+        other = _other_object(ids)  # each item's index of an item with another object (None: one object only)
+        ctx_other = None
+        if other is not None:
+            nea_o = None if nea is None else [nea[0], nea[1][other]]
+            ctx_other = self.ema.encode_condition(cond[other], tpl, nea_o)
+        g = torch.Generator().manual_seed(4321 + batch_idx)
+        for tv in c.val_t:
+            t = torch.full((B,), int(tv), dtype=torch.long, device=x0.device)
+            noise = torch.randn(x0.shape, generator=g, dtype=x0.dtype).to(x0.device)
+            x_t = sched.q_sample(x0, t, noise)
+            x0_hat = sched.split_output(self.ema(x_t, t, ctx), x_t, t)[0]
+            geo = geometry(x0_hat)
+            log[f"val/x0_t{tv}/radius_bias_mm"] = (geo["radius"] - truth["radius"]).mean() * 1e3
+            log[f"val/x0_t{tv}/inside"] = geo["inside"].mean()
+            if ctx_other is not None:
+                x0_o = sched.split_output(self.ema(x_t, t, ctx_other), x_t, t)[0]
+                log[f"val/x0_t{tv}/object_sensitivity"] = sensitivity(x0_hat, x0_o)
+        if c.val_sample_steps:
+            sch = DDIMScheduler(self.schedule.to(x0.device))
+            sch.set_timesteps(c.val_sample_steps)
+            fn = denoiser(self.ema, ctx, self._null_context(cond, tpl, nea), c.sampling.cfg_scale)
+            xs = sample(fn, x0.shape, sch, torch.Generator().manual_seed(99 + batch_idx), device=x0.device)
+            geo = geometry(xs)
+            ref = self._val_reference
+            near = torch.stack(
+                [nearest_grasp(geo["centres"][k : k + 1], ref[(ids[k], int(h[k]))].to(geo["centres"]))[0] for k in range(B)]
+            )
+            log["val/sample/radius_bias_mm"] = (geo["radius"] - truth["radius"]).mean() * 1e3
+            log["val/sample/inside"] = geo["inside"].mean()
+            log["val/sample/deepest_mm"] = geo["deepest"].mean() * 1e3
+            log["val/sample/nearest_mm"] = near.mean() * 1e3
+            log["val/truth/inside"] = truth["inside"].mean()
+        for k, v in log.items():
+            self.log(k, v.float(), batch_size=B, sync_dist=True)
+
+    def _null_context(self, cond, tpl, nea):
+        if self.cfg.sampling.cfg_scale == 1.0:
+            return None
+        return self.ema.encode_condition(cond, tpl, nea, drop_object=True)
+
+    def on_validation_epoch_end(self):
+        key = self.cfg.select
+        if not key or self.trainer.sanity_checking:
+            return
+        v = self.trainer.callback_metrics.get(key)
+        if v is None:
+            return
+        v = float(v)
+        if self._best is None or v < self._best[0]:
+            self._best = (v, int(self.global_step))
+            if self.trainer.global_rank == 0:
+                import io
+
+                from intermash_core.files import atomic_write_bytes, atomic_write_json
+
+                buf = io.BytesIO()
+                torch.save(self.generator_state(), buf)
+                out = Path(self.cfg.out)
+                atomic_write_bytes(out / "model_best.ckpt", buf.getvalue())
+                atomic_write_json(out / "best.json", {"metric": key, "value": v, "step": int(self.global_step)})
 
     def configure_optimizers(self):
         c = self.cfg
@@ -357,12 +531,41 @@ class GraspDiffusionModule(_lightning().LightningModule):
         checkpoint["intermash"] = self.generator_state()
         if self._noise is not None:
             checkpoint["intermash_noise_state"] = self._noise.get_state()
+        if self._best is not None:
+            checkpoint["intermash_best"] = list(self._best)
 
     def on_load_checkpoint(self, checkpoint):
         state = checkpoint.get("intermash_noise_state")
         if state is not None:
             self._noise = torch.Generator()
             self._noise.set_state(state)
+        best = checkpoint.get("intermash_best")
+        if best is not None:
+            self._best = (float(best[0]), int(best[1]))
+
+
+def _sdf_bank(ds, resolution: int) -> SdfBank:
+    """The SDF grids of a token dataset's objects (built once per object, cached on disk)."""
+    from intermash_core.interfaces import resolve_object_set
+
+    ids = sorted(set(ds.object_ids))
+    objects = resolve_object_set(None, {"objects": ds.objects_refs[0]})
+    return SdfBank(objects, ids, resolution)
+
+
+def _other_object(ids: list[str]) -> list[int] | None:
+    """For each position, the index of an item with a different object id (half a batch away where possible)."""
+    n = len(ids)
+    if len(set(ids)) < 2:
+        return None
+    out = []
+    for i in range(n):
+        for step in range(n // 2, n // 2 + n):
+            j = (i + step) % n
+            if ids[j] != ids[i]:
+                out.append(j)
+                break
+    return out
 
 
 def _plain(cfg) -> dict:

@@ -102,6 +102,14 @@ class DiTConfig:
         Also bias cross-attention (query anchor ``i``, key token ``j`` of anchor ``j mod n``).
     template_prefix : str
         Template groups = generated groups whose name starts with this prefix.
+    null_object : bool
+        Learn a "no object" condition (one (n, D) embedding that replaces the object tokens), so that
+        :meth:`GraspDiT.encode_condition` can drop the object (``drop_object``): what classifier-free
+        guidance on the object needs (train with condition dropout, sample with a guidance weight).
+    anchor_condition : bool
+        Also add, to the input of generated token ``i``, a linear map of the encoded object and template
+        tokens of the same anchor ``i`` (zero-initialised, so the model starts as without it). Anchor ``i``'s
+        hand patch, object patch and template patch are all seen from the same anchor point.
     """
 
     hidden: int = 96
@@ -121,6 +129,8 @@ class DiTConfig:
     nea_graphs: int = 2
     nea_cross: bool = False
     template_prefix: str = "hand."
+    null_object: bool = False
+    anchor_condition: bool = False
 
 
 PRESETS: dict[str, DiTConfig] = {
@@ -570,6 +580,8 @@ class Context:
         (B_c, H, n, n) NEA bias of self-attention logits (None: no bias).
     cross_bias : Tensor or None
         (B_c, H, n, 2n) NEA bias of cross-attention logits (None: no bias).
+    anchor : Tensor or None
+        (B_c, n, D) per-anchor condition added to the generated tokens' input (``anchor_condition``).
     """
 
     tokens: torch.Tensor
@@ -578,6 +590,25 @@ class Context:
     pooled: torch.Tensor
     self_bias: torch.Tensor | None = None
     cross_bias: torch.Tensor | None = None
+    anchor: torch.Tensor | None = None
+
+    @staticmethod
+    def cat(contexts: Sequence[Context]) -> Context:
+        """Contexts of one model stacked along the batch: (sum of B_c, ...) in every field."""
+
+        def join(ys):
+            return None if ys[0] is None else torch.cat(ys, dim=0)
+
+        first = contexts[0]
+        return Context(
+            torch.cat([c.tokens for c in contexts]),
+            tuple(torch.cat(ks) for ks in zip(*(c.keys for c in contexts))),
+            tuple(torch.cat(vs) for vs in zip(*(c.values for c in contexts))),
+            torch.cat([c.pooled for c in contexts]),
+            join([c.self_bias for c in contexts]) if first.self_bias is not None else None,
+            join([c.cross_bias for c in contexts]) if first.cross_bias is not None else None,
+            join([c.anchor for c in contexts]) if first.anchor is not None else None,
+        )
 
     @property
     def batch_size(self) -> int:
@@ -605,6 +636,7 @@ class Context:
             rep(self.pooled),
             rep(self.self_bias),
             rep(self.cross_bias),
+            rep(self.anchor),
         )
 
 
@@ -681,6 +713,8 @@ class GraspDiT(nn.Module):
         self.type_embed = nn.Parameter(torch.empty(2, d))  # row 0: object tokens, row 1: template tokens
         self.token_embed = nn.Parameter(torch.empty(n, d)) if cfg.learned_token_embedding else None
         self.t_embedder = TimestepEmbedder(d)
+        self.null_object = nn.Parameter(torch.empty(n, d)) if cfg.null_object else None
+        self.anchor_proj = nn.Linear(2 * d, d) if cfg.anchor_condition else None
 
         # condition encoder
         self.cond_layers = nn.ModuleList(ConditionEncoderLayer(cfg) for _ in range(cfg.cond_layers))
@@ -716,7 +750,8 @@ class GraspDiT(nn.Module):
         - adaLN modulations of every block and of the final layer: zero weight and bias, so every
           gate is 0 and every block starts as the identity (adaLN-Zero);
         - output Linears: zero weight and bias, so the network outputs exactly 0 at init;
-        - learned NEA weights: the constant ``nea_init``.
+        - learned NEA weights: the constant ``nea_init``;
+        - the null-object embedding: normal(0, 0.02); the anchor-condition Linear: zero weight and bias.
         """
         g = generator
         for m in self.modules():
@@ -743,6 +778,11 @@ class GraspDiT(nn.Module):
         for w in (self.nea_self, self.nea_cross):
             if isinstance(w, nn.Parameter):
                 nn.init.constant_(w, self.cfg.nea_init)
+        if self.null_object is not None:
+            nn.init.normal_(self.null_object, std=0.02, generator=g)
+        if self.anchor_proj is not None:
+            nn.init.zeros_(self.anchor_proj.weight)
+            nn.init.zeros_(self.anchor_proj.bias)
 
     # -- rotary tables ----------------------------------------------------------------------------------
 
@@ -764,6 +804,7 @@ class GraspDiT(nn.Module):
         cond: torch.Tensor,
         template: torch.Tensor,
         nea_points: Sequence[torch.Tensor] | None = None,
+        drop_object: torch.Tensor | bool | None = None,
     ) -> Context:
         """Encode a condition once: condition tokens, per-block keys/values, pooled vector, NEA biases.
 
@@ -776,6 +817,10 @@ class GraspDiT(nn.Module):
         nea_points : sequence of Tensor, optional
             ``nea_graphs`` point sets (B_c, n, 3) or (1, n, 3) (template-hand and object patch centres)
             for the NEA kNN graphs. Required when ``nea`` is on; ignored when it is off.
+        drop_object : bool or Tensor, optional
+            (B_c,) bool, or one bool for all: replace these conditions' object by the learned null object
+            (needs ``null_object``). The object's NEA graph (the last point set) becomes the kNN graph of the
+            anchor positions for them, so nothing of the object is left.
 
         Returns
         -------
@@ -793,6 +838,12 @@ class GraspDiT(nn.Module):
         rope_q, rope_k = self._rope_tables(dtype)
 
         obj = self.cond_embed(cond) + self.type_embed[0]  # (B_c, n, D)
+        drop = None
+        if drop_object is not None and drop_object is not False:
+            if self.null_object is None:
+                raise ValueError("drop_object needs a model built with null_object = True")
+            drop = torch.as_tensor(drop_object, device=obj.device).bool().expand(bc)  # (B_c,)
+            obj = torch.where(drop[:, None, None], self.null_object + self.type_embed[0], obj)  # (B_c, n, D)
         tmpl = self.tmpl_embed(template) + self.type_embed[1]  # (B_c, n, D)
         if self.token_embed is not None:
             obj, tmpl = obj + self.token_embed, tmpl + self.token_embed
@@ -812,12 +863,22 @@ class GraspDiT(nn.Module):
             pts = [p.expand(bc, -1, -1) if p.shape[0] == 1 else p for p in nea_points]
             for i, p in enumerate(pts):
                 self._check(p, f"nea_points[{i}]", (bc, n, 3))
+            if drop is not None and drop.any():
+                if self.positions.shape[0] != n:
+                    raise ValueError("drop_object with NEA needs the layout's anchor positions")
+                anchors = self.positions.to(pts[-1]).expand(bc, -1, -1)  # (B_c, n, 3)
+                pts[-1] = torch.where(drop[:, None, None], anchors, pts[-1])
             adj = neighbour_bias(pts, self.cfg.nea_k).to(dtype)  # (B_c, G, n, n)
             self_bias = torch.einsum("bgij,hg->bhij", adj, self.nea_self.to(dtype))  # (B_c, H, n, n)
             if self.nea_cross is not None:
                 cb = torch.einsum("bgij,hg->bhij", adj, self.nea_cross.to(dtype))  # (B_c, H, n, n)
                 cross_bias = torch.cat([cb, cb], dim=-1)  # (B_c, H, n, 2n): key j is anchor j mod n
-        return Context(ctx, tuple(k for k, _ in kvs), tuple(v for _, v in kvs), pooled, self_bias, cross_bias)
+        anchor = None
+        if self.anchor_proj is not None:
+            anchor = self.anchor_proj(torch.cat([ctx[:, :n], ctx[:, n:]], dim=-1))  # (B_c, n, D)
+        return Context(
+            ctx, tuple(k for k, _ in kvs), tuple(v for _, v in kvs), pooled, self_bias, cross_bias, anchor
+        )
 
     # -- denoiser ---------------------------------------------------------------------------------------
 
@@ -854,6 +915,8 @@ class GraspDiT(nn.Module):
         h = self.x_embed(x.to(dtype))  # (B, n, D)
         if self.token_embed is not None:
             h = h + self.token_embed
+        if ctx.anchor is not None:
+            h = h + ctx.anchor  # (B, n, D)
         c = self.t_embedder(t) + ctx.pooled  # (B, D)
         for block, k, v in zip(self.blocks, ctx.keys, ctx.values):
             h = block(h, c, (k, v), rope_q, ctx.self_bias, ctx.cross_bias)  # (B, n, D)

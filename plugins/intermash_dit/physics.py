@@ -5,6 +5,9 @@ For a batch of predicted clean tokens (raw units, full layout) the representatio
 ``sdf`` (negative inside):
 
 * ``penetration`` (ERF-like): mean over grasps of the deepest hand point inside the object, ``max relu(-sdf(h))``;
+* ``penetration_mean`` (dense): the mean depth of every hand point inside the object, ``sum relu(-sdf(h)) /
+  #inside`` (0 when none is inside); unlike the maximum, its gradient reaches every penetrating point, so it
+  moves the patches that are inside rather than the whole hand;
 * ``contact`` (SPF-like): hand points pulled onto the surface, weighted by their anchor's contact strength (the
   mean decoded contact of the anchor's object patch; uniform where the representation has no contact), counting
   only points within ``contact_radius`` of the surface: ``sum_i w_i |sdf(h_i)| / sum_i w_i``;
@@ -33,6 +36,7 @@ class PhysicsConfig:
     """Weights and constants of ``L_phys`` (one instance for training, one for guided sampling)."""
 
     penetration: float = 1.0  # weight of the penetration term (m)
+    penetration_mean: float = 0.0  # weight of the dense penetration term (m)
     contact: float = 1.0  # weight of the contact pulling term (m)
     self: float = 1.0  # weight of the self-penetration term (m)
     resolution: int = 16  # decoded points per anchor
@@ -59,13 +63,17 @@ class PhysicsLoss:
     def terms(
         self, tokens: torch.Tensor, sdf: SdfStack, template_centres: torch.Tensor | None = None
     ) -> dict[str, torch.Tensor]:
-        """Per-grasp terms of (B, n, D) raw tokens: ``{"penetration", "contact", "self"}`` each (B,)."""
+        """Per-grasp terms of (B, n, D) raw tokens: ``{"penetration", "penetration_mean", "contact", "self"}``,
+        (B,) each."""
         cfg = self.cfg
         dec = self.rep.decode(tokens, resolution=cfg.resolution)
         h = dec.hand_points  # (B, n, R, 3)
         B, n, R, _ = h.shape
         d = sdf(h.reshape(B, n * R, 3)).reshape(B, n, R)  # signed distance of every hand point
-        pen = torch.relu(-d).amax(dim=(1, 2))  # (B,) deepest point inside
+        depth = torch.relu(-d)  # (B, n, R)
+        pen = depth.amax(dim=(1, 2))  # (B,) deepest point inside
+        inside = (d < 0).to(h.dtype).sum(dim=(1, 2))  # (B,)
+        pen_mean = depth.sum(dim=(1, 2)) / inside.clamp_min(1.0)  # (B,) mean depth of the inside points
         if self.has_contact and dec.contact is not None:
             w = dec.contact.mean(-1).clamp(0, 1)  # (B, n) contact strength of each anchor's object patch
         else:
@@ -80,10 +88,11 @@ class PhysicsLoss:
             selfpen = (torch.relu(cfg.self_margin - dc) * m).sum(dim=(1, 2)) / m.sum(dim=(1, 2)).clamp_min(1)
         else:
             selfpen = torch.zeros(B, dtype=h.dtype, device=h.device)
-        return {"penetration": pen, "contact": contact, "self": selfpen}
+        return {"penetration": pen, "penetration_mean": pen_mean, "contact": contact, "self": selfpen}
 
     def __call__(self, tokens, sdf, template_centres=None) -> torch.Tensor:
         """(B,) weighted sum of the terms."""
         t = self.terms(tokens, sdf, template_centres)
         c = self.cfg
-        return c.penetration * t["penetration"] + c.contact * t["contact"] + c.self * t["self"]
+        out = c.penetration * t["penetration"] + c.contact * t["contact"] + c.self * t["self"]
+        return out + c.penetration_mean * t["penetration_mean"] if c.penetration_mean else out

@@ -19,7 +19,7 @@ from intermash_core.geometry.sdf_grid import SdfBank
 from .generator import DiTGenerator, SamplingConfig, centres
 from .physics import PhysicsConfig, PhysicsLoss
 
-__all__ = ["DEFAULT_IK", "SampleResult", "sample_grasps", "hand_template"]
+__all__ = ["DEFAULT_IK", "SampleResult", "sample_grasps", "hand_template", "guidance_physics"]
 
 #: The ``patch`` IK options :func:`sample_grasps` (and ``intermash sample``) use unless told otherwise: the IK's
 #: object-aware phase on (40 more steps pushing hand points out of the object, weight 30; docs/ik.md). Measured on
@@ -36,6 +36,19 @@ class SampleResult:
     tokens: torch.Tensor  # (N, n, D) the sampled raw tokens, object-major
     zero_shot: bool
     seconds: dict
+
+
+def guidance_physics(gen: DiTGenerator, sampling: SamplingConfig) -> PhysicsConfig:
+    """The guidance loss's weights: the checkpoint's ``guidance_physics`` with ``sampling.guidance_weights`` over it."""
+    from intermash_core.errors import ConfigError
+
+    merged = {**(gen.config.get("guidance_physics") or {}), **dict(sampling.guidance_weights or {})}
+    try:
+        return PhysicsConfig(**merged)
+    except TypeError:
+        known = sorted(f.name for f in dataclasses.fields(PhysicsConfig))
+        bad = sorted(set(merged) - set(known))
+        raise ConfigError(f"sampling.guidance_weights: unknown keys {bad}; known: {known}") from None
 
 
 def hand_template(gen: DiTGenerator, hand) -> tuple[torch.Tensor, bool]:
@@ -74,10 +87,9 @@ def sample_grasps(
     guidance = None
     fields = None
     if s.guidance:
-        fields = SdfBank(
-            objects, object_ids, PhysicsConfig(**gen.config.get("guidance_physics", {})).sdf_resolution
-        )
-        phys = PhysicsLoss(rep, PhysicsConfig(**gen.config.get("guidance_physics", {})))
+        pcfg = guidance_physics(gen, s)
+        fields = SdfBank(objects, object_ids, pcfg.sdf_resolution)
+        phys = PhysicsLoss(rep, pcfg)
         tc = centres(rep, gen.codec.template_tokens(tpl[None]), "hand")  # (1, n, 3)
     toks = []
     t1 = time.perf_counter()

@@ -19,6 +19,7 @@ from intermash_dit.diffusion import (
     DiffusionConfig,
     Guidance,
     NoiseSchedule,
+    classifier_free,
     randn,
     sample,
     training_loss,
@@ -124,8 +125,10 @@ def test_cosine_schedule_matches_formula():
 
 
 def test_bad_configs_raise():
-    with pytest.raises(ValueError, match="'v'"):
-        NoiseSchedule(DiffusionConfig(prediction="v"))
+    with pytest.raises(ValueError, match="'score'"):
+        NoiseSchedule(DiffusionConfig(prediction="score"))
+    with pytest.raises(ValueError, match="'p2'"):
+        NoiseSchedule(DiffusionConfig(loss_weighting="p2"))
     with pytest.raises(ValueError, match="'quadratic'"):
         NoiseSchedule(DiffusionConfig(beta_schedule="quadratic"))
 
@@ -336,3 +339,123 @@ def test_randn_uses_the_generator():
     assert torch.equal(a, b)
     with pytest.raises(ValueError, match="Generator"):
         randn((3,), None)
+
+
+# -- prediction types, loss weighting, normalised guidance, classifier-free guidance -----------------------
+
+
+def exact_output(schedule: NoiseSchedule):
+    """The exact predictor of the Gaussian data in the schedule's own prediction type (closed form)."""
+
+    def fn(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        a = schedule.abar(t, x)  # (B, 1)
+        eps = (1 - a).sqrt() * (x - a.sqrt() * MU) / (a * S**2 + 1 - a)
+        x0 = (x - (1 - a).sqrt() * eps) / a.sqrt()
+        p = schedule.cfg.prediction
+        return eps if p == "epsilon" else x0 if p == "x0" else a.sqrt() * eps - (1 - a).sqrt() * x0
+
+    return fn
+
+
+@pytest.mark.parametrize("prediction", ["epsilon", "v", "x0"])
+def test_each_prediction_type_recovers_a_known_sample_at_small_t(prediction):
+    """A network that outputs the exact target for a known (x0, eps) gives back x0 and eps at small and large t."""
+    sched = NoiseSchedule(DiffusionConfig(prediction=prediction, beta_schedule="cosine"))
+    g = torch.Generator().manual_seed(11)
+    x0 = torch.randn(6, 5, 3, generator=g, dtype=torch.float64)
+    eps = torch.randn(6, 5, 3, generator=g, dtype=torch.float64)
+    t = torch.tensor([0, 1, 5, 20, 500, 990])
+    xt = sched.q_sample(x0, t, eps)
+    a = sched.alphas_cumprod[t].reshape(-1, 1, 1)
+    # the target by hand, not by sched.target
+    want = {"epsilon": eps, "x0": x0, "v": a.sqrt() * eps - (1 - a).sqrt() * x0}[prediction]
+    torch.testing.assert_close(sched.target(x0, eps, t), want, rtol=0, atol=1e-12)
+    x0_hat, eps_hat = sched.split_output(want, xt, t)
+    torch.testing.assert_close(x0_hat, x0, rtol=0, atol=1e-9)
+    torch.testing.assert_close(eps_hat, eps, rtol=0, atol=1e-6)  # eps from x0 at t = 0 divides by sqrt(1 - a)
+    # one DDIM step from the smallest sampled t lands on x0 itself (abar_{-1} = 1)
+    sch = DDIMScheduler(sched)
+    sch.set_timesteps(50)
+    t_last = int(sch.timesteps[-1])
+    xt_last = sched.q_sample(x0, torch.full((6,), t_last), eps)
+    a_last = float(sched.alphas_cumprod[t_last])
+    out = {"epsilon": eps, "x0": x0, "v": math.sqrt(a_last) * eps - math.sqrt(1 - a_last) * x0}[prediction]
+    torch.testing.assert_close(sch.step(out, t_last, xt_last).prev_sample, x0, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("prediction", ["v", "x0"])
+def test_other_predictions_sample_the_gaussian_like_epsilon(prediction, schedule):
+    """The same exact predictor expressed as v or x0 gives the epsilon sampler's samples (same noise)."""
+    other = NoiseSchedule(DiffusionConfig(prediction=prediction))
+    for cls, steps in ((DDIMScheduler, 50), (DDPMScheduler, 100)):
+        a_sch, b_sch = cls(schedule), cls(other)
+        a_sch.set_timesteps(steps)
+        b_sch.set_timesteps(steps)
+        a = sample(exact_eps(schedule), (256, 4), a_sch, torch.Generator().manual_seed(2), dtype=torch.float64)
+        b = sample(exact_output(other), (256, 4), b_sch, torch.Generator().manual_seed(2), dtype=torch.float64)
+        torch.testing.assert_close(a, b, rtol=1e-7, atol=1e-7)
+
+
+def test_min_snr_weights_equal_the_x0_error_weight():
+    """min-SNR: every prediction type's weighted error equals min(SNR, gamma) |x0 - x0_hat|^2."""
+    g = torch.Generator().manual_seed(5)
+    x0 = torch.randn(7, 4, generator=g, dtype=torch.float64)
+    noise = torch.randn(7, 4, generator=g, dtype=torch.float64)
+    t = torch.tensor([0, 3, 50, 200, 500, 800, 999])
+    wrong = torch.randn(7, 4, generator=g, dtype=torch.float64)  # some other clean-sample estimate
+    ab = NoiseSchedule(DiffusionConfig()).alphas_cumprod[t]
+    snr = ab / (1 - ab)
+    want = torch.minimum(snr, torch.full_like(snr, 5.0)) * (wrong - x0).pow(2).mean(1)
+    for prediction in ("epsilon", "v", "x0"):
+        sched = NoiseSchedule(DiffusionConfig(prediction=prediction, loss_weighting="min_snr", min_snr_gamma=5.0))
+        xt = sched.q_sample(x0, t, noise)
+        a = ab.reshape(-1, 1)
+        eps_w = (xt - a.sqrt() * wrong) / (1 - a).sqrt()  # the noise estimate that goes with x0_hat = wrong
+        out = {"epsilon": eps_w, "x0": wrong, "v": a.sqrt() * eps_w - (1 - a).sqrt() * wrong}[prediction]
+        res = training_loss(lambda x, tt, o=out: o, sched, x0, t=t, noise=noise)
+        torch.testing.assert_close(res.weighted, want, rtol=1e-6, atol=1e-12)
+        torch.testing.assert_close(res.x0_hat, wrong, rtol=0, atol=1e-8)
+
+
+def test_channel_weights_average_the_squared_error():
+    sched = NoiseSchedule(DiffusionConfig(prediction="x0"))
+    x0 = torch.zeros(2, 3, 2, dtype=torch.float64)
+    out = torch.tensor([[[1.0, 2.0]] * 3, [[0.0, 1.0]] * 3], dtype=torch.float64)  # (2, 3, 2)
+    t = torch.tensor([10, 20])
+    res = training_loss(lambda x, tt: out, sched, x0, t=t, noise=torch.zeros_like(x0), channel_weights=torch.tensor([3.0, 1.0]))
+    # per token: (3 * 1 + 1 * 4) / 4 = 1.75 and (0 + 1) / 4 = 0.25
+    torch.testing.assert_close(res.mse, torch.tensor([1.75, 0.25], dtype=torch.float64))
+
+
+def test_classifier_free_combination():
+    c = torch.tensor([[1.0, 3.0]])
+    u = torch.tensor([[0.0, 1.0]])
+    assert torch.equal(classifier_free(c, u, 0.0), u)
+    assert torch.equal(classifier_free(c, u, 1.0), c)
+    torch.testing.assert_close(classifier_free(c, u, 2.5), torch.tensor([[2.5, 6.0]]))
+
+
+def test_normalized_guidance_moves_a_fixed_length_along_the_gradient(schedule):
+    """DGA's step: the mean moves k sqrt(d) sigma_t along -g/|g|; samples with zero gradient do not move."""
+    sch = DDIMScheduler(schedule)
+    sch.set_timesteps(5)
+    target = torch.tensor([3.0, 0.0, 0.0, 0.0], dtype=torch.float64)
+
+    def loss_fn(x0_hat, t):  # only the first sample has a gradient
+        mask = torch.zeros(x0_hat.shape[0], 1, dtype=x0_hat.dtype)
+        mask[0] = 1.0
+        return 0.5 * ((x0_hat - target) * mask).pow(2).sum(-1)
+
+    last = int(sch.timesteps[-1])
+    k = 0.05
+    guided = Guidance(loss_fn, k, t_min=last, t_max=last, mode="normalized")
+    a = sample(exact_eps(schedule), (3, 4), sch, torch.Generator().manual_seed(1), dtype=torch.float64)
+    b = sample(exact_eps(schedule), (3, 4), sch, torch.Generator().manual_seed(1), guided, dtype=torch.float64)
+    # DDIM (eta 0): only the last step is guided; it ends at x0, so the output moved by the displacement itself
+    sigma = math.sqrt(1 - float(schedule.alphas_cumprod[last]))
+    step = b - a
+    torch.testing.assert_close(step[1:], torch.zeros(2, 4, dtype=torch.float64))
+    assert step[0].norm().item() == pytest.approx(k * math.sqrt(4) * sigma, rel=1e-9)
+    # the direction is -(x0_hat - target) at the last step: x0_hat there is the unguided a[0] (DDIM's last x0)
+    direction = (target - a[0]) / (target - a[0]).norm()
+    torch.testing.assert_close(step[0] / step[0].norm(), direction, rtol=0, atol=1e-9)
