@@ -54,9 +54,13 @@ class SamplingConfig:
     guidance_scale: float = 1.0  # posterior: s; normalized: the step length factor k
     guidance_t_min: int = 0
     guidance_t_max: int = 400  # guidance acts at low-noise steps only
-    guidance_mode: str = "posterior"  # posterior (mean - s Sigma_t grad) | normalized (DGA's fixed-length step)
+    guidance_mode: str = (
+        "posterior"  # posterior (mean - s Sigma_t grad) | normalized (DGA's fixed-length step)
+    )
     guidance_grad: str = "x0"  # normalized: the gradient w.r.t. x0_hat (cheap) or x_t (through the network)
-    cfg_scale: float = 1.0  # classifier-free guidance weight on the object (1: conditional only; 0: no object)
+    cfg_scale: float = (
+        1.0  # classifier-free guidance weight on the object (1: conditional only; 0: no object)
+    )
     guidance_weights: dict = dataclasses.field(default_factory=dict)  # PhysicsConfig overrides for guidance
 
 
@@ -313,7 +317,9 @@ class DiTGenerator(Generator):
                         f"sampling.cfg_scale = {s.cfg_scale} needs a model trained with a null object "
                         "(model.null_object=true and cond_dropout > 0); this checkpoint has none: use cfg_scale=1"
                     )
-                null = self.model.encode_condition(cond_n, tpl_n, nea, drop_object=True).expand(B * num_samples)
+                null = self.model.encode_condition(cond_n, tpl_n, nea, drop_object=True).expand(
+                    B * num_samples
+                )
         cond_rep = cond_raw.repeat_interleave(num_samples, dim=0)  # (B S, n, Dc)
         model_fn = denoiser(self.model, ctx, null, s.cfg_scale)
 

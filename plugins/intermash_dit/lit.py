@@ -76,8 +76,12 @@ class TrainConfig:
     warmup_steps: int = 100
     grad_clip: float = 1.0
     ema_decay: float = 0.999
-    cond_dropout: float = 0.0  # P(object condition replaced by the null object) per sample (needs model.null_object)
-    group_weights: dict = dataclasses.field(default_factory=dict)  # generated group -> loss weight (default 1)
+    cond_dropout: float = (
+        0.0  # P(object condition replaced by the null object) per sample (needs model.null_object)
+    )
+    group_weights: dict = dataclasses.field(
+        default_factory=dict
+    )  # generated group -> loss weight (default 1)
     geometry_weight: float = 0.0  # decoded hand points of x0_hat against the truth's
     geometry_t_max: int = 1000  # ... for t <= this
     geometry_points: int = 8  # decoded points per anchor for the geometry loss
@@ -135,7 +139,9 @@ class TrainConfig:
         try:
             mcfg = model_config({"preset": self.preset, "model": dict(self.model)})
         except TypeError as exc:
-            raise ConfigError(f"train: model has an unknown key ({exc}); see DiTConfig in intermash_dit/model.py")
+            raise ConfigError(
+                f"train: model has an unknown key ({exc}); see DiTConfig in intermash_dit/model.py"
+            ) from None
         if (self.cond_dropout > 0 or self.sampling.cfg_scale != 1.0) and not mcfg.null_object:
             raise ConfigError(
                 "train: cond_dropout > 0 and sampling.cfg_scale != 1 need model.null_object=true "
@@ -231,7 +237,9 @@ class GraspDiffusionModule(_lightning().LightningModule):
         weights = {g.name: float(cfg.group_weights.get(g.name, 1.0)) for g in self.model.gen_groups}
         unknown = sorted(set(cfg.group_weights) - set(weights))
         if unknown:
-            raise ConfigError(f"train: group_weights names {unknown}; the generated groups are {sorted(weights)}")
+            raise ConfigError(
+                f"train: group_weights names {unknown}; the generated groups are {sorted(weights)}"
+            )
         cw = torch.cat([torch.full((g.size,), weights[g.name]) for g in self.model.gen_groups])  # (Dg,)
         self.register_buffer("channel_weights", cw, persistent=False)
         self._uniform = bool((cw == 1).all())
@@ -441,7 +449,10 @@ class GraspDiffusionModule(_lightning().LightningModule):
             geo = geometry(xs)
             ref = self._val_reference
             near = torch.stack(
-                [nearest_grasp(geo["centres"][k : k + 1], ref[(ids[k], int(h[k]))].to(geo["centres"]))[0] for k in range(B)]
+                [
+                    nearest_grasp(geo["centres"][k : k + 1], ref[(ids[k], int(h[k]))].to(geo["centres"]))[0]
+                    for k in range(B)
+                ]
             )
             log["val/sample/radius_bias_mm"] = (geo["radius"] - truth["radius"]).mean() * 1e3
             log["val/sample/inside"] = geo["inside"].mean()
@@ -475,7 +486,9 @@ class GraspDiffusionModule(_lightning().LightningModule):
                 torch.save(self.generator_state(), buf)
                 out = Path(self.cfg.out)
                 atomic_write_bytes(out / "model_best.ckpt", buf.getvalue())
-                atomic_write_json(out / "best.json", {"metric": key, "value": v, "step": int(self.global_step)})
+                atomic_write_json(
+                    out / "best.json", {"metric": key, "value": v, "step": int(self.global_step)}
+                )
 
     def configure_optimizers(self):
         c = self.cfg
