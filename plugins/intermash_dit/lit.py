@@ -673,9 +673,8 @@ def train(cfg: TrainConfig, resolved=None) -> dict:
         callbacks=[ckpt, _ExportCallback(out, cfg.checkpoint_every, cfg.keep_steps, cfg.stop_at_step)],
         enable_progress_bar=cfg.progress,
         enable_model_summary=False,
-        val_check_interval=min(cfg.val_every, max(1, len(dm.train_dataloader())))
-        if len(dm.val_set)
-        else None,
+        # check_val_every_n_epoch=None counts val_every in training batches across epochs (it may exceed one epoch)
+        val_check_interval=max(1, cfg.val_every) if len(dm.val_set) else None,
         check_val_every_n_epoch=None if len(dm.val_set) else 1,
         limit_val_batches=1.0 if len(dm.val_set) else 0,
         log_every_n_steps=10,
