@@ -5,6 +5,7 @@
         [--label NAME]   # an ablation's checkpoint: its rows are named NAME (and NAME guided)
         [--ddim-steps N] # sample with N DDIM steps instead of the checkpoint's (name the rows with --label)
         [--refine-iterations 200]  # for the rows trained+refine and random+refine
+        [--sampling cfg_scale=2]   # a sampling setting of the generator rows over the checkpoint's (repeatable)
         [--ik penetration=30]      # a patch-IK option for the generator rows (repeatable; names the rows
                                    # "... + IK penetration=30": the IK's object-aware phase)
         [--tokens runs/tok/intermash]  # encode folders <DIR>/<hand> of the dataset, for the encoded and
@@ -70,13 +71,16 @@ def _evaluate(hand_name, grasps, objects, out_dir, workers):
         return ev.evaluate(hand, grasps, objects, out_dir=out_dir).summary
 
 
-def _generator_row(gen, hand, objects, ids, n, seed, guidance, out_dir, workers, steps=0, ik=None):
-    import dataclasses
-
+def _generator_row(gen, hand, objects, ids, n, seed, guidance, out_dir, workers, steps=0, ik=None, over=None):
     from intermash_core import save_grasps
     from intermash_dit.pipeline import sample_grasps
 
-    sampling = dataclasses.replace(gen.sampling, guidance=guidance, steps=steps or gen.sampling.steps)
+    over = {
+        **dict(over or {}),
+        **({"guidance": True} if guidance else {}),
+        **({"steps": steps} if steps else {}),
+    }
+    sampling = gen.sampling.replace(over)
     res = sample_grasps(gen, hand, objects, ids, n, seed=seed, sampling=sampling, ik_config=ik)
     save_grasps(out_dir / "grasps.grasps.safetensors", res.grasps)
     s = _evaluate(hand, res.grasps, objects, out_dir / "eval", workers)
@@ -246,7 +250,14 @@ def main(argv=None) -> int:
         metavar="KEY=VALUE",
         help="a patch-IK option of the trained, guided and untrained rows (repeatable), e.g. penetration=30",
     )
+    ap.add_argument(
+        "--sampling", action="append", default=[], metavar="KEY=VALUE",
+        help="a sampling setting (SamplingConfig field) of the trained and guided rows over the checkpoint's",
+    )  # fmt: skip
     args = ap.parse_args(argv)
+    from intermash_core.cli import key_values
+
+    sampling_over = key_values(args.sampling, "--sampling")
     ik = {}
     for kv in args.ik:
         k, sep, v = kv.partition("=")
@@ -285,6 +296,7 @@ def main(argv=None) -> int:
                         args.workers,
                         args.ddim_steps,
                         ik or None,
+                        sampling_over,
                     )
                 elif row == "untrained":
                     fresh = DiTGenerator(
@@ -307,7 +319,9 @@ def main(argv=None) -> int:
                 elif row == "random":
                     s, spg = _synth_row(hand, args.samples, 0, d, args.workers, args.seed)
                 elif row == "encoded":
-                    s, spg = _encoded_row(hand, args.tokens / hand, objects, args.samples, d, args.workers, ik)
+                    s, spg = _encoded_row(
+                        hand, args.tokens / hand, objects, args.samples, d, args.workers, ik
+                    )
                 elif row == "retrieval":
                     s, spg = _retrieval_row(
                         hand, args.tokens / hand, objects, ids, args.samples, d, args.workers, ik

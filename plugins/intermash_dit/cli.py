@@ -38,6 +38,14 @@ def add_commands(subparsers) -> None:
     p.add_argument("--sampler", default=None, help="ddim | ddpm (default: the checkpoint's)")
     p.add_argument("--steps", type=int, default=None, help="reverse steps (default: the checkpoint's)")
     p.add_argument("--guidance", choices=["on", "off"], default=None, help="physics-guided sampling")
+    p.add_argument(
+        "--sampling",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a sampling setting over the checkpoint's (repeatable), e.g. cfg_scale=2 or guidance_scale=0.05 "
+        "(fields of SamplingConfig: intermash_dit/generator.py)",
+    )
     p.add_argument("--eval", default=None, help="evaluate the samples with this protocol (e.g. dro)")
     p.add_argument("--workers", type=int, default=2, help="simulation workers for --eval")
     p.add_argument(
@@ -87,7 +95,6 @@ def _cmd_train(args) -> int:
 
 
 def _cmd_sample(args) -> int:
-    import dataclasses
 
     import numpy as np
     import torch
@@ -114,15 +121,14 @@ def _cmd_sample(args) -> int:
         raise UsageError(f"--max-objects must be >= 0, got {args.max_objects}")
     if args.max_objects and args.max_objects < len(ids):
         ids = [ids[i] for i in np.linspace(0, len(ids) - 1, args.max_objects).round().astype(int)]
-    s = gen.sampling
-    over = {}
+    over = key_values(args.sampling, "--sampling")
     if args.sampler:
         over["sampler"] = args.sampler
     if args.steps is not None:
         over["steps"] = args.steps
     if args.guidance:
         over["guidance"] = args.guidance == "on"
-    s = dataclasses.replace(s, **over)
+    s = gen.sampling.replace(over, "sample --sampling")
     ik_opts = key_values(args.ik, "--ik")
     create("ik_solvers", "patch", {**DEFAULT_IK, **ik_opts})  # a bad key or value fails here, before sampling
     res = sample_grasps(gen, args.hand, objects, ids, args.num, args.seed, s, ik_config=ik_opts or None)

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import torch
 
-from intermash_core.errors import DataFormatError
+from intermash_core.errors import ConfigError, DataFormatError
 from intermash_core.interfaces import Generator, TokenLayout
 from intermash_core.tokens import TokenStats
 
@@ -62,6 +62,36 @@ class SamplingConfig:
         1.0  # classifier-free guidance weight on the object (1: conditional only; 0: no object)
     )
     guidance_weights: dict = dataclasses.field(default_factory=dict)  # PhysicsConfig overrides for guidance
+
+    def validate(self, where: str = "sampling") -> SamplingConfig:
+        """Raise a :class:`ConfigError` naming the first bad field (``where.field``); returns ``self``."""
+        checks = [
+            ("sampler", self.sampler in ("ddim", "ddpm"), "must be ddim or ddpm"),
+            ("steps", self.steps >= 1 or self.sampler == "ddpm" and self.steps == 0,
+             "must be >= 1 (ddpm: 0 runs every training step)"),
+            ("eta", self.eta >= 0, "must be >= 0"),
+            ("guidance_mode", self.guidance_mode in ("posterior", "normalized"), "must be posterior or normalized"),
+            ("guidance_grad", self.guidance_grad in ("x0", "x_t"), "must be x0 or x_t"),
+            ("guidance_t_min", 0 <= self.guidance_t_min <= self.guidance_t_max,
+             "must satisfy 0 <= guidance_t_min <= guidance_t_max"),
+            ("cfg_scale", self.cfg_scale >= 0, "must be >= 0 (1: conditional only)"),
+        ]  # fmt: skip
+        for key, ok, why in checks:
+            if not ok:
+                raise ConfigError(f"{where}.{key} = {getattr(self, key)!r} {why}")
+        return self
+
+    def replace(self, overrides: dict, where: str = "sampling") -> SamplingConfig:
+        """A validated copy with ``overrides`` (field -> value); unknown fields are refused, listing the known."""
+        known = [f.name for f in dataclasses.fields(self)]
+        bad = sorted(set(overrides) - set(known))
+        if bad:
+            raise ConfigError(f"{where}: unknown keys {bad}; known: {known}")
+        try:
+            out = dataclasses.replace(self, **overrides)
+            return out.validate(where)
+        except TypeError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
 
 
 def denoiser(model: GraspDiT, context: Context, null_context: Context | None = None, cfg_scale: float = 1.0):
