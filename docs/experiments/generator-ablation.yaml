@@ -4,7 +4,7 @@
 train:
   - cpu
   - data=[runs/tok/intermash/allegro,runs/tok/intermash/barrett,runs/tok/intermash/human,runs/tok/intermash/shadow]
-  - max_steps=1000
+  - max_steps=650   # what fits 30 minutes at one thread beside another training (about 2.8 s per step)
   - val_every=250
   - checkpoint_every=250
   - diffusion.prediction=v

@@ -65,6 +65,11 @@ def add_commands(subparsers) -> None:
     p.set_defaults(func=_cmd_sample)
 
 
+def _eval_dir(out: Path, name: str) -> Path:
+    """``samples.grasps.safetensors`` + protocol ``dro`` -> ``samples.eval_dro`` beside it."""
+    return out.with_name(out.name.replace(".grasps.safetensors", "") + f".eval_{name}")
+
+
 def _presets() -> list[str]:
     return sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
 
@@ -102,6 +107,7 @@ def _cmd_sample(args) -> int:
     from intermash_core import create, save_grasps
     from intermash_core.cli import key_values
     from intermash_core.errors import UsageError
+    from intermash_core.files import check_output_file, check_output_folder
     from intermash_core.interfaces import resolve_object_set
 
     from .generator import DiTGenerator
@@ -109,6 +115,13 @@ def _cmd_sample(args) -> int:
 
     if args.out.is_dir():
         raise UsageError(f"--out {args.out} is a folder; give a .grasps.safetensors file path")
+    check_output_file(args.out, "--out", "grasp file")
+    if args.tokens is not None:
+        check_output_file(args.tokens, "--tokens", "token shard")
+    eval_name = None
+    if args.eval:
+        eval_name = Path(args.eval).stem if Path(args.eval).suffix in (".yaml", ".yml") else args.eval
+        check_output_folder(_eval_dir(args.out, eval_name), "--eval (its results folder)")
     if args.split not in ("train", "test", "all"):
         raise UsageError(f"--split must be train, test or all, got {args.split!r}")
     gen = DiTGenerator.from_checkpoint(args.ckpt)
@@ -159,9 +172,7 @@ def _cmd_sample(args) -> int:
     if args.eval:
         hand = create("hands", args.hand, {"dtype": "float64"})
         with create("evaluators", "sapien", {"protocol": args.eval, "workers": args.workers}) as ev:
-            eval_dir = args.out.with_name(
-                args.out.name.replace(".grasps.safetensors", "") + f".eval_{args.eval}"
-            )
+            eval_dir = _eval_dir(args.out, eval_name)
             rep = ev.evaluate(hand, res.grasps, objects, out_dir=eval_dir)
         s = rep.summary
         out["eval"] = {

@@ -11,7 +11,12 @@ runs no code)::
      "templates": {hand: (n, Dt) tensor},    # raw template tokens of the training hands
      "representation": name, "representation_config": {...},
      "weights": state_dict,   # the EMA weights of the denoiser
+     "weights_sha256": hex,   # over the weights' names, dtypes, shapes and bytes (checked on load)
      "train": {"step", ...}}
+
+Loading checks the format, version and fields, the weights' checksum (when the file has one; checkpoints written
+before it was added have none), that every weight is finite, and that the weights fit the model, and raises one
+:class:`DataFormatError` naming the file and what is wrong.
 
 A Lightning checkpoint (``*.ckpt`` of ``intermash train``) carries the same dictionary under ``"intermash"``.
 """
@@ -38,7 +43,15 @@ from .diffusion import (
 )
 from .model import PRESETS, Context, DiTConfig, GraspDiT
 
-__all__ = ["FORMAT", "TokenCodec", "SamplingConfig", "DiTGenerator", "read_checkpoint", "denoiser"]
+__all__ = [
+    "FORMAT",
+    "TokenCodec",
+    "SamplingConfig",
+    "DiTGenerator",
+    "read_checkpoint",
+    "weights_checksum",
+    "denoiser",
+]
 
 FORMAT, VERSION = "intermash.dit", 1
 
@@ -181,7 +194,12 @@ def model_config(cfg: dict) -> DiTConfig:
     preset = cfg.get("preset", "cpu")
     if preset not in PRESETS:
         raise DataFormatError(f"model preset {preset!r} is not one of {sorted(PRESETS)}")
-    return dataclasses.replace(PRESETS[preset], **(cfg.get("model") or {}))
+    over = dict(cfg.get("model") or {})
+    known = {f.name for f in dataclasses.fields(DiTConfig)}
+    bad = sorted(set(over) - known)
+    if bad:
+        raise DataFormatError(f"model: unknown keys {bad}; known: {sorted(known)}")
+    return dataclasses.replace(PRESETS[preset], **over)
 
 
 def centres(rep, tokens: torch.Tensor, side: str, resolution: int = 16) -> torch.Tensor:
@@ -192,8 +210,20 @@ def centres(rep, tokens: torch.Tensor, side: str, resolution: int = 16) -> torch
         return pts.mean(-2).to(tokens.dtype)
 
 
+def weights_checksum(weights: dict) -> str:
+    """SHA-256 over a state dict's names, dtypes, shapes and bytes, in sorted name order."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for k in sorted(weights):
+        v = weights[k].detach().cpu().contiguous()
+        h.update(f"{k}|{v.dtype}|{tuple(v.shape)}|".encode())
+        h.update(v.view(torch.uint8).numpy().tobytes() if v.numel() else b"")
+    return h.hexdigest()
+
+
 def read_checkpoint(path: str | Path) -> dict:
-    """The generator dictionary of a compact or Lightning checkpoint (see the module docstring)."""
+    """The generator dictionary of a compact or Lightning checkpoint (see the module docstring), validated."""
     path = Path(path)
     if not path.is_file():
         raise DataFormatError(f"checkpoint {str(path)!r} does not exist")
@@ -217,6 +247,20 @@ def read_checkpoint(path: str | Path) -> dict:
     for key in ("config", "layout", "stats", "hands", "templates", "representation", "weights"):
         if key not in obj:
             raise DataFormatError(f"{path}: field {key!r} is missing")
+    w = obj["weights"]
+    if not isinstance(w, dict) or not all(isinstance(v, torch.Tensor) for v in w.values()):
+        raise DataFormatError(f"{path}: field 'weights' is not a state dict of tensors")
+    want = obj.get("weights_sha256")
+    if want is not None and weights_checksum(w) != want:
+        raise DataFormatError(
+            f"{path}: the weights' checksum does not match the one stored with them: the file is corrupted "
+            f"(copy it again, or use another checkpoint)"
+        )
+    bad = [k for k, v in w.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
+    if bad:
+        raise DataFormatError(
+            f"{path}: weights {bad[:4]} hold non-finite values (NaN or inf): the checkpoint is unusable"
+        )
     return obj
 
 
@@ -371,6 +415,7 @@ class DiTGenerator(Generator):
     # -- checkpoints --------------------------------------------------------------------------------------
     def state(self) -> dict:
         """The checkpoint dictionary (module docstring)."""
+        weights = {k: v.detach().cpu() for k, v in self.model.state_dict().items()}
         return {
             "format": FORMAT,
             "version": VERSION,
@@ -381,7 +426,8 @@ class DiTGenerator(Generator):
             "templates": {h: t.float().cpu().contiguous() for h, t in self.templates.items()},
             "representation": self.representation_name,
             "representation_config": self.representation_config,
-            "weights": {k: v.detach().cpu() for k, v in self.model.state_dict().items()},
+            "weights": weights,
+            "weights_sha256": weights_checksum(weights),
             "train": self.train_info,
         }
 

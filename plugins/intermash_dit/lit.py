@@ -35,7 +35,7 @@ from pathlib import Path
 
 import torch
 
-from intermash_core.errors import ConfigError
+from intermash_core.errors import ConfigError, DataFormatError
 from intermash_core.geometry.sdf_grid import SdfBank
 
 from .diffusion import DDIMScheduler, DiffusionConfig, NoiseSchedule, randn, sample, training_loss
@@ -138,10 +138,8 @@ class TrainConfig:
                 raise ConfigError(f"train: {key} {why}")
         try:
             mcfg = model_config({"preset": self.preset, "model": dict(self.model)})
-        except TypeError as exc:
-            raise ConfigError(
-                f"train: model has an unknown key ({exc}); see DiTConfig in intermash_dit/model.py"
-            ) from None
+        except DataFormatError as exc:
+            raise ConfigError(f"train: {exc} (DiTConfig in intermash_dit/model.py)") from None
         if (self.cond_dropout > 0 or self.sampling.cfg_scale != 1.0) and not mcfg.null_object:
             raise ConfigError(
                 "train: cond_dropout > 0 and sampling.cfg_scale != 1 need model.null_object=true "
@@ -637,6 +635,8 @@ def train(cfg: TrainConfig, resolved=None) -> dict:
         from .generator import read_checkpoint
 
         init = read_checkpoint(cfg.init_from)
+        _check_init_fits_data(cfg, init)
+    _check_run_folder(cfg, out)
     dm = GraspDataModule(cfg, stats=_stats(init), hands=_init_hands(init, cfg))
     dm.setup()
     templates = dict(dm.templates)
@@ -691,6 +691,69 @@ def train(cfg: TrainConfig, resolved=None) -> dict:
         "val_mse": float(val) if val is not None else None,
         "hands": dm.hands,
     }
+
+
+#: settings a resumed run may change (schedule length, stopping, validation, logging, resources, sampling)
+RESUMABLE = {
+    "out", "max_steps", "max_minutes", "stop_at_step", "keep_steps", "val_every", "val_geometry", "val_t",
+    "val_sample_steps", "select", "checkpoint_every", "threads", "progress", "num_workers", "accelerator",
+    "devices", "num_nodes", "strategy", "sampling", "data",
+}  # fmt: skip
+
+
+def run_identity(cfg: TrainConfig) -> dict:
+    """What a training run is: every setting outside :data:`RESUMABLE`, the data by content (each folder's
+    ``index.json`` hash, so a moved folder is the same data) and the ``init_from`` checkpoint by its hash."""
+    from intermash_core.files import sha256_file
+
+    d = _plain(cfg)
+    ident = {k: v for k, v in d.items() if k not in RESUMABLE}
+    ident["data_index_sha256"] = [
+        sha256_file(Path(f) / "index.json") if (Path(f) / "index.json").is_file() else None for f in cfg.data
+    ]
+    if cfg.init_from:
+        ident["init_from"] = sha256_file(cfg.init_from)
+    return ident
+
+
+def _check_run_folder(cfg: TrainConfig, out: Path) -> None:
+    """Refuse, before anything is written, to continue a run folder of another run or a broken ``last.ckpt``."""
+    import json
+
+    from intermash_core.files import atomic_write_json
+
+    ident = run_identity(cfg)
+    run_file, last = out / "run.json", out / "last.ckpt"
+    if last.is_file():
+        try:
+            torch.load(last, map_location="cpu", weights_only=False)
+        except Exception as exc:
+            raise DataFormatError(
+                f"train: {last} cannot be read ({type(exc).__name__}: {str(exc).splitlines()[0][:120]}); the "
+                f"run cannot resume from it: delete it to restart from step 0 in {out}, or choose another out="
+            ) from None
+    if run_file.is_file():
+        old = json.loads(run_file.read_text()).get("identity", {})
+        diff = sorted(k for k in set(old) | set(ident) if old.get(k) != ident.get(k))
+        if diff and (last.is_file() or (out / "model.ckpt").is_file()):
+            shown = "; ".join(f"{k}: {old.get(k)!r} -> {ident.get(k)!r}" for k in diff[:4])
+            raise ConfigError(
+                f"train: {out} holds another run ({', '.join(diff)} differ: {shown}); resume it with its own "
+                f"settings ({run_file}) or choose another out="
+            )
+    atomic_write_json(run_file, {"identity": ident})
+
+
+def _check_init_fits_data(cfg: TrainConfig, init: dict) -> None:
+    from intermash_core.token_data import open_token_folder
+
+    folder = open_token_folder(cfg.data[0])
+    if init["representation"] != folder.representation or init["layout"] != folder.layout.to_json():
+        raise ConfigError(
+            f"train: init_from {cfg.init_from} was trained on {init['representation']!r} tokens with another "
+            f"token layout than {cfg.data[0]} ({folder.representation!r}); fine-tune on tokens of the same "
+            f"representation and config"
+        )
 
 
 def _stats(init):
