@@ -166,7 +166,7 @@ def test_normalized_guidance_reduces_a_planted_penetration():
 def test_geometric_metrics_of_encoded_grasps_equal_their_ground_truth():
     """On encoded grasps, the metrics equal values computed another way: the radius by numpy from the decoded
     points, the inside fraction by trimesh's exact inside test (the SDF grid is trilinear, so points within a
-    grid cell of the surface may differ: 2 % of the points), the deepest point by exact mesh distances; the
+    grid cell of the surface may differ: at most 1 of the 2048 points here, so 4 are allowed), the deepest point by exact mesh distances; the
     nearest-grasp distance is 0 against the grasps themselves and the shift against a shifted copy."""
     import trimesh
 
@@ -189,7 +189,7 @@ def test_geometric_metrics_of_encoded_grasps_equal_their_ground_truth():
         radius = np.linalg.norm(P[k].mean(1), axis=-1).mean()
         assert float(geo["radius"][k]) == pytest.approx(radius, abs=1e-12)
         inside = mesh.contains(flat)
-        assert abs(float(geo["inside"][k]) - inside.mean()) <= 0.02, (oid, float(geo["inside"][k]), inside.mean())
+        assert abs(float(geo["inside"][k]) - inside.mean()) <= 4 / flat.shape[0], (oid, float(geo["inside"][k]))
         depth = np.abs(trimesh.proximity.signed_distance(mesh, flat[inside])).max() if inside.any() else 0.0
         assert float(geo["deepest"][k]) == pytest.approx(depth, abs=1.5e-3), oid
     assert float(geo["inside"].max()) > 0.01  # the pushed-in hands really penetrate: the check is not vacuous

@@ -1,0 +1,206 @@
+"""[Reliability] findings of `intermash train` and `intermash sample`: each case once, as a careless user meets it.
+
+Silent wrong results first (a corrupted checkpoint used, another run continued), then tracebacks turned into
+errors that name the file or option and the fix.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from intermash_core import save_grasps
+from intermash_core.cli import main
+
+
+@pytest.fixture(scope="module")
+def tokens(tmp_path_factory):
+    """Two encode folders (allegro and barrett grasp-like poses) and a tiny trained checkpoint."""
+    from ..generator.test_dit import _grasps
+    from ..representation.conftest import grasp_like
+
+    d = tmp_path_factory.mktemp("dit_rel")
+    save_grasps(d / "allegro.grasps.safetensors", _grasps(2))
+    assert main(["encode", "--data", str(d / "allegro.grasps.safetensors"), "--out", str(d / "tok_a")]) == 0
+    _, g, _ = grasp_like("barrett", 4)
+    save_grasps(d / "barrett.grasps.safetensors", g)
+    assert main(["encode", "--data", str(d / "barrett.grasps.safetensors"), "--out", str(d / "tok_b")]) == 0
+    run = d / "run_a"
+    args = [
+        "train",
+        "tiny",
+        f"data=[{d / 'tok_a'}]",
+        f"out={run}",
+        "max_steps=4",
+        "holdout=0",
+        "progress=false",
+    ]
+    assert main(args + ["threads=1", "val_every=100", "checkpoint_every=2"]) == 0
+    return d
+
+
+def _sample(ck, out, *extra):
+    return main(
+        [
+            "sample",
+            "--ckpt",
+            str(ck),
+            "--hand",
+            "allegro",
+            "--num",
+            "1",
+            "--max-objects",
+            "1",
+            "--out",
+            str(out),
+            *extra,
+        ]
+    )
+
+
+def test_a_checkpoint_whose_weights_changed_after_saving_is_refused(tokens, tmp_path, capsys):
+    """Silent before: a checkpoint with 4 bytes flipped sampled grasps 5 m off. Now its checksum fails."""
+    ck = torch.load(tokens / "run_a" / "model.ckpt", weights_only=True)
+    name = next(k for k, v in ck["weights"].items() if v.is_floating_point() and v.numel() > 8)
+    ck["weights"][name].view(-1)[3] = -1.76e38  # what one flipped float looked like
+    bad = tmp_path / "bad.ckpt"
+    torch.save(ck, bad)
+    out = tmp_path / "s.grasps.safetensors"
+    assert _sample(bad, out) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "checksum" in err
+    assert not out.exists()
+
+
+def test_a_checkpoint_with_non_finite_weights_is_refused(tokens, tmp_path, capsys):
+    ck = torch.load(tokens / "run_a" / "model.ckpt", weights_only=True)
+    name = next(k for k, v in ck["weights"].items() if v.is_floating_point() and v.numel() > 8)
+    ck["weights"][name].view(-1)[0] = float("nan")
+    del ck["weights_sha256"]  # as a checkpoint written before checksums were stored
+    bad = tmp_path / "nan.ckpt"
+    torch.save(ck, bad)
+    assert _sample(bad, tmp_path / "s.grasps.safetensors") == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "non-finite" in err and name in err
+
+
+def test_raw_bytes_flipped_in_a_checkpoint_file_are_an_error_naming_it(tokens, tmp_path, capsys):
+    data = bytearray((tokens / "run_a" / "model.ckpt").read_bytes())
+    for k in range(4):
+        data[len(data) // 2 + k] ^= 0xFF
+    bad = tmp_path / "flipped.ckpt"
+    bad.write_bytes(bytes(data))
+    assert _sample(bad, tmp_path / "s.grasps.safetensors") == 2
+    assert str(bad) in capsys.readouterr().err
+
+
+def test_train_into_another_runs_folder_is_refused_before_anything_changes(tokens, capsys):
+    """Silent before: train on barrett tokens with out= the allegro run resumed the allegro model on barrett."""
+    run = tokens / "run_a"
+    before = (run / "last.ckpt").read_bytes(), (run / "model.ckpt").read_bytes()
+    args = [
+        "train",
+        "tiny",
+        f"data=[{tokens / 'tok_b'}]",
+        f"out={run}",
+        "max_steps=6",
+        "holdout=0",
+        "progress=false",
+    ]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "holds another run" in err and "data_index_sha256" in err
+    assert ((run / "last.ckpt").read_bytes(), (run / "model.ckpt").read_bytes()) == before
+    # a setting that changes the model is refused too; one that may change on resume is not checked
+    assert main(["train", "tiny", f"data=[{tokens / 'tok_a'}]", f"out={run}", "holdout=0", "lr=0.5"]) == 2
+    assert "lr" in capsys.readouterr().err
+    ident = json.loads((run / "run.json").read_text())["identity"]
+    assert "max_steps" not in ident and ident["lr"] == 1e-3
+
+
+def test_an_unreadable_last_ckpt_is_an_error_naming_it(tokens, tmp_path, capsys):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "last.ckpt").write_text("not a checkpoint")
+    args = [
+        "train",
+        "tiny",
+        f"data=[{tokens / 'tok_a'}]",
+        f"out={run}",
+        "max_steps=2",
+        "holdout=0",
+        "progress=false",
+    ]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert str(run / "last.ckpt") in err and "delete it" in err
+
+
+def test_init_from_another_representation_is_refused_before_the_data_is_read(tokens, tmp_path, capsys):
+    bps = tmp_path / "tok_bps"
+    assert (
+        main(
+            [
+                "encode",
+                "--representation",
+                "bps",
+                "--data",
+                str(tokens / "allegro.grasps.safetensors"),
+                "--out",
+                str(bps),
+            ]
+        )
+        == 0
+    )
+    args = [
+        "train",
+        "tiny",
+        f"data=[{bps}]",
+        f"out={tmp_path / 'ft'}",
+        f"init_from={tokens / 'run_a' / 'model.ckpt'}",
+        "holdout=0",
+    ]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "init_from" in err and "'bps'" in err and "'intermash'" in err
+
+
+def test_unknown_model_key_and_bad_sampling_values_are_errors(tokens, tmp_path, capsys):
+    args = ["train", "tiny", f"data=[{tokens / 'tok_a'}]", f"out={tmp_path / 'r'}", "model.hiden=64"]
+    assert main(args) == 2
+    assert "hiden" in capsys.readouterr().err
+    ck = tokens / "run_a" / "model.ckpt"
+    for extra, named in (
+        (["--steps", "0"], "steps"),
+        (["--steps", "-3"], "steps"),
+        (["--sampling", "cfg_scale=2"], "null object"),
+        (["--sampling", "cfgscale=2"], "cfgscale"),
+    ):
+        assert _sample(ck, tmp_path / "s.grasps.safetensors", *extra) == 2
+        assert named in capsys.readouterr().err, extra
+
+
+def test_sample_checks_its_outputs_before_sampling(tokens, tmp_path, capsys):
+    """Before: an --out or --tokens under a path that cannot be a folder failed after the sampling work."""
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    ck = tokens / "run_a" / "model.ckpt"
+    assert _sample(ck, blocker / "s.grasps.safetensors") == 2
+    assert "is a file" in capsys.readouterr().err
+    out = tmp_path / "s.grasps.safetensors"
+    assert _sample(ck, out, "--tokens", str(blocker / "t.tokens.safetensors")) == 2
+    assert "--tokens" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_sample_eval_takes_a_spec_file(tokens, tmp_path, capsys):
+    """Before: `--eval path/to/spec.yaml` raised ValueError: Invalid name, after sampling."""
+    from intermash_sapien.spec import SPEC_DIR
+
+    spec = tmp_path / "mydro.yaml"
+    spec.write_text((SPEC_DIR / "dro.yaml").read_text())
+    out = tmp_path / "s.grasps.safetensors"
+    assert _sample(tokens / "run_a" / "model.ckpt", out, "--eval", str(spec), "--workers", "0") == 0
+    assert (tmp_path / "s.eval_mydro" / "summary.json").is_file()
