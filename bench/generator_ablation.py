@@ -12,6 +12,7 @@ The plan (YAML) names the common training overrides and the arms::
       full: {}                           # the reference recipe
       eps_linear: {train: [diffusion.prediction=epsilon, diffusion.beta_schedule=linear]}
       cfg_off: {from: full, sampling: {cfg_scale: 1.0}}      # a sampling-time arm: full's checkpoints
+      long_cfg2: {ckpt: runs/train/v1/model_step003000.ckpt, sampling: {cfg_scale: 2.0}}  # a given checkpoint
 
 A training arm runs ``intermash train`` with ``max_minutes`` (``--minutes``; its schedule's ``max_steps`` from the
 plan) for each seed into ``OUT/<arm>/s<seed>``; a sampling arm (``from``) reuses another arm's checkpoints with
@@ -173,8 +174,10 @@ def main(argv=None) -> int:
         for arm in args.arms.split(",") if args.arms else list(plan["arms"]):
             spec = plan["arms"][arm]
             for seed in seeds:
-                src = spec.get("from", arm)
-                ck = _train(plan, src, seed, args.out, args.minutes, args.threads)
+                if spec.get("ckpt"):
+                    ck = ROOT / spec["ckpt"] if not Path(spec["ckpt"]).is_absolute() else Path(spec["ckpt"])
+                else:
+                    ck = _train(plan, spec.get("from", arm), seed, args.out, args.minutes, args.threads)
                 d = args.out / arm / f"s{seed}"
                 d.mkdir(parents=True, exist_ok=True)
                 for hand in hands:

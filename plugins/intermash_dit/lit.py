@@ -682,7 +682,17 @@ def train(cfg: TrainConfig, resolved=None) -> dict:
         deterministic=False,
     )
     last = out / "last.ckpt"
-    trainer.fit(module, datamodule=dm, ckpt_path=str(last) if last.is_file() else None)
+    import warnings
+
+    # the post-step weights are what a checkpoint of this manual-optimisation loop should hold
+    warnings.filterwarnings("ignore", message="Using ModelCheckpoint with manual optimization")
+    try:
+        trainer.fit(module, datamodule=dm, ckpt_path=str(last) if last.is_file() else None)
+    except SystemExit as exc:
+        # Lightning turns Ctrl-C into sys.exit(1) after its shutdown: make it the interrupt it was (exit 130)
+        if trainer.interrupted:
+            raise KeyboardInterrupt from None
+        raise exc
     val = trainer.callback_metrics.get("val/mse")
     return {
         "checkpoint": str(out / "model.ckpt"),

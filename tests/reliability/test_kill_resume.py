@@ -296,3 +296,57 @@ def test_synth_killed_repeatedly_equals_an_uninterrupted_run(synth_case, tmp_pat
         assert {r["index"]: _strip_timing(r) for r in rows} == {
             r["index"]: _strip_timing(r) for r in ref_rows
         }
+
+
+# --------------------------------------------------------------------------------------------------- train
+
+
+@pytest.fixture(scope="module")
+def train_case(tmp_path_factory):
+    """An encode folder of 32 allegro grasp-like poses (tiny preset training: a step every few tens of ms)."""
+    from intermash_core.cli import main
+
+    from ..generator.test_dit import _grasps
+
+    d = tmp_path_factory.mktemp("train")
+    save_grasps(d / "allegro.grasps.safetensors", _grasps())
+    assert main(["encode", "--data", str(d / "allegro.grasps.safetensors"), "--out", str(d / "tok")]) == 0
+    cmd = [INTERMASH, "train", "tiny", f"data=[{d / 'tok'}]", "max_steps=60", "checkpoint_every=5"]
+    return cmd + ["holdout=0", "val_every=1000", "progress=false", "threads=1", "batch_size=8"]
+
+
+def _train_step(run: Path) -> int:
+    import torch
+
+    if not (run / "last.ckpt").is_file():
+        return 0
+    try:
+        return int(torch.load(run / "last.ckpt", map_location="cpu", weights_only=False)["global_step"])
+    except Exception:  # being replaced at this moment
+        return -1
+
+
+def test_train_killed_mid_run_resumes_to_the_same_step_count_with_finite_weights(train_case, tmp_path):
+    """SIGKILL once a checkpoint exists (mid-run, mid-epoch), then Ctrl-C later: the rerun resumes from last.ckpt
+    (not from step 0) and ends at max_steps with a readable, finite model.ckpt whose step is max_steps."""
+    import torch
+
+    from intermash_dit.generator import read_checkpoint
+
+    run = tmp_path / "run"
+    cmd = train_case + [f"out={run}"]
+    log = interrupt_repeatedly(
+        cmd, 60.0, 2, seed=5, progress=lambda: _train_step(run),
+        kill_when=lambda before, now: now >= max(before, 0) + 10,
+    )  # fmt: skip
+    _check_interrupts(log)
+    resumed_from = _train_step(run)
+    assert 0 < resumed_from < 60, log
+    _, r = _run(cmd)
+    assert "Restoring states from the checkpoint path" in r.stderr + r.stdout  # resumed, not restarted
+    assert json.loads(r.stdout[r.stdout.index("{") :])["steps"] == 60
+    ck = read_checkpoint(run / "model.ckpt")  # validates the checksum and finiteness
+    assert ck["train"]["step"] == 60
+    assert all(bool(torch.isfinite(v).all()) for v in ck["weights"].values())
+    metrics = (run / "logs" / "metrics.csv").read_text().splitlines()
+    assert len(metrics) > 1
