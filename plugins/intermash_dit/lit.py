@@ -755,7 +755,22 @@ def _check_run_folder(cfg: TrainConfig, out: Path) -> None:
 
 
 def _check_init_fits_data(cfg: TrainConfig, init: dict) -> None:
+    """The checkpoint to fine-tune must have this run's network and diffusion process and the data's tokens."""
     from intermash_core.token_data import open_token_folder
+
+    mine, theirs = model_config(_plain(cfg)), model_config(init["config"])
+    diff = [f.name for f in dataclasses.fields(mine) if getattr(mine, f.name) != getattr(theirs, f.name)]
+    d_mine, d_theirs = _plain(cfg)["diffusion"], DiffusionConfig(**(init["config"].get("diffusion") or {}))
+    diff += [f"diffusion.{k}" for k, v in d_mine.items() if getattr(d_theirs, k) != v]
+    if diff:
+        shown = ", ".join(
+            f"{k}: {getattr(theirs, k) if not k.startswith('diffusion.') else getattr(d_theirs, k[10:])!r}"
+            for k in diff[:6]
+        )
+        raise ConfigError(
+            f"train: init_from {cfg.init_from} has another network or diffusion process ({shown} there); "
+            f"set them to the checkpoint's (its config.yaml) to fine-tune it"
+        )
 
     folder = open_token_folder(cfg.data[0])
     if init["representation"] != folder.representation or init["layout"] != folder.layout.to_json():

@@ -204,3 +204,20 @@ def test_sample_eval_takes_a_spec_file(tokens, tmp_path, capsys):
     out = tmp_path / "s.grasps.safetensors"
     assert _sample(tokens / "run_a" / "model.ckpt", out, "--eval", str(spec), "--workers", "0") == 0
     assert (tmp_path / "s.eval_mydro" / "summary.json").is_file()
+
+
+def test_init_from_with_another_network_is_refused_naming_the_settings(tokens, tmp_path, capsys):
+    """Before: a page of `size mismatch` from load_state_dict (e.g. fine-tuning with a preset that changed)."""
+    ck = tokens / "run_a" / "model.ckpt"
+    args = [
+        "train",
+        "tiny",
+        f"data=[{tokens / 'tok_a'}]",
+        f"out={tmp_path / 'ft'}",
+        f"init_from={ck}",
+        "holdout=0",
+    ]
+    assert main(args + ["model.anchor_condition=true", "diffusion.prediction=v"]) == 2
+    err = capsys.readouterr().err
+    assert "anchor_condition: False" in err and "diffusion.prediction: 'epsilon'" in err
+    assert main(args + ["max_steps=2", "progress=false", "threads=1"]) == 0  # the same network fine-tunes
