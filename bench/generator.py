@@ -1,6 +1,6 @@
 #!/usr/bin/env python
-"""Generator speed: samples per second (DDPM / DDIM, with and without physics guidance), end-to-end seconds per
-grasp (sample + IK), peak memory.
+"""Generator speed: samples per second (the checkpoint's sampling defaults, and DDPM / DDIM with and without
+physics guidance and classifier-free guidance), end-to-end seconds per grasp (sample + IK), peak memory.
 
     python bench/generator.py [--ckpt CKPT] [--batch 64] [--hand allegro] [--json PATH]
 
@@ -12,14 +12,16 @@ pipeline's IK options (``intermash_dit.pipeline.DEFAULT_IK``: the object-aware p
 plain fit, ``ik`` = ``plain``). Peak memory is the process's resident-set growth during the call (CPU) or
 ``torch.cuda.max_memory_allocated`` (GPU).
 
-JSON layout: ``{"rows": [{"sampler", "guidance", "ik", "batch", "steps", "samples_per_s",
+The first row, ``defaults``, is what ``intermash sample`` runs: the checkpoint's stored sampling settings (its
+sampler, steps, classifier-free guidance weight and physics guidance, if on) and ``DEFAULT_IK``.
+
+JSON layout: ``{"rows": [{"row", "sampler", "guidance", "cfg_scale", "ik", "batch", "steps", "samples_per_s",
 "end_to_end_seconds_per_grasp", "peak_memory_mb"}], "machine": {...}}``.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import resource
 import statistics
 import time
@@ -28,8 +30,10 @@ from pathlib import Path
 from common import machine, print_table, write_json
 
 COLUMNS = [
+    "row",
     "sampler",
     "guidance",
+    "cfg_scale",
     "ik",
     "batch",
     "steps",
@@ -51,8 +55,8 @@ def main(argv=None) -> int:
     from intermash_core.geometry.sdf_grid import SdfBank
     from intermash_core.interfaces import resolve_object_set
     from intermash_dit.generator import DiTGenerator, centres
-    from intermash_dit.physics import PhysicsConfig, PhysicsLoss
-    from intermash_dit.pipeline import DEFAULT_IK, hand_template
+    from intermash_dit.physics import PhysicsLoss
+    from intermash_dit.pipeline import DEFAULT_IK, guidance_physics, hand_template
     from intermash_pipeline.quickstart import default_checkpoint
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -73,7 +77,7 @@ def main(argv=None) -> int:
     cond = rep.condition_tokens(objects[oid]).float()[None]  # (1, n, Dc)
     hand = create("hands", args.hand, {"dtype": "float32", "device": args.device})
     tpl, _ = hand_template(gen, create("hands", args.hand, {"dtype": "float64"}))
-    gcfg = PhysicsConfig(**gen.config.get("guidance_physics", {}))
+    gcfg = guidance_physics(gen, gen.sampling)
     fields = SdfBank(objects, [oid], gcfg.sdf_resolution)
     phys = PhysicsLoss(rep, gcfg)
     tc = centres(rep, gen.codec.template_tokens(tpl[None]), "hand").double()
@@ -90,23 +94,43 @@ def main(argv=None) -> int:
             "ik_solvers", "patch", {"device": args.device, "batch_size": args.batch, "penetration": 0}
         ),
     }
-    ddim_steps = args.ddim_steps or gen.sampling.steps
+    ddim_steps = args.ddim_steps or (gen.sampling.steps if gen.sampling.sampler == "ddim" else 16)
     rows = []
+    plain = {"guidance": False, "cfg_scale": 1.0}
     configs = [
-        ("ddim", False, ddim_steps, "object-aware"),
-        ("ddim", True, ddim_steps, "object-aware"),
-        ("ddpm", False, args.ddpm_steps, "object-aware"),
-        ("ddpm", True, args.ddpm_steps, "object-aware"),
-        ("ddim", False, ddim_steps, "plain"),
+        ("defaults", {}, "object-aware"),
+        ("ddim", {**plain, "sampler": "ddim", "steps": ddim_steps}, "object-aware"),
+        (
+            "ddim guided",
+            {"sampler": "ddim", "steps": ddim_steps, "guidance": True, "cfg_scale": 1.0},
+            "object-aware",
+        ),
+        ("ddpm", {**plain, "sampler": "ddpm", "steps": args.ddpm_steps}, "object-aware"),
+        (
+            "ddpm guided",
+            {"sampler": "ddpm", "steps": args.ddpm_steps, "guidance": True, "cfg_scale": 1.0},
+            "object-aware",
+        ),
+        ("ddim plain IK", {**plain, "sampler": "ddim", "steps": ddim_steps}, "plain"),
     ]
+    if gen.model.cfg.null_object:
+        configs.insert(
+            2,
+            (
+                "ddim cfg 2",
+                {**plain, "sampler": "ddim", "steps": ddim_steps, "cfg_scale": 2.0},
+                "object-aware",
+            ),
+        )
     # warm-up (first-call allocations, lazily built caches)
-    s0 = dataclasses.replace(gen.sampling, sampler="ddim", steps=2, guidance=False)
+    s0 = gen.sampling.replace({"sampler": "ddim", "steps": 2, "guidance": False, "cfg_scale": 1.0})
     warm = gen.sample(cond, tpl, 2, torch.Generator().manual_seed(0), sampling=s0)[0]
     iks["object-aware"].solve(
         hand, rep, warm.double(), [oid] * 2, np.ones(2), objects=objects
     )  # the SDF grid
-    for sampler, guided, steps, ik_kind in configs:
-        s = dataclasses.replace(gen.sampling, sampler=sampler, steps=steps, guidance=guided)
+    for label, over, ik_kind in configs:
+        s = gen.sampling.replace(over)
+        guided = s.guidance
         if args.device.startswith("cuda"):
             torch.cuda.reset_peak_memory_stats()
         rss0 = _rss_mb()
@@ -129,18 +153,20 @@ def main(argv=None) -> int:
         )
         rows.append(
             {
-                "sampler": sampler,
+                "row": label,
+                "sampler": s.sampler,
                 "guidance": guided,
+                "cfg_scale": s.cfg_scale,
                 "ik": ik_kind,
                 "batch": args.batch,
-                "steps": steps,
+                "steps": s.steps,
                 "samples_per_s": args.batch / t_sample,
                 "end_to_end_seconds_per_grasp": (t_sample + t_ik) / args.batch,
                 "ik_seconds_per_grasp": t_ik / args.batch,
                 "peak_memory_mb": mem,
             }
         )
-        print_table(rows[-1:], COLUMNS, f"{sampler} guidance={guided} ik={ik_kind}")
+        print_table(rows[-1:], COLUMNS, label)
     print_table(
         rows, COLUMNS, f"Generator ({args.ckpt.name}, {args.hand}, {machine()['cpu']}, device {args.device})"
     )
