@@ -95,8 +95,14 @@ class SamplingConfig:
         return self
 
     def replace(self, overrides: dict, where: str = "sampling") -> SamplingConfig:
-        """A validated copy with ``overrides`` (field -> value); unknown fields are refused, listing the known."""
+        """A validated copy with ``overrides`` (field -> value; ``guidance_weights.KEY`` sets one entry of that
+        dict); unknown fields are refused, listing the known."""
         known = [f.name for f in dataclasses.fields(self)]
+        overrides = dict(overrides)
+        for key in [k for k in overrides if k.startswith("guidance_weights.")]:
+            weights = dict(overrides.get("guidance_weights", self.guidance_weights))
+            weights[key.split(".", 1)[1]] = overrides.pop(key)
+            overrides["guidance_weights"] = weights
         bad = sorted(set(overrides) - set(known))
         if bad:
             raise ConfigError(f"{where}: unknown keys {bad}; known: {known}")
