@@ -30,3 +30,5 @@ arms:
     train: [physics_train=true, physics_weight=0.1, physics_t_max=400]
   rotation_weight_3:
     train: ["group_weights={hand.rotation: 3.0}"]
+  anchor_normalization:   # token statistics per anchor and channel instead of pooled per channel
+    train: [normalization=anchor]

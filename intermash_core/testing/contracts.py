@@ -537,7 +537,7 @@ class GeneratorContract:
         raise NotImplementedError
 
     def reference_stats(self, gen):
-        """``(mean (D,), std (D,))`` in raw units of the tokens ``gen`` models; default: ``gen.stats``."""
+        """``(mean, std)``, (D,) or (n, D), in raw units of the tokens ``gen`` models; default: ``gen.stats``."""
         stats = getattr(gen, "stats", None)
         if stats is None:
             pytest.skip(f"{type(gen).__name__} has no stats: override reference_stats to check sample units")
@@ -575,7 +575,8 @@ class GeneratorContract:
         gen = self.make_generator()
         gi = gen.layout.indices("generated")
         mean, std = (torch.as_tensor(v, dtype=torch.float64) for v in self.reference_stats(gen))
-        assert mean.shape == std.shape == (gen.layout.dim,) and torch.all(std > 0)
+        # (D,) pooled per channel, or (n, D) per token and channel
+        assert mean.shape == std.shape and mean.shape[-1] == gen.layout.dim and torch.all(std > 0)
         _, a = self._sample(gen, 5)
         z = ((a.double().cpu() - mean) / std)[..., gi].reshape(-1, len(gi))  # (B S n, Dg) in channel stds
         assert torch.isfinite(z).all()

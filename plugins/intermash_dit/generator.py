@@ -141,7 +141,8 @@ def denoiser(model: GraspDiT, context: Context, null_context: Context | None = N
 
 
 class TokenCodec:
-    """Raw full tokens <-> the network's normalised packed inputs, from a layout and channel statistics.
+    """Raw full tokens <-> the network's normalised packed inputs, from a layout and channel statistics
+    (pooled per channel, or per anchor and channel: :class:`~intermash_core.tokens.TokenStats`).
 
     ``x`` (…, n, Dg): the generated groups; ``cond`` (…, n, Dc): the condition groups; ``template`` (…, n, Dt):
     the template groups (a subset of the generated channels, normalised with the same statistics).
@@ -153,13 +154,18 @@ class TokenCodec:
         self.gen = torch.as_tensor(layout.indices("generated"), dtype=torch.long)
         self.cond = torch.as_tensor(layout.indices("condition"), dtype=torch.long)
         self.tpl = torch.as_tensor([i for g in layout.template_groups() for i in range(g.start, g.stop)])
-        self.mean = torch.as_tensor(stats.mean, dtype=torch.float64)
+        self.mean = torch.as_tensor(stats.mean, dtype=torch.float64)  # (D,) pooled or (n, D) per anchor
         self.std = torch.as_tensor(stats.std, dtype=torch.float64)
-        if len(self.mean) != layout.dim:
-            raise DataFormatError(f"statistics have {len(self.mean)} channels, the layout {layout.dim}")
+        if self.mean.shape[-1] != layout.dim:
+            raise DataFormatError(f"statistics have {self.mean.shape[-1]} channels, the layout {layout.dim}")
+        if self.mean.ndim == 2 and self.mean.shape[0] != layout.n_tokens:
+            raise DataFormatError(
+                f"per-token statistics have {self.mean.shape[0]} tokens, the layout {layout.n_tokens}"
+            )
 
     def _ms(self, idx, like):
-        return self.mean[idx].to(like), self.std[idx].to(like)
+        """Mean and std of channels ``idx``: (k,) pooled or (n, k) per token, in ``like``'s dtype and device."""
+        return self.mean[..., idx].to(like), self.std[..., idx].to(like)
 
     def encode_x(self, tokens: torch.Tensor) -> torch.Tensor:
         """(…, n, D) raw -> (…, n, Dg) normalised generated features."""

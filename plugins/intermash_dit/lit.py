@@ -79,9 +79,10 @@ class TrainConfig:
     cond_dropout: float = (
         0.0  # P(object condition replaced by the null object) per sample (needs model.null_object)
     )
-    group_weights: dict = dataclasses.field(
-        default_factory=dict
-    )  # generated group -> loss weight (default 1)
+    # generated group -> loss weight (default 1)
+    group_weights: dict = dataclasses.field(default_factory=dict)
+    # token statistics pooled per channel ("channel"), or per anchor and channel ("anchor")
+    normalization: str = "channel"
     geometry_weight: float = 0.0  # decoded hand points of x0_hat against the truth's
     geometry_t_max: int = 1000  # ... for t <= this
     geometry_points: int = 8  # decoded points per anchor for the geometry loss
@@ -124,6 +125,7 @@ class TrainConfig:
             ("ema_decay", 0 <= self.ema_decay < 1, "must be in [0, 1)"),
             ("sampling.sampler", self.sampling.sampler in ("ddim", "ddpm"), "must be ddim or ddpm"),
             ("cond_dropout", 0 <= self.cond_dropout < 1, "must be in [0, 1)"),
+            ("normalization", self.normalization in ("channel", "anchor"), "must be channel or anchor"),
             ("geometry_weight", self.geometry_weight >= 0, "must be >= 0"),
             ("geometry_points", self.geometry_points >= 1, "must be >= 1"),
             ("val_sample_steps", self.val_sample_steps >= 0, "must be >= 0 (0: no validation samples)"),
@@ -163,6 +165,10 @@ class GraspDataModule(_lightning().LightningDataModule):
         c = self.cfg
         full = TokenDataset(c.data, stats=self._stats, normalize=False, hands=self._hands, holdout=c.holdout)
         self.stats = full.stats
+        if self._stats is None and c.normalization == "anchor":
+            from intermash_core.tokens import TokenStats
+
+            self.stats = TokenStats.fit(full.raw, per_token=True)
         self.hands = full.hands
         self.layout = full.layout
         self.representation = full.representation
@@ -744,6 +750,9 @@ def _check_run_folder(cfg: TrainConfig, out: Path) -> None:
             ) from None
     if run_file.is_file():
         old = json.loads(run_file.read_text()).get("identity", {})
+        # a setting added to TrainConfig after the run started is the same run when it has its default value
+        defaults = _plain(TrainConfig())
+        old = {**{k: defaults[k] for k in ident if k not in old and k in defaults}, **old}
         diff = sorted(k for k in set(old) | set(ident) if old.get(k) != ident.get(k))
         if diff and (last.is_file() or (out / "model.ckpt").is_file()):
             shown = "; ".join(f"{k}: {old.get(k)!r} -> {ident.get(k)!r}" for k in diff[:4])

@@ -53,7 +53,9 @@ def test_cfg_weight_zero_equals_the_unconditional_model():
         torch.testing.assert_close(model(x, t, null2), uncond, rtol=0, atol=1e-6)
         assert (model(x, t, model.encode_condition(cond + 1.0, tmpl, pts2)) - cond_out).abs().max() > 1e-3
         # but it still depends on the hand
-        assert (model(x, t, model.encode_condition(cond, tmpl + 0.5, pts, drop_object=True)) - uncond).abs().max() > 1e-3
+        assert (
+            model(x, t, model.encode_condition(cond, tmpl + 0.5, pts, drop_object=True)) - uncond
+        ).abs().max() > 1e-3
 
 
 def test_drop_object_per_sample_and_without_a_null_object():
@@ -145,7 +147,9 @@ def test_normalized_guidance_reduces_a_planted_penetration():
         return phys(raw(x0_hat), sdf)  # (4,)
 
     plain = sample(model_fn, x0.shape, sch, torch.Generator().manual_seed(0), dtype=torch.float64)
-    assert (plain - x0).abs().max() < 0.3  # the unguided samples are the planted grasp up to the prior's spread
+    assert (
+        plain - x0
+    ).abs().max() < 0.3  # the unguided samples are the planted grasp up to the prior's spread
     guided = sample(
         model_fn,
         x0.shape,
@@ -189,7 +193,10 @@ def test_geometric_metrics_of_encoded_grasps_equal_their_ground_truth():
         radius = np.linalg.norm(P[k].mean(1), axis=-1).mean()
         assert float(geo["radius"][k]) == pytest.approx(radius, abs=1e-12)
         inside = mesh.contains(flat)
-        assert abs(float(geo["inside"][k]) - inside.mean()) <= 4 / flat.shape[0], (oid, float(geo["inside"][k]))
+        assert abs(float(geo["inside"][k]) - inside.mean()) <= 4 / flat.shape[0], (
+            oid,
+            float(geo["inside"][k]),
+        )
         depth = np.abs(trimesh.proximity.signed_distance(mesh, flat[inside])).max() if inside.any() else 0.0
         assert float(geo["deepest"][k]) == pytest.approx(depth, abs=1.5e-3), oid
     assert float(geo["inside"].max()) > 0.01  # the pushed-in hands really penetrate: the check is not vacuous
@@ -216,7 +223,7 @@ def test_training_logs_the_geometric_validation_and_keeps_the_best(tmp_path):
     cfg = TrainConfig(
         data=[str(d / "tok")], out=str(d / "run"), preset="tiny", batch_size=8, max_steps=6, holdout=2,
         val_every=3, checkpoint_every=3, progress=False, threads=1, val_t=[300], val_sample_steps=2,
-        cond_dropout=0.2, model={"null_object": True}, diffusion=DiffusionConfig(prediction="v"),
+        cond_dropout=0.2, model={"null_object": True}, diffusion=DiffusionConfig(prediction="v"), normalization="anchor",
         geometry_weight=0.01,
     )  # fmt: skip
     train(cfg)
@@ -227,8 +234,47 @@ def test_training_logs_the_geometric_validation_and_keeps_the_best(tmp_path):
         "val/x0_t300/object_sensitivity", "val/eps_mse",
     ):  # fmt: skip
         assert k in keys, k
-    vals = [(int(r["step"]), float(r["val/sample/nearest_mm"])) for r in rows if r.get("val/sample/nearest_mm")]
+    vals = [
+        (int(r["step"]), float(r["val/sample/nearest_mm"])) for r in rows if r.get("val/sample/nearest_mm")
+    ]
     assert len(vals) >= 2  # (the tiny train split is one batch an epoch: it validates every step)
     best = json.loads((d / "run" / "best.json").read_text())
     assert best["value"] == pytest.approx(min(v for _, v in vals), rel=1e-6)
     assert (d / "run" / "model_best.ckpt").is_file()
+
+
+# -- per-anchor normalisation ---------------------------------------------------------------------------------
+
+
+def test_per_token_statistics_standardise_each_anchor_and_the_codec_inverts_them():
+    """``TokenStats.fit(per_token=True)``: each (anchor, channel) has mean 0 and std 1 after normalising (numpy's
+    mean and ddof-1 std as the expectation); a channel that is constant at one anchor is floored at 0.1 x its
+    pooled std instead of exploding; the DiT codec's encode/decode invert each other with such statistics."""
+    from intermash_core.tokens import TokenStats
+    from intermash_dit.generator import TokenCodec
+
+    g = np.random.default_rng(0)
+    tok = g.normal(size=(50, 128, 48)) * g.uniform(0.1, 3.0, size=(128, 48)) + g.normal(size=(128, 48))
+    tok[:, 5, 2] = 7.0  # constant at anchor 5
+    st = TokenStats.fit(tok, per_token=True)
+    assert st.per_token and np.asarray(st.mean).shape == (128, 48)
+    z = st.normalize(torch.as_tensor(tok)).numpy()
+    keep = np.ones((128, 48), bool)
+    keep[5, 2] = False
+    np.testing.assert_allclose(z.mean(0)[keep], 0.0, atol=1e-9)
+    s_anchor = tok.std(0, ddof=1)  # (n, D)
+    floor = 0.1 * tok.reshape(-1, 48).std(0, ddof=1)  # (D,)
+    assert (s_anchor > floor).mean() > 0.9  # most (anchor, channel) pairs are not floored here
+    np.testing.assert_allclose(
+        z.std(0, ddof=1)[keep], (s_anchor / np.maximum(s_anchor, floor))[keep], atol=1e-9
+    )
+    assert np.asarray(st.std)[5, 2] == pytest.approx(floor[2], rel=1e-9)
+    pooled = TokenStats.fit(tok)
+    assert not pooled.per_token and np.asarray(pooled.mean).shape == (48,)
+    codec = TokenCodec(INTERMASH, st)
+    raw = torch.as_tensor(tok[:4])
+    x = codec.encode_x(raw)  # (4, n, Dg)
+    gi = INTERMASH.indices("generated")
+    np.testing.assert_allclose(x.numpy(), z[:4][..., gi], atol=1e-12)
+    back = codec.decode(x, codec.condition_of(raw))
+    torch.testing.assert_close(back, raw, rtol=0, atol=1e-12)
