@@ -258,12 +258,7 @@ def main(argv=None) -> int:
     from intermash_core.cli import key_values
 
     sampling_over = key_values(args.sampling, "--sampling")
-    ik = {}
-    for kv in args.ik:
-        k, sep, v = kv.partition("=")
-        if not sep:
-            raise SystemExit(f"--ik {kv!r}: expected KEY=VALUE")
-        ik[k] = float(v) if k in ("penetration", "contact", "contact_radius") else int(v)
+    ik = key_values(args.ik, "--ik")
     ik_suffix = (" + IK " + " ".join(args.ik)) if ik else ""
 
     from intermash_core import create
