@@ -32,3 +32,5 @@ arms:
     train: ["group_weights={hand.rotation: 3.0}"]
   anchor_normalization:   # token statistics per anchor and channel instead of pooled per channel
     train: [normalization=anchor]
+  self_condition:   # the previous step's clean estimate as a second input (half the training batches)
+    train: [model.self_condition=true]

@@ -315,6 +315,7 @@ def training_loss(
     extra_loss: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
     extra_weight: float = 0.0,
     channel_weights: torch.Tensor | None = None,
+    self_condition: bool = False,
 ) -> LossOutput:
     """The prediction loss ``w(t) mean(c * (model_fn(x_t, t) - target)^2)`` plus an optional loss on x0_hat.
 
@@ -342,6 +343,10 @@ def training_loss(
     channel_weights : Tensor, optional
         Weights broadcast against ``x0``'s trailing dimensions (e.g. (Dg,) per feature channel); the squared
         error is averaged as ``sum(c e^2) / sum(c)``, so uniform weights leave the loss unchanged.
+    self_condition : bool
+        Self-conditioning: ``model_fn`` takes a third argument, an estimate of the clean sample. For half the
+        samples (drawn from ``generator`` after ``t`` and the noise) it is the model's own estimate from a
+        first, gradient-free pass; for the others zeros (what sampling passes at its first step).
 
     Returns
     -------
@@ -359,7 +364,18 @@ def training_loss(
     if noise.shape != x0.shape:
         raise ValueError(f"noise has shape {tuple(noise.shape)}; expected {tuple(x0.shape)}")
     x_t = schedule.q_sample(x0, t, noise)  # (B, ...)
-    out = model_fn(x_t, t)  # (B, ...)
+    if self_condition:
+        if generator is None:
+            raise ValueError("self_condition needs a torch.Generator (no global RNG)")
+        use = (torch.rand(b, generator=generator) < 0.5).to(x0.device)  # (B,)
+        x_self = torch.zeros_like(x0)
+        if bool(use.any()):
+            with torch.no_grad():
+                est = schedule.split_output(model_fn(x_t, t, x_self), x_t, t)[0]  # (B, ...)
+            x_self = torch.where(use.reshape(-1, *([1] * (x0.ndim - 1))), est, x_self)
+        out = model_fn(x_t, t, x_self)  # (B, ...)
+    else:
+        out = model_fn(x_t, t)  # (B, ...)
     if out.shape != x0.shape:
         raise ValueError(f"model_fn returned shape {tuple(out.shape)}; expected {tuple(x0.shape)}")
     err = (out - schedule.target(x0, noise, t)).pow(2)  # (B, ...)
@@ -635,6 +651,7 @@ def sample(
     guidance: Guidance | None = None,
     device: torch.device | str | None = None,
     dtype: torch.dtype = torch.float32,
+    self_condition: bool = False,
 ) -> torch.Tensor:
     """Run the reverse process from ``N(0, I)`` over ``scheduler.timesteps``.
 
@@ -654,6 +671,9 @@ def sample(
     device : torch.device or str, optional
         Where the sample lives (default: the generator's device).
     dtype : torch.dtype
+    self_condition : bool
+        ``model_fn(x_t, t, x0_prev)``: each step is given the previous step's clean-sample estimate (zeros at the
+        first step), as :func:`training_loss` trains it.
 
     Returns
     -------
@@ -661,6 +681,11 @@ def sample(
         (B, ...) samples, detached.
     """
     x = randn(shape, generator, device, dtype)  # (B, ...)
+    prev = torch.zeros_like(x) if self_condition else None
+
+    def call(x_in, t):
+        return model_fn(x_in, t, prev) if self_condition else model_fn(x_in, t)
+
     b = x.shape[0]
     dim = math.prod(x.shape[1:])
     sched = scheduler.schedule
@@ -672,13 +697,13 @@ def sample(
         if through_model:
             with torch.enable_grad():
                 x_in = x.detach().requires_grad_(True)
-                out = model_fn(x_in, t)  # (B, ...)
+                out = call(x_in, t)  # (B, ...)
                 loss = guidance.loss_fn(sched.split_output(out, x_in, t)[0], t)  # (B,) or ()
                 (grad,) = torch.autograd.grad(loss.sum(), x_in)  # (B, ...)
             out = out.detach()
         else:
             with torch.no_grad():
-                out = model_fn(x, t)  # (B, ...)
+                out = call(x, t)  # (B, ...)
             if active:  # normalised step, gradient w.r.t. x0_hat
                 with torch.enable_grad():
                     x0 = sched.split_output(out, x, t)[0].detach().requires_grad_(True)
@@ -697,4 +722,6 @@ def sample(
             displacement=disp,
         )
         x = step.prev_sample.detach()
+        if self_condition:
+            prev = step.pred_original_sample.detach()
     return x

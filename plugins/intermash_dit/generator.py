@@ -120,21 +120,22 @@ def denoiser(model: GraspDiT, context: Context, null_context: Context | None = N
     classifier-free combination :func:`~.diffusion.classifier_free`; both halves run as one batch.
     """
     if cfg_scale == 1.0:
-        return lambda x_t, t: model(x_t, t, context)
+        return lambda x_t, t, x_self=None: model(x_t, t, context, x_self)
     if null_context is None:
         raise ValueError("cfg_scale != 1 needs the null-object context")
     if cfg_scale == 0.0:  # the unconditional model alone
-        return lambda x_t, t: model(x_t, t, null_context)
+        return lambda x_t, t, x_self=None: model(x_t, t, null_context, x_self)
     both = None
 
-    def fn(x_t, t):
+    def fn(x_t, t, x_self=None):
         nonlocal both
         b = x_t.shape[0]
         if both is None:
             both = Context.cat([context.expand(b), null_context.expand(b)])
         t = torch.as_tensor(t, device=x_t.device)
         t = t.expand(b) if t.ndim == 0 else t
-        out = model(torch.cat([x_t, x_t]), torch.cat([t, t]), both)  # (2 B, ...)
+        xs = None if x_self is None else torch.cat([x_self, x_self])
+        out = model(torch.cat([x_t, x_t]), torch.cat([t, t]), both, xs)  # (2 B, ...)
         return classifier_free(out[:b], out[b:], cfg_scale)
 
     return fn
@@ -420,8 +421,9 @@ class DiTGenerator(Generator):
                 grad=s.guidance_grad,
             )
         x = sample(
-            model_fn, (B * num_samples, n, len(self.codec.gen)), self.scheduler(s), gen, guidance, device=dev
-        )
+            model_fn, (B * num_samples, n, len(self.codec.gen)), self.scheduler(s), gen, guidance, device=dev,
+            self_condition=self.model.cfg.self_condition,
+        )  # fmt: skip
         return self.codec.decode(x, cond_rep).reshape(B, num_samples, n, self.layout.dim)
 
     # -- checkpoints --------------------------------------------------------------------------------------

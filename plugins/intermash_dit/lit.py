@@ -355,13 +355,14 @@ class GraspDiffusionModule(_lightning().LightningModule):
         ctx = self.model.encode_condition(cond, tpl, nea, drop_object=drop)
         parts: dict = {}
         out = training_loss(
-            lambda x_t, t: self.model(x_t, t, ctx),
+            lambda x_t, t, x_self=None: self.model(x_t, t, ctx, x_self),
             self.schedule.to(x0.device),
             x0,
             generator=self._noise,
             extra_loss=self._extra_fn(x0, cond_raw, batch["object_id"], h, drop, parts),
             extra_weight=1.0,
             channel_weights=None if self._uniform else self.channel_weights,
+            self_condition=self.model.cfg.self_condition,
         )
         opts = self.optimizers()
         opts = opts if isinstance(opts, list) else [opts]
@@ -449,7 +450,10 @@ class GraspDiffusionModule(_lightning().LightningModule):
             sch = DDIMScheduler(self.schedule.to(x0.device))
             sch.set_timesteps(c.val_sample_steps)
             fn = denoiser(self.ema, ctx, self._null_context(cond, tpl, nea), c.sampling.cfg_scale)
-            xs = sample(fn, x0.shape, sch, torch.Generator().manual_seed(99 + batch_idx), device=x0.device)
+            xs = sample(
+                fn, x0.shape, sch, torch.Generator().manual_seed(99 + batch_idx), device=x0.device,
+                self_condition=self.ema.cfg.self_condition,
+            )  # fmt: skip
             geo = geometry(xs)
             ref = self._val_reference
             near = torch.stack(

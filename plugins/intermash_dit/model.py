@@ -106,6 +106,10 @@ class DiTConfig:
         Learn a "no object" condition (one (n, D) embedding that replaces the object tokens), so that
         :meth:`GraspDiT.encode_condition` can drop the object (``drop_object``): what classifier-free
         guidance on the object needs (train with condition dropout, sample with a guidance weight).
+    self_condition : bool
+        A second input, an estimate of the clean features (B, n, Dg) (``forward(..., x_self=...)``), embedded by its
+        own per-group Linears (zero-initialised) and added to the tokens: the previous step's estimate when
+        sampling (self-conditioning, Chen et al. 2022, https://arxiv.org/abs/2208.04202).
     anchor_condition : bool
         Also add, to the input of generated token ``i``, a linear map of the encoded object and template
         tokens of the same anchor ``i`` (zero-initialised, so the model starts as without it). Anchor ``i``'s
@@ -131,6 +135,7 @@ class DiTConfig:
     template_prefix: str = "hand."
     null_object: bool = False
     anchor_condition: bool = False
+    self_condition: bool = False
 
 
 PRESETS: dict[str, DiTConfig] = {
@@ -708,6 +713,7 @@ class GraspDiT(nn.Module):
 
         # embeddings
         self.x_embed = GroupEmbedding(self.gen_groups, d)
+        self.self_embed = GroupEmbedding(self.gen_groups, d) if cfg.self_condition else None
         self.cond_embed = GroupEmbedding(self.cond_groups, d)
         self.tmpl_embed = GroupEmbedding(self.tmpl_groups, d)
         self.type_embed = nn.Parameter(torch.empty(2, d))  # row 0: object tokens, row 1: template tokens
@@ -751,7 +757,8 @@ class GraspDiT(nn.Module):
           gate is 0 and every block starts as the identity (adaLN-Zero);
         - output Linears: zero weight and bias, so the network outputs exactly 0 at init;
         - learned NEA weights: the constant ``nea_init``;
-        - the null-object embedding: normal(0, 0.02); the anchor-condition Linear: zero weight and bias.
+        - the null-object embedding: normal(0, 0.02); the anchor-condition and self-condition Linears: zero weight
+          and bias.
         """
         g = generator
         for m in self.modules():
@@ -783,6 +790,10 @@ class GraspDiT(nn.Module):
         if self.anchor_proj is not None:
             nn.init.zeros_(self.anchor_proj.weight)
             nn.init.zeros_(self.anchor_proj.bias)
+        if self.self_embed is not None:
+            for lin in self.self_embed.proj:
+                nn.init.zeros_(lin.weight)
+                nn.init.zeros_(lin.bias)
 
     # -- rotary tables ----------------------------------------------------------------------------------
 
@@ -882,7 +893,9 @@ class GraspDiT(nn.Module):
 
     # -- denoiser ---------------------------------------------------------------------------------------
 
-    def forward(self, x: torch.Tensor, t: torch.Tensor, context: Context) -> torch.Tensor:
+    def forward(
+        self, x: torch.Tensor, t: torch.Tensor, context: Context, x_self: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """Denoise.
 
         Parameters
@@ -895,11 +908,13 @@ class GraspDiT(nn.Module):
             From :meth:`encode_condition`, batch ``B_c`` with ``B % B_c == 0``; sample ``i * S + s``
             (``S = B / B_c``) uses condition ``i`` (see :meth:`Context.expand`). A sampler calling this
             at every step should expand once, ``context.expand(B)``, so no step repeats the copy.
+        x_self : Tensor, optional
+            (B, n, Dg) an estimate of the clean features (``self_condition``); None: none (as zeros).
 
         Returns
         -------
         Tensor
-            (B, n, Dg), the network output (the caller trains it to predict epsilon).
+            (B, n, Dg), the network output (what it means is the caller's: epsilon, v or x0).
         """
         b = x.shape[0]
         self._check(x, "x", (b, self.n_tokens, self.dims["generated"]))
@@ -917,6 +932,11 @@ class GraspDiT(nn.Module):
             h = h + self.token_embed
         if ctx.anchor is not None:
             h = h + ctx.anchor  # (B, n, D)
+        if x_self is not None:
+            if self.self_embed is None:
+                raise ValueError("x_self needs a model built with self_condition = True")
+            self._check(x_self, "x_self", tuple(x.shape))
+            h = h + self.self_embed(x_self.to(dtype))  # (B, n, D)
         c = self.t_embedder(t) + ctx.pooled  # (B, D)
         for block, k, v in zip(self.blocks, ctx.keys, ctx.values):
             h = block(h, c, (k, v), rope_q, ctx.self_bias, ctx.cross_bias)  # (B, n, D)

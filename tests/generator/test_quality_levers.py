@@ -223,7 +223,7 @@ def test_training_logs_the_geometric_validation_and_keeps_the_best(tmp_path):
     cfg = TrainConfig(
         data=[str(d / "tok")], out=str(d / "run"), preset="tiny", batch_size=8, max_steps=6, holdout=2,
         val_every=3, checkpoint_every=3, progress=False, threads=1, val_t=[300], val_sample_steps=2,
-        cond_dropout=0.2, model={"null_object": True}, diffusion=DiffusionConfig(prediction="v"), normalization="anchor",
+        cond_dropout=0.2, model={"null_object": True, "self_condition": True}, diffusion=DiffusionConfig(prediction="v"), normalization="anchor",
         geometry_weight=0.01,
     )  # fmt: skip
     train(cfg)
@@ -278,3 +278,59 @@ def test_per_token_statistics_standardise_each_anchor_and_the_codec_inverts_them
     np.testing.assert_allclose(x.numpy(), z[:4][..., gi], atol=1e-12)
     back = codec.decode(x, codec.condition_of(raw))
     torch.testing.assert_close(back, raw, rtol=0, atol=1e-12)
+
+
+# -- self-conditioning --------------------------------------------------------------------------------------
+
+
+def test_sampling_feeds_each_step_the_previous_clean_estimate():
+    """``sample(self_condition=True)`` calls the model with zeros first and then with the previous step's x0_hat;
+    ``training_loss`` gives half the batch the model's own gradient-free estimate and the rest zeros."""
+    from intermash_dit.diffusion import DDPMScheduler, training_loss
+
+    sched = NoiseSchedule(DiffusionConfig(prediction="v", beta_schedule="cosine"))
+    sch = DDPMScheduler(sched)
+    sch.set_timesteps(5)
+    seen, x0s = [], []
+
+    def model_fn(x, t, x_self):
+        seen.append(x_self.clone())
+        out = 0.3 * x + 0.1 * x_self
+        x0s.append(sched.split_output(out, x, t)[0])
+        return out
+
+    sample(model_fn, (6, 4), sch, torch.Generator().manual_seed(0), dtype=torch.float64, self_condition=True)
+    assert len(seen) == 5 and torch.equal(seen[0], torch.zeros(6, 4, dtype=torch.float64))
+    for k in range(1, 5):
+        torch.testing.assert_close(seen[k], x0s[k - 1], rtol=0, atol=0)
+
+    calls = []
+
+    def fn(x, t, x_self):
+        calls.append((torch.is_grad_enabled(), x_self.clone()))
+        return x * 0.5
+
+    x0 = torch.randn(200, 3, generator=torch.Generator().manual_seed(1), dtype=torch.float64)
+    training_loss(fn, sched, x0, generator=torch.Generator().manual_seed(2), self_condition=True)
+    (g0, first), (g1, second) = calls
+    assert not g0 and g1  # the estimate pass runs without gradients, the trained pass with
+    assert torch.equal(first, torch.zeros_like(first))
+    used = (second != 0).any(-1)
+    assert 0.35 < used.double().mean().item() < 0.65  # about half (200 draws)
+
+
+def test_self_condition_input_starts_at_zero_and_changes_the_output_once_trained():
+    cfg = dataclasses.replace(PRESETS["tiny"], self_condition=True)
+    model = perturbed(INTERMASH, cfg)
+    x, t, cond, tmpl, pts = inputs(model, 2)
+    with torch.no_grad():
+        for lin in model.self_embed.proj:
+            lin.weight.zero_()
+            lin.bias.zero_()
+        ctx = model.encode_condition(cond, tmpl, pts)
+        base = model(x, t, ctx)
+        torch.testing.assert_close(model(x, t, ctx, torch.randn_like(x)), base, rtol=0, atol=0)
+        model.self_embed.proj[0].weight.normal_(0, 0.1, generator=torch.Generator().manual_seed(0))
+        assert (model(x, t, ctx, torch.randn_like(x)) - base).abs().max() > 1e-3
+    with pytest.raises(ValueError, match="self_condition"):
+        GraspDiT(INTERMASH, PRESETS["tiny"])(x, t, ctx, x)
