@@ -391,8 +391,12 @@ def test_other_predictions_sample_the_gaussian_like_epsilon(prediction, schedule
         a_sch, b_sch = cls(schedule), cls(other)
         a_sch.set_timesteps(steps)
         b_sch.set_timesteps(steps)
-        a = sample(exact_eps(schedule), (256, 4), a_sch, torch.Generator().manual_seed(2), dtype=torch.float64)
-        b = sample(exact_output(other), (256, 4), b_sch, torch.Generator().manual_seed(2), dtype=torch.float64)
+        a = sample(
+            exact_eps(schedule), (256, 4), a_sch, torch.Generator().manual_seed(2), dtype=torch.float64
+        )
+        b = sample(
+            exact_output(other), (256, 4), b_sch, torch.Generator().manual_seed(2), dtype=torch.float64
+        )
         torch.testing.assert_close(a, b, rtol=1e-7, atol=1e-7)
 
 
@@ -407,7 +411,9 @@ def test_min_snr_weights_equal_the_x0_error_weight():
     snr = ab / (1 - ab)
     want = torch.minimum(snr, torch.full_like(snr, 5.0)) * (wrong - x0).pow(2).mean(1)
     for prediction in ("epsilon", "v", "x0"):
-        sched = NoiseSchedule(DiffusionConfig(prediction=prediction, loss_weighting="min_snr", min_snr_gamma=5.0))
+        sched = NoiseSchedule(
+            DiffusionConfig(prediction=prediction, loss_weighting="min_snr", min_snr_gamma=5.0)
+        )
         xt = sched.q_sample(x0, t, noise)
         a = ab.reshape(-1, 1)
         eps_w = (xt - a.sqrt() * wrong) / (1 - a).sqrt()  # the noise estimate that goes with x0_hat = wrong
@@ -422,7 +428,14 @@ def test_channel_weights_average_the_squared_error():
     x0 = torch.zeros(2, 3, 2, dtype=torch.float64)
     out = torch.tensor([[[1.0, 2.0]] * 3, [[0.0, 1.0]] * 3], dtype=torch.float64)  # (2, 3, 2)
     t = torch.tensor([10, 20])
-    res = training_loss(lambda x, tt: out, sched, x0, t=t, noise=torch.zeros_like(x0), channel_weights=torch.tensor([3.0, 1.0]))
+    res = training_loss(
+        lambda x, tt: out,
+        sched,
+        x0,
+        t=t,
+        noise=torch.zeros_like(x0),
+        channel_weights=torch.tensor([3.0, 1.0]),
+    )
     # per token: (3 * 1 + 1 * 4) / 4 = 1.75 and (0 + 1) / 4 = 0.25
     torch.testing.assert_close(res.mse, torch.tensor([1.75, 0.25], dtype=torch.float64))
 
@@ -450,7 +463,9 @@ def test_normalized_guidance_moves_a_fixed_length_along_the_gradient(schedule):
     k = 0.05
     guided = Guidance(loss_fn, k, t_min=last, t_max=last, mode="normalized")
     a = sample(exact_eps(schedule), (3, 4), sch, torch.Generator().manual_seed(1), dtype=torch.float64)
-    b = sample(exact_eps(schedule), (3, 4), sch, torch.Generator().manual_seed(1), guided, dtype=torch.float64)
+    b = sample(
+        exact_eps(schedule), (3, 4), sch, torch.Generator().manual_seed(1), guided, dtype=torch.float64
+    )
     # DDIM (eta 0): only the last step is guided; it ends at x0, so the output moved by the displacement itself
     sigma = math.sqrt(1 - float(schedule.alphas_cumprod[last]))
     step = b - a

@@ -167,12 +167,8 @@ def test_ddp_two_cpu_processes_end_with_identical_weights(token_folder, tmp_path
     assert ranks[0]["weights_sha256"] == ranks[1]["weights_sha256"]
 
 
-def test_physics_loss_lowers_penetration_on_a_constructed_case():
-    """A hand pushed 1.5 cm into a box: gradient steps on its hand tokens along -grad L_phys lower the
-    penetration term by a large factor (the loss is differentiable through the InterMASH decode)."""
-    from intermash_core.geometry.sdf_grid import SdfStack, build_sdf_grid
-    from intermash_dit.physics import PhysicsConfig, PhysicsLoss
-
+def pushed_into_box():
+    """``(representation, (1, n, D) tokens, box mesh)``: an allegro grasp-like pose moved 1.4 cm into box_02."""
     from ..representation.conftest import grasp_like
 
     hand, g, objects = grasp_like("allegro", 3)
@@ -180,8 +176,16 @@ def test_physics_loss_lowers_penetration_on_a_constructed_case():
     # grasp_like turns the palm normal towards the object: move 8 cm along it, 1.4 cm into the box
     g.root_pose[0, :3, 3] += 0.08 * g.root_pose[0, :3, :3] @ hand.palm_normal.numpy()
     rep = create("representations", "intermash")
-    tok = rep.encode(hand, g, objects).tokens.double()  # (1, n, D)
-    o = objects["box_02"]
+    return rep, rep.encode(hand, g, objects).tokens.double(), objects["box_02"]
+
+
+def test_physics_loss_lowers_penetration_on_a_constructed_case():
+    """A hand pushed 1.5 cm into a box: gradient steps on its hand tokens along -grad L_phys lower the
+    penetration term by a large factor (the loss is differentiable through the InterMASH decode)."""
+    from intermash_core.geometry.sdf_grid import SdfStack, build_sdf_grid
+    from intermash_dit.physics import PhysicsConfig, PhysicsLoss
+
+    rep, tok, o = pushed_into_box()
     sdf = SdfStack.stack([build_sdf_grid(o.vertices, o.faces, resolution=32)]).to(dtype=torch.float64)
     phys = PhysicsLoss(rep, PhysicsConfig(contact=0.0, self=0.0))
     x = tok.clone().requires_grad_(True)

@@ -15,17 +15,10 @@ from intermash_dit.generator import denoiser
 from intermash_dit.geometry_metrics import decoded_hand, hand_geometry, nearest_grasp
 from intermash_dit.model import PRESETS, GraspDiT
 
-from .test_model import INTERMASH, inputs, perturbed
+from .test_dit import pushed_into_box
+from .test_model import INTERMASH, _one_thread, inputs, perturbed  # noqa: F401 (the autouse fixture)
 
 TINY_CFG = dataclasses.replace(PRESETS["tiny"], null_object=True, anchor_condition=True)
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 # -- classifier-free guidance ------------------------------------------------------------------------------
@@ -96,17 +89,10 @@ def test_anchor_condition_starts_as_the_identity_and_then_reads_its_own_anchor()
 
 
 def _planted():
-    """Encoded tokens of an allegro hand pushed 1.4 cm into box_02, and the box's SDF."""
+    """Encoded tokens of an allegro hand pushed 1.4 cm into box_02, and the box's SDF (4 rows)."""
     from intermash_core.geometry.sdf_grid import SdfStack, build_sdf_grid
 
-    from ..representation.conftest import grasp_like
-
-    hand, g, objects = grasp_like("allegro", 3)
-    g = g.select([2])  # box_02
-    g.root_pose[0, :3, 3] += 0.08 * g.root_pose[0, :3, :3] @ hand.palm_normal.numpy()
-    rep = create("representations", "intermash")
-    tok = rep.encode(hand, g, objects).tokens.double()  # (1, n, D)
-    o = objects["box_02"]
+    rep, tok, o = pushed_into_box()
     grid = build_sdf_grid(o.vertices, o.faces, resolution=32)
     return rep, tok, SdfStack.stack([grid] * 4).to(dtype=torch.float64)
 

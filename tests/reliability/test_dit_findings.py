@@ -41,6 +41,11 @@ def tokens(tmp_path_factory):
     return d
 
 
+def _train(data, out, *extra) -> list[str]:
+    """``intermash train tiny`` arguments (no held-out objects, no progress bar)."""
+    return ["train", "tiny", f"data=[{data}]", f"out={out}", "holdout=0", "progress=false", *extra]
+
+
 def _sample(ck, out, *extra):
     return main(
         [
@@ -100,16 +105,7 @@ def test_train_into_another_runs_folder_is_refused_before_anything_changes(token
     """Silent before: train on barrett tokens with out= the allegro run resumed the allegro model on barrett."""
     run = tokens / "run_a"
     before = (run / "last.ckpt").read_bytes(), (run / "model.ckpt").read_bytes()
-    args = [
-        "train",
-        "tiny",
-        f"data=[{tokens / 'tok_b'}]",
-        f"out={run}",
-        "max_steps=6",
-        "holdout=0",
-        "progress=false",
-    ]
-    assert main(args) == 2
+    assert main(_train(tokens / "tok_b", run, "max_steps=6")) == 2
     err = capsys.readouterr().err
     assert "holds another run" in err and "data_index_sha256" in err
     assert ((run / "last.ckpt").read_bytes(), (run / "model.ckpt").read_bytes()) == before
@@ -124,16 +120,7 @@ def test_an_unreadable_last_ckpt_is_an_error_naming_it(tokens, tmp_path, capsys)
     run = tmp_path / "run"
     run.mkdir()
     (run / "last.ckpt").write_text("not a checkpoint")
-    args = [
-        "train",
-        "tiny",
-        f"data=[{tokens / 'tok_a'}]",
-        f"out={run}",
-        "max_steps=2",
-        "holdout=0",
-        "progress=false",
-    ]
-    assert main(args) == 2
+    assert main(_train(tokens / "tok_a", run, "max_steps=2")) == 2
     err = capsys.readouterr().err
     assert str(run / "last.ckpt") in err and "delete it" in err
 
