@@ -112,6 +112,12 @@ def _evaluate(ck: Path, hand: str, sampling: dict, n: int, seed: int, out: Path,
     return row
 
 
+def _train_minutes(out: Path, arm: str, plan, seed: int) -> str:
+    """The wall minutes the arm's training took (its ``train.json``); "-" for a given checkpoint."""
+    f = out / plan["arms"][arm].get("from", arm) / f"s{seed}" / "train.json"
+    return f"{json.loads(f.read_text())['wall_s'] / 60:.0f}" if f.is_file() else "-"
+
+
 def report(plan, out: Path, hands, seeds) -> list[dict]:
     ref = plan.get("reference")
     rows = []
@@ -134,6 +140,8 @@ def report(plan, out: Path, hands, seeds) -> list[dict]:
                 "pen_mm": sum(p["penetration_mm_mean"] * p["n"] for p in per) / n,
                 "s_per_grasp": sum(p["s_per_grasp"] for p in per) / len(per),
                 "steps": " ".join(str(p.get("train_step")) for p in per),
+                "train_min": " ".join(_train_minutes(out, arm, plan, seed) for seed in seeds
+                                      if (out / arm / f"s{seed}" / f"{hand}.json").is_file()),
             })  # fmt: skip
     for r in rows:
         if ref and r["arm"] != ref and (ref, r["hand"]) in pooled:
@@ -197,11 +205,13 @@ def main(argv=None) -> int:
         "pen_mm",
         "s_per_grasp",
         "steps",
+        "train_min",
     ]
     print_table(
         rows,
         cols,
-        f"generator ablation ({args.minutes} min per arm and seed, dro, {args.samples} per object)",
+        f"generator ablation (at most {args.minutes} min per arm and seed: steps and minutes per row; dro, "
+        f"{args.samples} per object)",
     )
     write_json(args.json, rows, plan=str(args.plan), minutes=args.minutes, samples=args.samples)
     return 0

@@ -626,6 +626,20 @@ class _ExportCallback(_lightning().Callback):
         self._write(trainer, module)
 
 
+def _keep_csv_history(folder: Path) -> None:
+    """Lightning's CSV logger rewrites ``metrics.csv`` when a run resumes; move the earlier part aside first
+    (``metrics.part01.csv``, ``metrics.part02.csv``, ... in resume order), so no logged row is lost."""
+    import os
+
+    current = folder / "metrics.csv"
+    if not current.is_file() or int(os.environ.get("RANK", os.environ.get("LOCAL_RANK", "0"))) != 0:
+        return
+    k = 1
+    while (folder / f"metrics.part{k:02d}.csv").exists():
+        k += 1
+    current.replace(folder / f"metrics.part{k:02d}.csv")
+
+
 def train(cfg: TrainConfig, resolved=None) -> dict:
     """Run (or resume) training into ``cfg.out``; returns ``{"checkpoint", "last", "steps", "val_mse"}``."""
     L = _lightning()
@@ -692,6 +706,8 @@ def train(cfg: TrainConfig, resolved=None) -> dict:
         deterministic=False,
     )
     last = out / "last.ckpt"
+    if last.is_file():
+        _keep_csv_history(out / "logs")
     import warnings
 
     # the post-step weights are what a checkpoint of this manual-optimisation loop should hold

@@ -257,3 +257,26 @@ def test_sampling_uses_the_object_aware_ik_by_default(token_folder):
     assert a.grasps.meta["ik"] == DEFAULT_IK and b.grasps.meta["ik"] == {"penetration": 0}
     assert torch.equal(a.tokens, b.tokens)  # the same samples ...
     assert not np.allclose(a.grasps.joints, b.grasps.joints)  # ... solved differently
+
+
+def test_a_resumed_run_keeps_the_csv_rows_logged_before_it(token_folder, tmp_path):
+    """Lightning's CSV logger rewrites ``metrics.csv`` on resume; the rows of the first part are moved to
+    ``metrics.part01.csv`` instead of being lost (the run stops at step 20, then resumes to 30)."""
+    import csv
+
+    from intermash_dit.lit import TrainConfig, train
+
+    common = dict(
+        data=[str(token_folder)], preset="tiny", batch_size=8, max_steps=30, warmup_steps=2, holdout=0,
+        checkpoint_every=5, val_every=10_000, progress=False, threads=1, out=str(tmp_path / "run"),
+    )  # fmt: skip
+    assert train(TrainConfig(stop_at_step=20, **common))["steps"] == 20
+    assert train(TrainConfig(**common))["steps"] == 30
+    logs = tmp_path / "run" / "logs"
+
+    def steps(name):
+        return [int(r["step"]) for r in csv.DictReader(open(logs / name)) if r.get("train/loss")]
+
+    first, second = steps("metrics.part01.csv"), steps("metrics.csv")
+    assert first and max(first) < 20, first  # the first part's rows survived the resume
+    assert second and min(second) >= 20, second
