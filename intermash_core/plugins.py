@@ -9,7 +9,8 @@ Environment
     Comma-separated entry-point names or distribution names. When set, only those plugins load
     (an empty string loads none). Unknown names raise :class:`~intermash_core.errors.PluginError`.
 ``INTERMASH_TRACE_PLUGINS``
-    When ``1``, every hook call and its result is printed to stderr.
+    When ``1``, every hook call and its result is printed to stderr (pluggy's hook tracing): the CLI's
+    ``register_commands`` call and the registry's ``register_*`` calls, one per implementing plugin.
 """
 
 from __future__ import annotations

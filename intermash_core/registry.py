@@ -110,8 +110,7 @@ class Registry:
                     )
                 found[name] = Component(kind, name, factory, config, _p, _d, description)
 
-            kwargs = {"register": register}
-            impl.function(**{a: kwargs[a] for a in impl.argnames if a in kwargs})
+            _call_impl(self._pm, KINDS[kind], impl, register=register)
         return found
 
     def components(self, kind: str) -> dict[str, Component]:
@@ -143,7 +142,12 @@ class Registry:
             dirs: list[tuple[Path, str]] = []
             for impl in reversed(self._pm.hook.register_hand_dirs.get_hookimpls()):
                 plugin_name = self._pm.get_name(impl.plugin) or repr(impl.plugin)
-                impl.function(register=lambda p, _n=plugin_name: dirs.append((Path(p), _n)))
+                _call_impl(
+                    self._pm,
+                    "register_hand_dirs",
+                    impl,
+                    register=lambda p, _n=plugin_name: dirs.append((Path(p), _n)),
+                )
             for p in os.environ.get("INTERMASH_HAND_DIRS", "").split(os.pathsep):
                 if p.strip():
                     dirs.append((Path(p).expanduser(), "INTERMASH_HAND_DIRS"))
@@ -155,6 +159,17 @@ class Registry:
                     unique.append((d, n))
             self._hand_dirs = unique
         return self._hand_dirs
+
+
+def _call_impl(pm, hook_name: str, impl, **kwargs) -> None:
+    """Call one plugin's implementation of ``hook_name`` through pluggy's hook call path.
+
+    The registry calls each plugin's implementation on its own (with a ``register`` callback bound to that
+    plugin); going through :meth:`pluggy.PluginManager.subset_hook_caller`, not ``impl.function``, keeps the
+    call visible to pluggy's hook-call monitoring, so ``INTERMASH_TRACE_PLUGINS=1`` traces it.
+    """
+    others = [p for p in pm.get_plugins() if p is not impl.plugin]
+    pm.subset_hook_caller(hook_name, remove_plugins=others)(**kwargs)
 
 
 _lock = threading.Lock()

@@ -89,12 +89,27 @@ def test_env_filter_limits_plugins(fresh_registry, monkeypatch):
 
 
 def test_trace_switch_prints_hook_calls(fresh_registry, monkeypatch, capsys):
+    """``INTERMASH_TRACE_PLUGINS=1`` traces the hook calls the registry and the CLI really make.
+
+    ``intermash plugins`` builds the parser (``register_commands``) and collects every kind (each
+    ``register_*`` hook, the hands plugin's through ``register_hand_dirs``); the registry calls each plugin's
+    implementation on its own, and each of those calls must reach the trace.
+    """
     monkeypatch.setenv("INTERMASH_TRACE_PLUGINS", "1")
+    from intermash_core.cli import main
     from intermash_core.plugins import reset_plugin_manager
+    from intermash_core.registry import KINDS
 
     reset_plugin_manager()
-    get_plugin_manager().hook.register_hand_dirs(register=lambda p: None)
-    assert "register_hand_dirs" in capsys.readouterr().err
+    assert main(["plugins", "--json"]) == 0
+    err = capsys.readouterr().err
+    pm = get_plugin_manager()
+    for hook_name in [*KINDS.values(), "register_hand_dirs", "register_commands"]:
+        calls = err.count(f"{hook_name} [hook]")
+        impls = len(getattr(pm.hook, hook_name).get_hookimpls())
+        expected = 1 if hook_name == "register_commands" else impls  # one call, or one per plugin
+        assert impls and calls == expected, f"{hook_name}: {calls} traced calls, expected {expected}\n{err}"
+        assert f"finish {hook_name} -->" in err, err
 
 
 def test_core_import_is_light():
