@@ -38,8 +38,11 @@ def closing_targets(
 
     The closing direction of a joint is derived, for any hand, from its axis ``a`` (world, at ``q``), its
     link direction ``l`` (joint -> its finger's tip) and the object centre (the origin): increasing the joint
-    closes when ``(a x l) . (-p_joint) >= 0``. Joints outside the fingers (wrist, virtual) and spread joints
-    (axis within ``spread_alignment`` of the palm normal) keep their value.
+    closes when ``(a x l) . (-p_joint) >= 0``. Joints outside the fingers (wrist, virtual) and mimic joints keep
+    their value (mimic joints then follow their sources), and so do spread joints, by ``grasp.closing_rule``:
+    ``motion`` (the built-in spec) keeps a joint whose tip moves nearly tangentially to the object
+    (``|cos(a x l, -p_joint)| < motion_alignment``); ``palm_axis`` (the default when the spec names no rule) keeps
+    a joint whose axis is within ``spread_alignment`` of the palm normal.
 
     Returns ``(outer (J,), inner (J,), sign (J,))`` with sign 0 for kept joints.
     """
