@@ -1,4 +1,6 @@
-"""The ``intermash`` command line: thin parsing and dispatch; the only place that prints and exits.
+"""The ``intermash`` command line: thin parsing and dispatch; the core's only module that prints, and where
+errors become exit codes (plugins' command handlers print their own commands' output; docs/architecture.md,
+"Printing and exiting").
 
 Exit codes: 0 ok, 2 usage or config error, 1 failure.
 """

@@ -324,6 +324,10 @@ def _evaluate(
     return res
 
 
+def _silent(message: str) -> None:
+    """The default progress callback: library code does not print (the CLI passes one that does)."""
+
+
 def _slug(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
 
@@ -332,7 +336,7 @@ def run_experiment(
     name: str,
     preset_name: str,
     out: Path,
-    progress=print,
+    progress=None,
     tokens: Path | None = None,
     ik: dict | None = None,
 ) -> list[dict]:
@@ -341,9 +345,13 @@ def run_experiment(
     ``tokens``: a token folder shared between experiments (each hand and representation encoded once, keyed by
     what it is made from); default ``out/tokens``. ``ik``: patch-IK options for sampling, passed to
     ``intermash sample --ik`` (merged there over its defaults; ``{"penetration": 0}``: the plain fit, as the
-    designs run before 2026-12-18 used).
+    designs run before 2026-12-18 used). ``progress(message)`` hears a line per arm and step (``intermash
+    experiment`` prints them); default: silent.
     """
     from intermash_core.dataset import default_dataset, open_dataset
+
+    if progress is None:
+        progress = _silent
 
     if name not in EXPERIMENTS:
         raise UnknownComponentError("experiment", name, list(EXPERIMENTS))

@@ -55,6 +55,10 @@ class QuickstartConfig:
     seed: int = 0
 
 
+def _silent(message: str) -> None:
+    """The default progress callback: library code does not print (the CLI passes one that does)."""
+
+
 def _subset(dataset, hand: str, n: int, path: Path) -> Path:
     from intermash_core import save_grasps
 
@@ -199,9 +203,15 @@ def _report(cfg: QuickstartConfig, out: Path, report: dict) -> None:
     atomic_write_text(out / "report.html", page)
 
 
-def run_quickstart(cfg: QuickstartConfig, progress=print) -> dict:
-    """Run every stage; returns the report (also ``out/report.json``, ``report.md``, ``report.html``)."""
+def run_quickstart(cfg: QuickstartConfig, progress=None) -> dict:
+    """Run every stage; returns the report (also ``out/report.json``, ``report.md``, ``report.html``).
+
+    ``progress(message)`` hears a line per stage (``intermash quickstart`` prints them); default: silent.
+    """
     from intermash_core.config import save_resolved
+
+    if progress is None:
+        progress = _silent
 
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
