@@ -9,19 +9,55 @@ from intermash_core import create, load_grasps, save_grasps
 from intermash_core.cli import main
 
 
+def _away_from_template(hand, g, seed):
+    """``g`` with its joints halfway between the template pose (where IK starts) and random joints within the
+    limits (seeded), so that a solver which never moves the joints cannot pass."""
+    from intermash_core import GraspBatch
+
+    q = 0.5 * hand.random_q(len(g), generator=torch.Generator().manual_seed(seed)).numpy() + 0.5 * g.joints
+    return GraspBatch(g.hand, g.joint_names, g.object_ids, g.object_scales, g.root_pose, q, meta=g.meta)
+
+
+def _surface_error(hand, joints, root_pose, g):
+    """(B, P) distance of each of 2048 fixed hand-surface samples at (joints, root_pose) to the same sample on
+    the hand of the grasps ``g`` (float64 forward kinematics of the hand; no IK or representation code)."""
+    s = hand.surface_samples(2048, seed=5)
+    got = hand.surface_points(torch.as_tensor(joints), s, torch.as_tensor(root_pose)).numpy()
+    want = hand.surface_points(torch.as_tensor(g.joints), s, torch.as_tensor(g.root_pose)).numpy()
+    return np.linalg.norm(got - want, axis=-1)
+
+
 def test_ik_recovers_encoded_grasps():
+    """Targets whose joints are away from the template: the default patch fit recovers the hand itself.
+
+    Measured (allegro, 4 grasps, seed 1, default 90 iterations): the same hand-surface sample of the solved and
+    the true hand are 0.8-1.2 mm apart on average (95th percentile 2.1-2.6 mm), the mean joint error falls from
+    0.14-0.32 rad at the start (the template) to 0.03-0.06 rad, the root is within 0.5-0.8 mm and the residual is
+    5.2-5.3 mm (the decoded patches' own error). With the patch-fit loss switched off the hand stays at the
+    template: 11-17 mm mean surface error.
+    """
     from intermash_ik.ik import IKConfig, PatchIK
     from tests.representation.conftest import grasp_like
 
     hand, g, objects = grasp_like("allegro", 4)
+    g = _away_from_template(hand, g, seed=1)
+    err_start = np.abs(hand.template_q.numpy() - g.joints).mean(1)
+    assert (err_start > 0.1).all(), err_start  # the start is not the answer
     rep = create("representations", "intermash")
     enc = rep.encode(hand, g, objects)
+    assert not enc.failed
     ik = PatchIK(create("hands", "allegro", {"dtype": "float32"}), rep, IKConfig())
     res = ik.solve(enc.tokens)
-    assert res.success.all() and res.residual_m.mean() < 0.012, res.residual_m
-    assert np.abs(res.joints - g.joints).mean() < 0.25
+    assert res.success.all() and (res.residual_m < 0.008).all(), res.residual_m
+    d = _surface_error(hand, res.joints, res.root_pose, g)
+    assert (d.mean(1) < 0.0025).all() and (np.percentile(d, 95, axis=1) < 0.005).all(), (
+        d.mean(1),
+        np.percentile(d, 95, axis=1),
+    )
+    err = np.abs(res.joints - g.joints).mean(1)
+    assert (err < 0.1).all() and (err < 0.5 * err_start).all(), (err_start, err)
     # the root is found from the closed-form start (the hands were placed anywhere around the objects)
-    assert np.linalg.norm(res.root_pose[:, :3, 3] - g.root_pose[:, :3, 3], axis=1).max() < 0.03
+    assert np.linalg.norm(res.root_pose[:, :3, 3] - g.root_pose[:, :3, 3], axis=1).max() < 0.002
 
 
 def test_global_ik_lowers_the_fitting_error():
@@ -73,9 +109,17 @@ def test_ik_respects_limits_and_mimic_joints():
 
 
 def test_ik_cli(tmp_path):
+    """``intermash encode`` then ``intermash ik`` on grasps away from the template pose: the written hands are the
+    source hands (surface error measured with the hand's own forward kinematics) and the reported residual is the
+    decoding error, not merely under the 0.1 m success threshold.
+
+    Measured (allegro, 3 grasps, seed 2): residual 5.2-5.3 mm, mean surface error 1.0-1.1 mm, mean joint error
+    0.05-0.09 rad (0.23-0.25 rad at the template).
+    """
     from tests.representation.conftest import grasp_like
 
-    _, g, _ = grasp_like("allegro", 3)
+    hand, g, _ = grasp_like("allegro", 3)
+    g = _away_from_template(hand, g, seed=2)
     save_grasps(tmp_path / "g.grasps.safetensors", g)
     assert (
         main(["encode", "--data", str(tmp_path / "g.grasps.safetensors"), "--out", str(tmp_path / "tok")])
@@ -84,6 +128,13 @@ def test_ik_cli(tmp_path):
     assert main(["ik", str(tmp_path / "tok"), "--out", str(tmp_path / "ik.grasps.safetensors")]) == 0
     out = load_grasps(tmp_path / "ik.grasps.safetensors")
     assert len(out) == 3 and out.extras["ik_success"].all() and out.hand == "allegro"
+    assert list(out.object_ids) == list(g.object_ids)
+    r = out.extras["ik_residual_m"]
+    assert (r < 0.008).all(), r
+    d = _surface_error(hand, out.joints, out.root_pose, g)
+    assert (d.mean(1) < 0.0025).all(), d.mean(1)
+    err, err_start = np.abs(out.joints - g.joints).mean(1), np.abs(hand.template_q.numpy() - g.joints).mean(1)
+    assert (err < 0.5 * err_start).all(), (err_start, err)
 
 
 def test_the_object_aware_phase_pulls_a_penetrating_hand_out():
