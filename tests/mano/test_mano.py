@@ -281,3 +281,49 @@ def test_capabilities(model_files):
     assert h.capabilities == frozenset({"vertices"})
     with pytest.raises(UsageError, match="hand 'mano' does not provide 'description'.*the SAPIEN scene"):
         h.require("description", "the SAPIEN scene")
+
+
+def _reference_mano(m: dict, pose: np.ndarray, betas: np.ndarray, pose_blend: bool = True) -> np.ndarray:
+    """MANO's forward pass written out in numpy from the raw model arrays, independent of the plugin: scipy's
+    rotation vectors, shape and pose blend shapes (``posedirs`` times the ``lrotmin`` feature: R_k - I of joints
+    1-15, row-major), the regressed joints, the kinematic tree of ``kintree_table`` and linear blend skinning;
+    the wrist joint is moved to the origin, as the plugin's base frame has it. ``pose`` (45,), ``betas`` (S,)."""
+    from scipy.spatial.transform import Rotation
+
+    S = len(betas)
+    v_shaped = m["v_template"] + m["shapedirs"][:, :, :S] @ betas
+    J = m["J_regressor"] @ v_shaped  # (16, 3)
+    R = np.concatenate([np.eye(3)[None], Rotation.from_rotvec(pose.reshape(15, 3)).as_matrix()])  # (16, 3, 3)
+    feat = (R[1:] - np.eye(3)).reshape(-1)  # (135,)
+    v_posed = v_shaped + (np.einsum("vck,k->vc", m["posedirs"], feat) if pose_blend else 0.0)
+    parent = m["kintree_table"][0].astype(np.int64)
+    G = np.zeros((16, 4, 4))
+    for k in range(16):
+        local = np.eye(4)
+        local[:3, :3] = R[k]
+        local[:3, 3] = J[k] - (J[parent[k]] if k > 0 else 0.0)
+        G[k] = local if k == 0 else G[parent[k]] @ local
+    A = G.copy()
+    A[:, :3, 3] -= np.einsum("kij,kj->ki", G[:, :3, :3], J)  # transforms of the rest-pose vertices
+    T = np.einsum("vk,kij->vij", m["weights"], A)
+    return np.einsum("vij,vj->vi", T[:, :3, :3], v_posed) + T[:, :3, 3] - J[0]
+
+
+def test_posed_vertices_match_a_numpy_mano_with_pose_blend_shapes(model_files):
+    """At non-zero poses the pose-corrective offsets matter: the plugin's vertices equal a numpy MANO written
+    from the raw arrays (float64, 1e-10 m), while the same numpy MANO without the pose blend shapes is off by
+    up to 1.2-1.3 mm on this model (its ``posedirs`` have std 0.1 mm), far above the tolerance (the plugin
+    measured 1e-16 m from it)."""
+    from intermash_mano.embodiment import ManoHand
+
+    m, pkl, _ = model_files
+    betas = np.array([0.4, -0.3, 0.2])
+    h = ManoHand.from_model_file(pkl, betas=betas.tolist(), dtype="float64")
+    q = h.random_q(3, generator=torch.Generator().manual_seed(4))
+    assert float(q.abs().mean()) > 0.1  # a real pose, not the rest pose
+    got = h.vertices(q).numpy()
+    for i in range(3):
+        want = _reference_mano(m, q[i].numpy(), betas)
+        np.testing.assert_allclose(got[i], want, rtol=0, atol=1e-10, err_msg=f"pose {i}")
+        offset = np.abs(want - _reference_mano(m, q[i].numpy(), betas, pose_blend=False)).max()
+        assert offset > 5e-4, offset  # the pose blend shapes are what this test checks
