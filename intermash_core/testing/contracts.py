@@ -389,9 +389,14 @@ class RepresentationContract:
     ``round_trip_tol_m`` is the allowed mean L1 Chamfer (m, sum of both directions) between the decoded
     hand points and the ground-truth hand surface. ``precision_tol_m`` is the allowed largest difference (m)
     between the points decoded from the same tokens in float32 and in float64, and between CUDA and the CPU.
+    ``max_failed_fraction`` is the largest fraction of the (well-formed) inputs ``encode`` may report in
+    ``EncodedTokens.failed``; the round trip checks every other grasp, so a representation cannot pass it by
+    reporting grasps failed.
     """
 
     round_trip_tol_m = 0.01
+    #: fraction of the well-formed inputs of :meth:`make_inputs` that encode may report failed (0: none)
+    max_failed_fraction = 0.0
     #: float32 vs float64 and CUDA vs CPU decode agreement (m, largest difference of any decoded point)
     precision_tol_m = 1e-5
 
@@ -434,6 +439,24 @@ class RepresentationContract:
         assert enc.tokens.shape == (len(grasps), rep.layout.n_tokens, rep.layout.dim)
         assert torch.isfinite(enc.tokens).all() and enc.loss.shape == (len(grasps),)
 
+    def _allowed_failures(self, n: int) -> int:
+        import math
+
+        return math.floor(self.max_failed_fraction * n + 1e-9)
+
+    def test_well_formed_grasps_are_not_reported_failed(self, encoded):
+        """The inputs are well-formed grasps: ``encode`` reports at most ``max_failed_fraction`` of them in
+        ``failed``, each at most once, by its index among the inputs."""
+        rep, hand, grasps, objects, enc = encoded
+        idx = [i for i, _ in enc.failed]
+        assert len(set(idx)) == len(idx), f"a grasp is reported failed twice: {enc.failed}"
+        assert all(0 <= i < len(grasps) for i in idx), f"failed indices out of range: {enc.failed}"
+        allowed = self._allowed_failures(len(grasps))
+        assert len(idx) <= allowed, (
+            f"{len(idx)} of {len(grasps)} well-formed grasps reported failed (at most {allowed} allowed, "
+            f"max_failed_fraction={self.max_failed_fraction}): {enc.failed}"
+        )
+
     def test_round_trip(self, encoded):
         import torch
 
@@ -441,6 +464,7 @@ class RepresentationContract:
         dec = rep.decode(enc.tokens, resolution=64, hand=hand)
         truth = self.hand_truth(hand, grasps).to(dec.hand_points)
         failed = {i for i, _ in enc.failed}
+        checked = 0
         for i in range(len(grasps)):
             if i in failed:
                 continue
@@ -448,6 +472,10 @@ class RepresentationContract:
             d = torch.cdist(pts, truth[i])
             cd = d.min(1).values.mean() + d.min(0).values.mean()
             assert cd.item() < self.round_trip_tol_m, f"grasp {i}: L1 Chamfer {cd.item():.4f} m"
+            checked += 1
+        # the skipped (failed) grasps are not a way around the check
+        need = len(grasps) - self._allowed_failures(len(grasps))
+        assert checked >= max(need, 1), f"the round trip checked {checked} of {len(grasps)} grasps"
 
     def test_deterministic(self, encoded):
         import torch
