@@ -648,7 +648,9 @@ class EvaluatorContract:
 
     Provide :meth:`make_evaluator` and :meth:`make_inputs` returning ``(hand, grasps, objects)``: grasps that
     cannot hold their object (e.g. the hand 8-10 cm away from it), which every evaluator must evaluate without
-    error and report as failures.
+    error and report as failures; and :meth:`make_holding_inputs`, grasps known to hold their object (e.g.
+    accepted grasps of a shipped dataset, checked with the same protocol), which it must report as successes, so
+    an evaluator that always answers "fail" cannot pass.
     """
 
     def make_evaluator(self):
@@ -656,6 +658,24 @@ class EvaluatorContract:
 
     def make_inputs(self):
         raise NotImplementedError
+
+    def make_holding_inputs(self):
+        raise NotImplementedError(
+            "EvaluatorContract needs make_holding_inputs() -> (hand, grasps, objects): grasps known to hold"
+        )
+
+    def test_grasps_known_to_hold_pass(self, tmp_path):
+        import json
+
+        ev = self.make_evaluator()
+        hand, grasps, objects = self.make_holding_inputs()
+        assert len(grasps) > 0
+        rep = ev.evaluate(hand, grasps, objects, out_dir=str(tmp_path))
+        got = [(r.index, r.success, r.error) for r in rep.results]
+        assert got == [(i, True, None) for i in range(len(grasps))], f"grasps known to hold: {got}"
+        assert rep.summary.n == len(grasps) and rep.summary.success_rate == 1 and rep.summary.errors == 0
+        rows = [json.loads(line) for line in (tmp_path / "results.jsonl").read_text().splitlines() if line]
+        assert sorted((r["index"], r["success"]) for r in rows) == [(i, True) for i in range(len(grasps))]
 
     def test_results_per_grasp_and_summary(self, tmp_path):
         ev = self.make_evaluator()

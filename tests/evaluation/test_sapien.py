@@ -96,3 +96,20 @@ class TestSapienContract(EvaluatorContract):
         q = np.tile(hand.template_q.numpy(), (3, 1))
         g = GraspBatch("allegro", hand.joint_names, ["sphere_00"] * 3, np.ones(3), pose, q)
         return hand, g, objects
+
+    def make_holding_inputs(self):
+        """The first accepted grasp of a box, a sphere and a cylinder in the shipped dataset (allegro, built-in
+        primitives): the dataset kept only grasps that passed this protocol (its recheck: success_after 1.0)."""
+        from pathlib import Path
+
+        from intermash_core import load_grasps
+        from intermash_core.interfaces import resolve_object_set
+
+        src = (
+            Path(__file__).resolve().parents[2] / "data/intermash-synth-v1/allegro/grasps.grasps.safetensors"
+        )
+        g = load_grasps(src)
+        ids = list(g.object_ids)
+        g = g.select(np.array([ids.index(o) for o in ("box_00", "sphere_00", "cylinder_00")]))
+        assert g.meta["objects"]["set"] == "primitives"
+        return create("hands", "allegro", {"dtype": "float64"}), g, resolve_object_set(None, g.meta)
