@@ -233,14 +233,38 @@ def test_sample_cli_errors_name_the_problem(token_folder, tmp_path, capsys):
 
 
 def test_sampling_a_hand_never_trained_on_is_zero_shot(token_folder):
+    """A hand the checkpoint never saw (barrett; trained on allegro) is sampled zero-shot from its own template
+    tokens: equal to barrett's template tokens from a fresh representation, and decoding onto barrett's own
+    template surface (canonical frame), which another hand's template does not.
+
+    Measured: decoded points 2.0 mm from barrett's surface on average (95th percentile 3.8 mm); the template
+    tokens of other hands decoded there: 35 mm (allegro), 21 mm (shadow), 12 mm (human) on average.
+    """
     from intermash_dit.pipeline import hand_template
+    from intermash_mash.patches import decode_patches, patch_grid
 
     gen = _generator(token_folder)
-    tpl, zs = hand_template(gen, create("hands", "barrett", {"dtype": "float64"}))
+    barrett = create("hands", "barrett", {"dtype": "float64"})
+    tpl, zs = hand_template(gen, barrett)
     assert zs and tpl.shape == gen.templates["allegro"].shape
     _, zs_allegro = hand_template(gen, create("hands", "allegro", {"dtype": "float64"}))
     assert not zs_allegro
-    assert not np.allclose(tpl.numpy(), gen.templates["allegro"].numpy())
+    rep = create("representations", "intermash")
+    own = rep.template_tokens(barrett)
+    torch.testing.assert_close(tpl.double(), own, rtol=0, atol=1e-6)  # barrett's own template (float32)
+
+    c, _, _ = rep.correspondence(barrett)
+    T = torch.as_tensor(c.canonical)[None]
+    surface = barrett.surface_points(barrett.template_q[None], barrett.surface_samples(8192, seed=5), T)[0]
+    u, phi = patch_grid(16, dtype=torch.float64)
+
+    def to_barrett(t):  # (n, Dt) template tokens -> each decoded point's distance to barrett's surface
+        pts = decode_patches(t.double(), rep.anchors, u, phi, rep.spec).reshape(-1, 3)
+        return torch.cdist(pts, surface).min(1).values
+
+    d = to_barrett(tpl)
+    assert d.mean() < 0.003 and d.quantile(0.95) < 0.006, (d.mean(), d.quantile(0.95))
+    assert to_barrett(gen.templates["allegro"]).mean() > 0.01  # the check tells the hands apart
 
 
 def test_sampling_uses_the_object_aware_ik_by_default(token_folder):
