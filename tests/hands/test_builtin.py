@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -149,3 +150,39 @@ def test_derived_annotations_are_sane():
         cc = h.contact_candidates(q)[0]
         assert ((cc - centre) @ h.palm_normal).mean() > -0.01, name
     assert "forearm" not in hand("shadow").representation_links
+
+
+BUILTIN_HANDS = sorted(
+    p.parent.name for p in (Path(__file__).resolve().parents[2] / "hands").glob("*/hand.yaml")
+)
+
+
+@pytest.mark.parametrize("name", BUILTIN_HANDS)
+def test_contact_candidates_lie_on_their_hands_surface(name):
+    """Posed by forward kinematics (the template and two seeded random poses), every contact candidate lies on
+    the hand's posed link meshes: the exact trimesh distance to the union of the visual meshes and to the union
+    of the collision meshes, each link's mesh moved by that link's pose, is under 1 mm.
+
+    Measured: at most 7.5e-4 mm (the manifest's 1e-6 m rounding) for every built-in hand. Candidates posed by
+    the previous link in link order: up to 51 mm off (allegro 51 mm, barrett 47 mm, shadow 37 mm, human 42 mm).
+    """
+    import trimesh
+
+    h = hand(name)
+    q = torch.cat([h.template_q[None], h.random_q(2, generator=torch.Generator().manual_seed(0))])
+    T = h.link_poses(q).numpy()
+    cc = h.contact_candidates(q).numpy()  # (3, C, 3)
+    assert cc.shape[1] > 0
+    for kind, meshes in (("visual", h.surface_meshes), ("collision", h.collision_meshes)):
+        for b in range(len(q)):
+            parts = []
+            for ln, m in meshes.items():
+                for piece in m if isinstance(m, (list, tuple)) else [m]:
+                    piece = piece.copy()
+                    piece.apply_transform(T[b, h.link_index(ln)])
+                    parts.append(piece)
+            _, d, _ = trimesh.proximity.closest_point(trimesh.util.concatenate(parts), cc[b])
+            assert d.max() < 0.001, (
+                f"{name}, pose {b}, {kind} meshes: a contact candidate is {d.max() * 1000:.1f} mm off the surface "
+                f"(candidate {int(d.argmax())})"
+            )
