@@ -42,6 +42,7 @@ class VAEConfig:
     unit: float = 0.05  # m: patch coordinates are divided by this
     batch_size: int = 256
     device: str = "cpu"
+    dtype: str = "float32"  # the network's precision for encode and decode: "float32" or "float64"
     seed: int = 0
 
 
@@ -63,6 +64,10 @@ class VAERepresentation(Representation):
         from intermash_core import create
 
         self.cfg = cfg = cfg or VAEConfig()
+        dtypes = {"float32": torch.float32, "float64": torch.float64}
+        if cfg.dtype not in dtypes:
+            raise ConfigError(f"representation 'vae': dtype must be float32 or float64, got {cfg.dtype!r}")
+        self.dtype = dtypes[cfg.dtype]
         # the patches are InterMASH's (anchors, correspondence, object patches), through the registry
         self.patches = create(
             "representations",
@@ -86,7 +91,7 @@ class VAERepresentation(Representation):
                 )
             # a fixed codec: its weights never train through the representation (decoded points stay
             # differentiable in the tokens, and carry no autograd graph when the tokens need none)
-            self.net.to(cfg.device).requires_grad_(False)
+            self.net.to(device=cfg.device, dtype=self.dtype).requires_grad_(False)
         z = cfg.latent
         self._layout = TokenLayout(
             cfg.n_anchors,
@@ -121,7 +126,7 @@ class VAERepresentation(Representation):
         return torch.einsum("nij,...nkj->...nki", R, loc * self.cfg.unit) + a[:, None]
 
     def _encode_sets(self, loc: torch.Tensor) -> torch.Tensor:
-        flat = loc.reshape(-1, *loc.shape[-2:]).float().to(self.cfg.device)
+        flat = loc.reshape(-1, *loc.shape[-2:]).to(device=self.cfg.device, dtype=self.dtype)
         with torch.no_grad():
             mu = torch.cat([self.net.encode(c)[0] for c in flat.split(self.cfg.batch_size * 16)])
         return mu.reshape(*loc.shape[:-2], -1).double().cpu()
@@ -167,8 +172,9 @@ class VAERepresentation(Representation):
         self._require()
         z = self.cfg.latent
         # differentiable in the tokens (a generator's physics loss decodes its predictions)
-        hl = self.net.decode(tokens[..., :z].float().to(self.cfg.device)).to(tokens)  # (N, n, K, 3)
-        ol = self.net.decode(tokens[..., z:].float().to(self.cfg.device)).to(tokens)
+        dev, dt = self.cfg.device, self.dtype  # the network runs in the configured dtype
+        hl = self.net.decode(tokens[..., :z].to(device=dev, dtype=dt)).to(tokens)  # (N, n, K, 3)
+        ol = self.net.decode(tokens[..., z:].to(device=dev, dtype=dt)).to(tokens)
         hp, op = self.to_world(hl), self.to_world(ol)
         valid = torch.ones(hp.shape[:-1], dtype=torch.bool, device=tokens.device)
         return DecodedGeometry(hp, valid, op, valid.clone(), None)
