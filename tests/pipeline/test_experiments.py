@@ -14,17 +14,15 @@ pytestmark = pytest.mark.skipif(
 )
 
 
+# each design trains, samples and simulates (about 3 minutes on 2 cores for the smallest): `slow`, so the default
+# suite leaves them out (the quickstart test covers the pipeline once) and `pytest -m slow` or `make test-all`
+# runs them
+@pytest.mark.slow
 @pytest.mark.sapien
 @pytest.mark.parametrize(
     "name", ["single-hand", "cross-embodiment", "human-prior", "representation", "components", "zero-shot"]
 )
-def test_tiny_preset_runs_and_writes_its_table(name, tmp_path, request):
-    if not request.config.getoption("-m") == "slow or not slow":
-        # each design trains, samples and simulates (about 3 minutes on 2 cores for the smallest); the default
-        # suite covers that pipeline once through the quickstart test
-        pytest.skip(
-            "`make test-all` runs the six designs (the quickstart test covers the pipeline by default)"
-        )
+def test_tiny_preset_runs_and_writes_its_table(name, tmp_path):
     from intermash_dit.pipeline import DEFAULT_IK
     from intermash_pipeline.experiments import EXPERIMENTS, PRESETS, _slug, run_experiment
 
@@ -43,7 +41,8 @@ def test_tiny_preset_runs_and_writes_its_table(name, tmp_path, request):
         assert r["grasps"] == p.samples * p.test_objects
         ev = json.loads((tmp_path / "arms" / _slug(r["arm"]) / "eval" / f"{r['hand']}.json").read_text())
         assert ev["eval"]["success_rate"] == r["success"] and ev["grasps"] == r["grasps"]
-        assert r["ik"] == DEFAULT_IK  # the options the samples were solved with, as `intermash sample` reports them
+        # the options the samples were solved with, as `intermash sample` reports them
+        assert r["ik"] == DEFAULT_IK
     # a rerun resumes: nothing is trained or sampled again, the same table comes back
     again = run_experiment(name, "tiny", tmp_path, progress=lambda m: None)
     assert again == rows
