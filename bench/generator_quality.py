@@ -32,7 +32,8 @@ For each hand, ``--samples`` grasps per test object of the ``primitives`` set (1
   test object: what a generator that returns the grasps of the closest training object would reach;
 * ``synth``: the optimisation synthesizer (``intermash data synth``, the hand's recipe in
   ``data/recipes/intermash-synth-v1``) with its iterations cut so that it spends the trained generator's seconds
-  per grasp (measured in this run).
+  per grasp (measured in this run): a 20-iteration calibration run at the row's own batch gives the seconds per
+  iteration (calibrating at 2 per object, as before 2026-12-20, left the row about half the generator's time).
 
 Every row is written to ``OUT/<hand>/<row>.json`` when done (a rerun skips finished rows), the table to
 ``OUT/table.md`` and ``OUT/table.json``.
@@ -344,9 +345,10 @@ def main(argv=None) -> int:
                                 "the synth row needs the trained row first (its seconds per grasp)"
                             )
                         per_grasp = json.loads(trained.read_text())["s_per_grasp"]
-                    # calibrate: seconds per candidate-iteration of this hand, from a 20-iteration run
+                    # calibrate: seconds per candidate-iteration of this hand, from a 20-iteration run at the
+                    # row's own batch (a smaller batch costs more per grasp, and gave the row half the budget)
                     cal = args.out / hand / "synth_calibration"
-                    _, s20 = _synth_row(hand, 2, 20, cal, 0, args.seed + 1)
+                    _, s20 = _synth_row(hand, args.samples, 20, cal, args.workers, args.seed + 1)
                     iters = max(1, int(round(20 * per_grasp / s20)))
                     s, spg = _synth_row(hand, args.samples, iters, d, args.workers, args.seed)
                     row = f"synth ({iters} it.)"
