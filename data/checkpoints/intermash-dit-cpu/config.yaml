@@ -1,18 +1,23 @@
 data:
 - runs/tok/intermash/allegro
 - runs/tok/intermash/barrett
+- runs/tok/intermash/human
 - runs/tok/intermash/shadow
 ratios: []
-out: runs/train/cpu3
+out: runs/train/v1
 seed: 0
 preset: cpu
-model: {}
+model:
+  null_object: true
+  anchor_condition: true
 diffusion:
   num_train_timesteps: 1000
-  beta_schedule: linear
+  beta_schedule: cosine
   beta_start: 0.0001
   beta_end: 0.02
-  prediction: epsilon
+  prediction: v
+  loss_weighting: min_snr
+  min_snr_gamma: 5.0
   clip_x0: null
 sampling:
   sampler: ddim
@@ -22,12 +27,20 @@ sampling:
   guidance_scale: 1.0
   guidance_t_min: 0
   guidance_t_max: 400
+  guidance_mode: posterior
+  guidance_grad: x0
+  cfg_scale: 1.0
+  guidance_weights: {}
 batch_size: 64
-max_steps: 2400
-max_minutes: 60.0
+max_steps: 6000
+max_minutes: 0.0
 stop_at_step: 0
 keep_steps:
-- 800
+- 1500
+- 3000
+- 4500
+- 5500
+- 6000
 lr: 0.001
 muon_lr: 0.02
 muon: true
@@ -35,11 +48,19 @@ weight_decay: 0.01
 warmup_steps: 100
 grad_clip: 1.0
 ema_decay: 0.999
+cond_dropout: 0.1
+group_weights: {}
+normalization: channel
+geometry_weight: 0.0
+geometry_t_max: 1000
+geometry_points: 8
+geometry_scale: 0.01
 physics_train: false
 physics_weight: 0.1
 physics_t_max: 400
 physics:
   penetration: 1.0
+  penetration_mean: 0.0
   contact: 1.0
   self: 1.0
   resolution: 16
@@ -49,6 +70,7 @@ physics:
   sdf_resolution: 32
 guidance_physics:
   penetration: 1.0
+  penetration_mean: 0.0
   contact: 1.0
   self: 1.0
   resolution: 16
@@ -57,8 +79,15 @@ guidance_physics:
   self_separation: 0.04
   sdf_resolution: 32
 holdout: 10
-val_every: 200
-checkpoint_every: 200
+val_every: 500
+val_geometry: true
+val_t:
+- 200
+- 500
+- 800
+val_sample_steps: 8
+select: val/sample/nearest_mm
+checkpoint_every: 250
 init_from: ''
 accelerator: auto
 devices: 1
