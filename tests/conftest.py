@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import tempfile
 from pathlib import Path
 
@@ -20,6 +21,11 @@ os.environ.setdefault("INTERMASH_CACHE_DIR", str(REPO / ".cache" / "intermash"))
 os.environ.setdefault("MPLCONFIGDIR", str(REPO / ".cache" / "matplotlib"))
 os.environ.setdefault("TORCHINDUCTOR_CACHE_DIR", str(REPO / ".cache" / "torchinductor"))
 os.environ.setdefault("XDG_CACHE_HOME", str(REPO / ".cache" / "xdg"))
+# A test run started in the background of a non-interactive shell (`nohup make test &`, some CI runners) inherits
+# SIGINT ignored, and so would every process a test starts: the Ctrl-C tests would see no interrupt. A Python
+# handler is reset to the default on exec, so installing one here gives the test's children a working Ctrl-C.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 if os.environ.get("PYTEST_XDIST_WORKER"):
     # `make test` runs two test processes on two cores: one torch/OpenMP thread each (their subprocesses inherit it)
     for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
