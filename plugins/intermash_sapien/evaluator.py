@@ -6,7 +6,6 @@ import contextlib
 import dataclasses
 import hashlib
 import multiprocessing as mp
-import os
 from collections.abc import Callable, Mapping
 from multiprocessing import resource_tracker
 from multiprocessing.connection import wait
@@ -23,9 +22,6 @@ from .run_folder import evaluate_run, grasps_hash, run_identity
 from .spec import load_spec, spec_hash
 
 __all__ = ["SapienConfig", "SapienEvaluator", "inputs_hash"]
-
-#: fault injection for tests: a worker evaluating this grasp index exits abruptly (simulates a crash)
-CRASH_ENV = "INTERMASH_EVAL_CRASH_INDEX"
 
 
 @dataclasses.dataclass
@@ -65,8 +61,6 @@ class _Evaluation:
 
         from .protocols import run_grasp
 
-        if os.environ.get(CRASH_ENV) == str(index):
-            os._exit(3)
         try:
             parts, v, f = self.objects[oid]
             key = (oid, float(scale))

@@ -56,12 +56,35 @@ def test_same_inputs_same_summary_across_worker_counts(dgn_subset, tmp_path):
     assert json.dumps(a.results_json(), sort_keys=True) == json.dumps(b.results_json(), sort_keys=True)
 
 
-def test_a_crashing_worker_loses_only_that_grasp(dgn_subset, monkeypatch):
-    from intermash_sapien.evaluator import CRASH_ENV
+_CRASHING_WORKER = """
+import os
+
+if os.environ.get("TEST_EVAL_CRASH_INDEX"):  # a spawned evaluator worker: die abruptly on that grasp
+    from intermash_sapien import evaluator as _ev
+
+    _run = _ev._Evaluation.run
+
+    def _crashing_run(self, index, *args, **kwargs):
+        if str(index) == os.environ["TEST_EVAL_CRASH_INDEX"]:
+            os._exit(3)
+        return _run(self, index, *args, **kwargs)
+
+    _ev._Evaluation.run = _crashing_run
+"""
+
+
+def test_a_crashing_worker_loses_only_that_grasp(dgn_subset, monkeypatch, tmp_path):
+    """A worker that dies mid-grasp (os._exit) costs that grasp only. The crash is injected from here, not by a hook
+    in the library: a ``sitecustomize`` on the spawned workers' PYTHONPATH wraps their evaluation of grasp 2."""
+    import os
 
     hand, grasps, objects = dgn_subset
     sub = grasps.select(np.arange(0, 6))
-    monkeypatch.setenv(CRASH_ENV, "2")
+    (tmp_path / "sitecustomize.py").write_text(_CRASHING_WORKER)
+    monkeypatch.setenv(
+        "PYTHONPATH", os.pathsep.join(filter(None, [str(tmp_path), os.environ.get("PYTHONPATH")]))
+    )
+    monkeypatch.setenv("TEST_EVAL_CRASH_INDEX", "2")
     rep = create("evaluators", "sapien", {"protocol": "dro", "workers": 2}).evaluate(hand, sub, objects)
     errs = [r.index for r in rep.results if r.error]
     assert errs == [2] and "worker process died" in rep.results[2].error
