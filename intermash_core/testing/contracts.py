@@ -147,6 +147,16 @@ class EmbodimentContract:
         torch.testing.assert_close(moved, kp @ T[:3, :3].T + T[:3, 3], rtol=0, atol=1e-5)
         assert hand.keypoint_mask.shape == (len(KEYPOINT_NAMES),) and bool(hand.keypoint_mask[0])
         assert int(hand.keypoint_mask.sum()) >= 1 + 4 * 2  # wrist and at least two fingers
+        # the present keypoints are distinct points on the hand: each within 6 cm of a link origin or a contact
+        # candidate (FK), no two within 1 mm, and they follow the joints (a random pose moves them)
+        m = hand.keypoint_mask.bool()
+        on_hand = torch.cat([hand.link_poses(q)[0, :, :3, 3], hand.contact_candidates(q)[0]])  # (L + C, 3)
+        near = torch.cdist(kp[0, m], on_hand).min(-1).values  # (K',)
+        assert float(near.max()) < 0.06, f"a keypoint is {float(near.max()) * 1000:.1f} mm away from the hand"
+        pair = torch.cdist(kp[0, m], kp[0, m]) + torch.eye(int(m.sum()), dtype=kp.dtype, device=kp.device)
+        assert float(pair.min()) > 1e-3, "two present keypoints coincide"
+        q2 = hand.random_q(1, generator=torch.Generator().manual_seed(21))
+        assert float((hand.keypoints(q2) - kp)[0, m].norm(dim=-1).max()) > 1e-3, "keypoints ignore the joints"
         assert len(hand.fingertip_links) >= 2
         cc = hand.contact_candidates(q)
         assert cc.ndim == 3 and cc.shape[1] >= 10
