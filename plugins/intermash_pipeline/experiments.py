@@ -324,10 +324,6 @@ def _evaluate(
     return res
 
 
-def _silent(message: str) -> None:
-    """The default progress callback: library code does not print (the CLI passes one that does)."""
-
-
 def _slug(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
 
@@ -350,8 +346,8 @@ def run_experiment(
     """
     from intermash_core.dataset import default_dataset, open_dataset
 
-    if progress is None:
-        progress = _silent
+    if progress is None:  # library code does not print; the CLI passes a callback that does
+        progress = lambda message: None  # noqa: E731
 
     if name not in EXPERIMENTS:
         raise UnknownComponentError("experiment", name, list(EXPERIMENTS))

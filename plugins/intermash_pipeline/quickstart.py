@@ -55,10 +55,6 @@ class QuickstartConfig:
     seed: int = 0
 
 
-def _silent(message: str) -> None:
-    """The default progress callback: library code does not print (the CLI passes one that does)."""
-
-
 def _subset(dataset, hand: str, n: int, path: Path) -> Path:
     from intermash_core import save_grasps
 
@@ -210,8 +206,8 @@ def run_quickstart(cfg: QuickstartConfig, progress=None) -> dict:
     """
     from intermash_core.config import save_resolved
 
-    if progress is None:
-        progress = _silent
+    if progress is None:  # library code does not print; the CLI passes a callback that does
+        progress = lambda message: None  # noqa: E731
 
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
