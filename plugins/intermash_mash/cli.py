@@ -68,6 +68,9 @@ def render_patches(names, png: Path, n_anchors: int = 128) -> Path:
 
 
 def _cmd_patches(args) -> int:
+    from intermash_core.files import check_output_file
+
+    check_output_file(args.png, "--png", ".png file")  # before the rendering
     out = render_patches(args.names, args.png, args.anchors)
     print(f"wrote {out}")
     return 0

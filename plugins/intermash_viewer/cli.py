@@ -162,8 +162,14 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def _cmd_view(args) -> int:
+    from intermash_core.files import check_output_file
+
     _check_args(args)
     size = _size(args.size)
+    if args.export is not None:  # output paths are checked before the scenes are built
+        check_output_file(args.export, "--export", ".html file")
+    if args.screenshot is not None:
+        check_output_file(args.screenshot, "--screenshot", ".png file")
     if args.export is not None:
         from .export import export_html
 

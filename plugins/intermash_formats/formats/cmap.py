@@ -189,6 +189,52 @@ class _CmapBase(GraspFormat):
             )
         return out
 
+    def _robot(self, b: GraspBatch) -> str:
+        """The format's robot name for the grasps of ``b``: the one they were imported as, when the mapping
+        table maps it to their hand, else the table's robot of their hand.
+
+        Raises
+        ------
+        UsageError
+            No robot of the table is this hand (a name of the hand's own would not import back, or would
+            import as another hand: D(R,O)'s ``allegro`` is a left hand).
+        """
+        src = b.meta.get("source_robot")
+        if src and self.table.get(src, {}).get("hand") == b.hand:
+            return str(src)
+        robot = next((r for r, m in self.table.items() if m["hand"] == b.hand), None)
+        if robot is not None:
+            return robot
+        known = ", ".join(f"{r!r} = hand {m['hand']!r}" for r, m in sorted(self.table.items()))
+        hint = ""
+        if self.name == "dro" and b.hand == "allegro":
+            hint = (
+                " D(R,O)'s 'allegro' is a left hand (allegro_dro_left), not the built-in right-hand Allegro; "
+                "export right-hand Allegro grasps as multidex or cmap (GenDexGrasp's 'allegro' is the right hand)."
+            )
+        raise UsageError(
+            f"{self.name}: hand {b.hand!r} is no robot of this format ({MAPPING} section "
+            f"{'robots' if self.table_key == 'robots' else 'gendexgrasp'}: {known}), so its grasps would not "
+            f"import back.{hint} Add a robot for {b.hand!r} to {MAPPING.name} if the format has one"
+        )
+
+    def _check_cmap(self, b: GraspBatch) -> None:
+        """Refuse grasps without contact maps (a zero map would be written as data)."""
+        cm = b.extras.get("cmap")
+        if cm is None:
+            raise UsageError(
+                f"cmap: the {len(b)} grasps of hand {b.hand!r} have no contact maps (extra 'cmap'); GenDexGrasp's "
+                f"CMapDataset holds one per grasp ({CMAP_POINTS} values on its object point cloud), which "
+                "intermash does not compute. Export them as multidex (the same poses without contact maps), "
+                "or export grasps imported from a cmap file"
+            )
+        cm = np.asarray(cm)
+        if cm.reshape(len(b), -1).shape[1] != CMAP_POINTS or not np.isfinite(cm).all():
+            raise UsageError(
+                f"cmap: the contact maps of hand {b.hand!r} have shape {cm.shape} (or non-finite values); "
+                f"expected {len(b)} finite maps of {CMAP_POINTS} values"
+            )
+
     def write(self, batches: list[GraspBatch], path: Path, **options) -> Path:
         from io import BytesIO
 
@@ -199,14 +245,14 @@ class _CmapBase(GraspFormat):
         if path.is_dir():  # a folder gets a file named after the format inside it
             path = path / f"{self.name}{self.suffix}"
         meta, info = [], {}
-        for b in batches:
-            robot = b.meta.get("source_robot") or next(
-                (r for r, m in self.table.items() if m["hand"] == b.hand), b.hand
-            )
+        robots = [self._robot(b) for b in batches]  # every batch checked before any work
+        if self.with_cmap:
+            for b in batches:
+                self._check_cmap(b)
+        for b, robot in zip(batches, robots):
             hand = create("hands", b.hand, {"dtype": "float64"})
-            base_link = b.meta.get("source_base_link") or self.table.get(robot, {}).get(
-                "base_link", hand.base_link
-            )
+            own = b.meta.get("source_base_link") if robot == b.meta.get("source_robot") else None
+            base_link = own or self.table[robot].get("base_link", hand.base_link)
             base = root_to_base(hand, b.joints, b.root_pose, base_link)
             if self.rot == "euler":
                 head = np.concatenate(
@@ -220,12 +266,7 @@ class _CmapBase(GraspFormat):
             for i, oid in enumerate(b.object_ids):
                 q = torch.as_tensor(Q[i], dtype=torch.float64)
                 if self.with_cmap:
-                    cm = (
-                        torch.as_tensor(b.extras["cmap"][i]).reshape(-1, 1)
-                        if "cmap" in b.extras
-                        else torch.zeros(2048, 1)
-                    )
-                    meta.append((cm, q, oid, robot))
+                    meta.append((torch.as_tensor(b.extras["cmap"][i]).reshape(-1, 1), q, oid, robot))
                 else:
                     meta.append((q, oid, robot))
                 per[oid] = per.get(oid, 0) + 1
