@@ -24,7 +24,17 @@ from intermash_core.cli import run_command
 from intermash_core.errors import UnknownComponentError, UsageError
 from intermash_core.files import atomic_write_json, atomic_write_text
 
-__all__ = ["Preset", "Arm", "PRESETS", "EXPERIMENTS", "run_experiment", "PAPER"]
+__all__ = [
+    "Preset",
+    "Arm",
+    "PRESETS",
+    "EXPERIMENTS",
+    "IDENTITY_FILE",
+    "run_experiment",
+    "experiment_identity",
+    "check_experiment_folder",
+    "PAPER",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -324,6 +334,84 @@ def _evaluate(
     return res
 
 
+#: the file of an experiment folder that records its run identity (:func:`experiment_identity`)
+IDENTITY_FILE = "experiment.json"
+
+
+def experiment_identity(name: str, preset_name: str, dataset, ik: dict) -> dict:
+    """Everything that changes an experiment folder's results: the design (its name, arms and step factor), the
+    preset (name and sizes), the sampling IK options and the data (the dataset's name, version and a hash of its
+    files' checksums). ``OUT/experiment.json`` holds it; :func:`check_experiment_folder` compares it."""
+    from intermash_core.files import sha256_bytes
+
+    what, arms, factor = EXPERIMENTS[name]
+    files = dataset.manifest.get("files", {})
+    ident = {
+        "experiment": name,
+        "arms": [dataclasses.asdict(a) for a in arms],
+        "steps_factor": factor,
+        "preset": preset_name,
+        "preset_sizes": dataclasses.asdict(PRESETS[preset_name]),
+        "ik": dict(ik),
+        "dataset": {
+            "name": dataset.manifest.get("name"),
+            "version": dataset.manifest.get("version"),
+            "files_sha256": sha256_bytes(json.dumps(files, sort_keys=True).encode())[:16],
+        },
+    }
+    return json.loads(json.dumps(ident))  # as experiment.json reads back (tuples become lists)
+
+
+def check_experiment_folder(out: Path, ident: dict) -> None:
+    """Refuse an experiment folder that holds another run (reads only).
+
+    The folder's ``experiment.json`` must equal ``ident``. A folder written before identities were recorded is
+    compared by its ``table.json`` (design and preset); one with results but neither file cannot be attributed
+    and is refused too.
+
+    Raises
+    ------
+    UsageError
+        The folder holds another experiment run; the message names the keys that differ and the fix.
+    """
+    out = Path(out)
+    fix = f"use another --out folder for this run, or rerun with the folder's own settings (or delete {out})"
+    path = out / IDENTITY_FILE
+    if path.is_file():
+        try:
+            old = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise UsageError(f"{path}: not readable JSON ({exc}); {fix}") from None
+        where = path
+    elif (out / "table.json").is_file():  # written before experiment.json existed
+        try:
+            table = json.loads((out / "table.json").read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise UsageError(f"{out / 'table.json'}: not readable JSON ({exc}); {fix}") from None
+        old = {k: table.get(k) for k in ("experiment", "preset", "preset_sizes")}
+        ident = {k: ident[k] for k in old}
+        where = out / "table.json"
+    elif (out / "arms").is_dir():
+        raise UsageError(
+            f"{out} holds experiment results (arms/) but no {IDENTITY_FILE}: they cannot be attributed to this "
+            f"run; {fix}"
+        )
+    else:
+        return
+    diff = [k for k in sorted(set(old) | set(ident)) if old.get(k) != ident.get(k)]
+    if diff:
+
+        def show(k):
+            a, b = old.get(k), ident.get(k)
+            if isinstance(a, (dict, list)) or isinstance(b, (dict, list)):
+                return k
+            return f"{k} (folder: {a!r}, this run: {b!r})"
+
+        raise UsageError(
+            f"experiment: {out} holds another run ({where}): {', '.join(show(k) for k in diff)} differ; {fix}"
+        )
+
+
 def _slug(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
 
@@ -356,8 +444,12 @@ def run_experiment(
     preset = PRESETS[preset_name]
     what, arms, factor = EXPERIMENTS[name]
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     dataset = open_dataset(default_dataset())
+    ident = experiment_identity(name, preset_name, dataset, dict(ik or {}))
+    check_experiment_folder(out, ident)  # before anything is written: another run's folder is refused
+    out.mkdir(parents=True, exist_ok=True)
+    if not (out / IDENTITY_FILE).is_file():
+        atomic_write_json(out / IDENTITY_FILE, ident)
     if name == "zero-shot":
         _extra_hands(out)
     test_ids_arg = []

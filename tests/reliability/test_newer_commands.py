@@ -6,6 +6,7 @@ outcome: refused with a message naming the file, option or field and the fix, no
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 from pathlib import Path
@@ -112,3 +113,75 @@ def test_view_export_and_screenshot_to_a_bad_path_are_errors_before_building(blo
         for path, said in ((f / "x.html", "is a file"), (d, "is a folder")):
             rc, msg = _cli(["view", "--hand", "allegro", opt, path], capsys)
             assert rc == 2 and opt in msg and said in msg, (opt, msg)
+
+
+# ---------------------------------------------------------------- silent wrong results: experiment folders
+
+
+def _tiny_experiment_folder(folder: Path, name: str) -> Path:
+    """A folder as `intermash experiment NAME --preset tiny` leaves it: its identity, results and tables (the
+    results are a row of made-up numbers: the test is about the folder, not the run)."""
+    from intermash_core.dataset import default_dataset, open_dataset
+    from intermash_core.files import atomic_write_json
+    from intermash_pipeline.experiments import (
+        IDENTITY_FILE,
+        PAPER,
+        PRESETS,
+        experiment_identity,
+        table_markdown,
+    )
+
+    folder.mkdir(parents=True)
+    atomic_write_json(
+        folder / IDENTITY_FILE, experiment_identity(name, "tiny", open_dataset(default_dataset()), {})
+    )
+    (folder / "arms" / "robots" / "eval").mkdir(parents=True)
+    atomic_write_json(folder / "arms" / "robots" / "eval" / "allegro_left.json", {"grasps": 4})
+    row = dict(arm="robots", hand="allegro_left", success=0.5, suc6=0.25, suc1=0.5, penetration_mm=3.0)
+    row.update(diversity=0.1, grasps=4, train_steps=4)
+    doc = {"experiment": name, "preset": "tiny", "what": "w", "paper": PAPER[name], "rows": [row]}
+    doc["preset_sizes"] = dataclasses.asdict(PRESETS["tiny"])
+    atomic_write_json(folder / "table.json", doc)
+    (folder / "table.md").write_text(table_markdown(doc))
+    return folder
+
+
+def test_experiment_folder_of_another_preset_or_design_is_refused_before_anything_changes(tmp_path, capsys):
+    """Before: `experiment zero-shot --preset cpu --out` a tiny folder rewrote its tables in 2 s as "cpu preset"
+    around the tiny run's numbers, and `experiment single-hand --out` the zero-shot folder overwrote them."""
+    out = _tiny_experiment_folder(tmp_path / "zs", "zero-shot")
+    before = _digest(out)
+    rc, msg = _cli(["experiment", "zero-shot", "--preset", "cpu", "--out", out], capsys)
+    assert rc == 2 and "holds another run" in msg and "preset (folder: 'tiny', this run: 'cpu')" in msg, msg
+    assert "preset_sizes" in msg and "another --out" in msg
+    rc, msg = _cli(["experiment", "single-hand", "--out", out], capsys)
+    assert rc == 2 and "experiment (folder: 'zero-shot', this run: 'single-hand')" in msg and "arms" in msg, (
+        msg
+    )
+    rc, msg = _cli(["experiment", "zero-shot", "--out", out, "--ik", "penetration=0"], capsys)
+    assert rc == 2 and "ik" in msg, msg
+    assert _digest(out) == before, "a refused run changes nothing"
+    # the folder's own settings pass the check (and resume)
+    from intermash_core.dataset import default_dataset, open_dataset
+    from intermash_pipeline.experiments import check_experiment_folder, experiment_identity
+
+    check_experiment_folder(
+        out, experiment_identity("zero-shot", "tiny", open_dataset(default_dataset()), {})
+    )
+
+
+def test_experiment_folder_without_identity_is_judged_by_its_table_or_refused(tmp_path, capsys):
+    """A folder written before experiment.json existed: its table.json says design and preset; results without
+    either cannot be attributed."""
+    out = _tiny_experiment_folder(tmp_path / "old", "zero-shot")
+    (out / "experiment.json").unlink()
+    before = _digest(out)
+    rc, msg = _cli(["experiment", "zero-shot", "--preset", "cpu", "--out", out], capsys)
+    assert rc == 2 and "table.json" in msg and "'tiny'" in msg, msg
+    (out / "table.json").unlink()
+    (out / "table.md").unlink()
+    rc, msg = _cli(["experiment", "zero-shot", "--out", out], capsys)
+    assert rc == 2 and "cannot be attributed" in msg, msg
+    assert {k: v for k, v in _digest(out).items() if k.startswith("arms")} == {
+        k: v for k, v in before.items() if k.startswith("arms")
+    }
