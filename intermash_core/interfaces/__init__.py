@@ -4,7 +4,10 @@ from .embodiment import HandEmbodiment, SurfaceSamples
 from .evaluator import EvalReport, Evaluator
 from .generator import Generator
 from .ik import IKSolver, solve_token_shards
+from .kinematics import KinematicTree, TreeJoint
+from .needs import provides, require
 from .objects import GraspFormat, ObjectSet, object_set_reference, resolve_object_set
+from .patches import HandPatches, PatchRepresentation
 from .representation import DecodedGeometry, EncodedTokens, FeatureGroup, Representation, TokenLayout
 
 __all__ = [
@@ -24,4 +27,10 @@ __all__ = [
     "GraspFormat",
     "resolve_object_set",
     "object_set_reference",
+    "KinematicTree",
+    "TreeJoint",
+    "PatchRepresentation",
+    "HandPatches",
+    "require",
+    "provides",
 ]

@@ -58,6 +58,8 @@ KEYPOINT_NAMES: tuple[str, ...] = (
 
 #: Optional capabilities, each named after the member it provides, with what that member is.
 HAND_CAPABILITIES: dict[str, str] = {
+    "kinematic_tree": "the hand as a tree of rigid links, joints, collision meshes and finger chains "
+    "(KinematicTree, intermash_core.interfaces.kinematics): what a simulator builds an articulation from",
     "description": "the parsed robot description (links, joints, geometry; RobotDescription of the hands plugin)",
     "manifest": "the hand manifest (fingers, mimic relations, annotations; HandManifest of the hands plugin)",
     "collision_meshes": "link -> list of collision meshes (trimesh, link frames)",
@@ -327,6 +329,12 @@ class HandEmbodiment(abc.ABC):
     def capabilities(self) -> frozenset[str]:
         """The optional members (:data:`HAND_CAPABILITIES`) this hand provides (default: none)."""
         return frozenset()
+
+    def source_files(self) -> tuple[str, ...]:
+        """The files the hand is made from (e.g. its manifest and its URDF/MJCF; MANO: its model file), for
+        content hashes and caches; default: none. A path may name a file that does not exist (a hash then uses
+        the path itself)."""
+        return ()
 
     def require(self, capability: str, needed_by: str = "this operation") -> Any:
         """The member named ``capability``, or a :class:`~intermash_core.errors.UsageError` naming the hand,

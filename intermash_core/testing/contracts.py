@@ -375,9 +375,33 @@ class EmbodimentContract:
             hand.require("no_such_capability", "the embodiment contract")
         for c in {"surface_meshes", "collision_meshes"} & caps:
             assert set(hand.require(c)) <= set(hand.link_names)
+        if "kinematic_tree" in caps:
+            self._check_kinematic_tree(hand, hand.require("kinematic_tree"))
         if "vertices" in caps:
             v = hand.vertices(hand.template_q[None])
             assert v.ndim == 3 and v.shape[0] == 1 and int(hand.faces.max()) < v.shape[1]
+
+    @staticmethod
+    def _check_kinematic_tree(hand, tree):
+        """A tree of the hand's links, parents first, holding every joint of the joint vector."""
+        from intermash_core.interfaces.embodiment import FINGER_NAMES
+
+        assert tree.links[0] == tree.root and tree.parent_joint(tree.root) is None
+        assert set(tree.links) <= set(hand.link_names) and hand.base_link in tree.links
+        seen = set()
+        for ln in tree.links:
+            j = tree.parent_joint(ln)
+            assert ln == tree.root or (j is not None and j.child == ln and j.parent in seen), ln
+            seen.add(ln)
+        in_tree = {j.name: j for j in tree.joints.values()}
+        for n, lo, hi in zip(hand.joint_names, hand.lower.tolist(), hand.upper.tolist()):
+            j = in_tree[n]
+            assert j.type in ("revolute", "continuous", "prismatic"), (n, j.type)
+            if j.type != "continuous":
+                assert abs(j.lower - lo) < 1e-6 and abs(j.upper - hi) < 1e-6, (n, j.lower, j.upper, lo, hi)
+        assert set(tree.fingers) <= set(FINGER_NAMES)
+        assert all(ln in tree.links for links in tree.fingers.values() for ln in links)
+        assert set(tree.mimic) <= set(hand.joint_names) and set(tree.collision_meshes) <= set(tree.links)
 
     @pytest.mark.gpu
     def test_cuda(self, hand):

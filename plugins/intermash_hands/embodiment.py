@@ -24,6 +24,7 @@ from intermash_core.errors import HandAssetError, UsageError
 from intermash_core.files import sha256_file
 from intermash_core.geometry.rigid import invert_rigid, pose_link_points
 from intermash_core.interfaces.embodiment import KEYPOINT_NAMES, HandEmbodiment, PosedHand, SurfaceSamples
+from intermash_core.interfaces.kinematics import KinematicTree, TreeJoint
 
 from .derive import SPREAD_ALIGNMENT, fill_manifest
 from .description import load_description
@@ -36,7 +37,7 @@ from .robot_model import RobotDescription
 __all__ = ["Embodiment", "load_embodiment"]
 
 #: what every Embodiment offers beyond the required interface (see HAND_CAPABILITIES)
-CAPABILITIES = frozenset({"description", "manifest", "collision_meshes", "surface_meshes"})
+CAPABILITIES = frozenset({"kinematic_tree", "description", "manifest", "collision_meshes", "surface_meshes"})
 
 
 def _dtype(d) -> torch.dtype:
@@ -378,6 +379,33 @@ class Embodiment(HandEmbodiment):
     def collision_meshes(self) -> dict:
         """Collision meshes per link (lists of trimesh): collision geometry, falling back to visual."""
         return link_meshes(self.description, "collision")
+
+    @cached_property
+    def kinematic_tree(self) -> KinematicTree:
+        """The description's link tree with collision meshes and the manifest's fingers and mimic relations."""
+        desc, m = self.description, self.manifest
+        joints = {}
+        for j in desc.joints:
+            lo = None if j.lower is None else float(j.lower)
+            hi = None if j.upper is None else float(j.upper)
+            effort = float(j.effort) if j.effort else None
+            joints.setdefault(
+                j.child, TreeJoint(j.name, j.type, j.parent, j.child, j.origin, j.axis, lo, hi, effort)
+            )
+        fingers = {
+            k: tuple(dict.fromkeys([*f.links, f.tip_link])) for k, f in m.fingers.items()
+        }  # tip last, no repeats
+        mimic = {
+            n: (md["source"], float(md["multiplier"]), float(md.get("offset", 0.0)))
+            for n, md in m.mimic.items()
+        }
+        return KinematicTree(
+            desc.root, tuple(desc.dfs_links()), joints, self.collision_meshes, fingers, mimic
+        )
+
+    def source_files(self) -> tuple[str, ...]:
+        """The manifest and the URDF/MJCF it names."""
+        return (str(self.manifest.manifest_path), str(self.manifest.model_path))
 
     def surface_samples(self, n: int, seed: int = 0, links: str = "representation") -> SurfaceSamples:
         key = (n, seed, links)

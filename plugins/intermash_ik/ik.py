@@ -23,7 +23,7 @@ import torch
 from intermash_core.geometry.chamfer import chamfer_l1, chamfer_l1_np
 from intermash_core.geometry.rigid import pose_link_points
 from intermash_core.geometry.rotations import matrix_to_rot6d, rot6d_to_matrix, umeyama
-from intermash_core.interfaces import IKSolver
+from intermash_core.interfaces import IKSolver, PatchRepresentation, provides
 from intermash_core.types import GraspBatch
 
 __all__ = ["IKConfig", "PatchIK", "PatchIKSolver", "IKResult"]
@@ -90,16 +90,17 @@ class PatchIK:
         self.dtype = {"float32": torch.float32, "float64": torch.float64}[cfg.dtype]
         self.hand = hand.to(device=self.device, dtype=self.dtype)
         self.rep = representation
-        # representations without a hand-patch correspondence (BPS-like: points anywhere on the hand) are
+        # representations that do not declare PatchRepresentation (BPS-like: points anywhere on the hand) are
         # solved point-wise: decoded points -> nearest posed surface point, root from several rotations
-        self.patchless = not hasattr(representation, "correspondence")
+        self.patchless = not provides(representation, PatchRepresentation)
         if self.patchless:
             s = self.hand.surface_samples(cfg.patchless_points, seed=cfg.seed + 5)
             self._link = s.link_index.to(self.device)
             self._local = s.local.to(self.device, self.dtype)
             self.n, self.k = 1, cfg.patchless_points
         else:
-            c, s, idx = representation.correspondence(self.hand)
+            c = representation.hand_patches(self.hand)
+            s = c.samples
             g = np.random.default_rng(cfg.seed)
             k = cfg.template_points
             ids = np.zeros((len(c.centres), k), dtype=np.int64)

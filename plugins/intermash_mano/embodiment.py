@@ -149,6 +149,10 @@ class ManoHand(HandEmbodiment):
     def capabilities(self) -> frozenset[str]:
         return CAPABILITIES
 
+    def source_files(self) -> tuple[str, ...]:
+        """The MANO model file."""
+        return (self.model_path,)
+
     # -- joint vectors --------------------------------------------------------------------------------
     @property
     def lower(self):

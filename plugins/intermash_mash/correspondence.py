@@ -172,12 +172,9 @@ def _hand_key(hand, n, n_samples, seed, anchors, normal_weight) -> str:
 
 
 def _files_digest(hand) -> list[str]:
-    """sha256 of the files a hand is made from (manifest and model; MANO: its model file)."""
-    m = getattr(hand, "manifest", None)
-    if m is not None:
-        return [sha256_file(m.manifest_path), sha256_file(m.model_path)]
-    path = getattr(hand, "model_path", "")
-    return [sha256_file(path) if path and Path(path).is_file() else str(path)]
+    """sha256 of the files a hand is made from (``hand.source_files()``: manifest and model; MANO: its model
+    file); the path itself for one that is not a file."""
+    return [sha256_file(p) if p and Path(p).is_file() else str(p) for p in hand.source_files()]
 
 
 def _load(path):

@@ -32,6 +32,8 @@ from intermash_core.interfaces import (
     DecodedGeometry,
     EncodedTokens,
     FeatureGroup,
+    HandPatches,
+    PatchRepresentation,
     Representation,
     TokenLayout,
 )
@@ -85,7 +87,7 @@ class InterMASHConfig:
     seed: int = 0
 
 
-class InterMASH(Representation):
+class InterMASH(Representation, PatchRepresentation):
     name = "intermash"
 
     def __init__(self, cfg: InterMASHConfig | None = None):
@@ -93,7 +95,7 @@ class InterMASH(Representation):
         self.spec = PatchSpec(cfg.sh_degree, cfg.mask_degree, cfg.rotation, cfg.inversion, cfg.stretch)
         self.device = torch.device(cfg.device)
         self.dtype = {"float32": torch.float32, "float64": torch.float64}[cfg.dtype]
-        self.anchors = torch.as_tensor(fibonacci_sphere(cfg.n_anchors, cfg.radius), dtype=torch.float64)
+        self._anchors = torch.as_tensor(fibonacci_sphere(cfg.n_anchors, cfg.radius), dtype=torch.float64)
         self.fit_cfg = FitConfig(
             schedule=cfg.schedule,
             iterations=cfg.iterations,
@@ -137,12 +139,16 @@ class InterMASH(Representation):
     def layout(self) -> TokenLayout:
         return self._layout
 
+    @property
+    def anchors(self) -> torch.Tensor:
+        """(n, 3) float64 anchor positions on the sphere of ``radius`` (Fibonacci lattice), token order."""
+        return self._anchors
+
     # -- correspondence -----------------------------------------------------------------------------------
     def correspondence(self, hand):
         """``(Correspondence, SurfaceSamples, patch sample indices (n, K))`` of ``hand``, built once per hand:
         ``hand.to(...)`` copies share it (the samples are link-local and are cast where they are used)."""
-        m = getattr(hand, "manifest", None)
-        key = (hand.name, str(m.manifest_path) if m is not None else "")
+        key = (hand.name, *hand.source_files())
         if key not in self._corr:
             c = build_correspondence(
                 hand,
@@ -156,11 +162,16 @@ class InterMASH(Representation):
             self._corr[key] = (c, s, idx)
         return self._corr[key]
 
-    def hand_patch_points(self, hand, q: torch.Tensor, root: torch.Tensor | None) -> torch.Tensor:
-        """(B, n, K, 3) the hand's patch points (anchor order) at poses q (B, J), root (B, 4, 4)."""
+    def hand_patches(self, hand) -> HandPatches:
+        """The hand's template patches (:class:`~intermash_core.interfaces.HandPatches`): its correspondence."""
+        c, s, idx = self.correspondence(hand)
+        return HandPatches(s, c.labels, c.centres, c.canonical, idx)
+
+    def hand_patch_points(self, hand, q: torch.Tensor, root_pose: torch.Tensor | None) -> torch.Tensor:
+        """(B, n, K, 3) the hand's patch points (anchor order) at poses q (B, J), root_pose (B, 4, 4)."""
         c, s, idx = self.correspondence(hand)
         flat = idx.reshape(-1)
-        T = hand.link_poses(q, root)
+        T = hand.link_poses(q, root_pose)
         pts = pose_link_points(T, s.link_index[flat].to(T.device), s.local[flat].to(T))  # (B, n*K, 3)
         return pts.reshape(q.shape[0], *idx.shape, 3)
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from intermash_core.errors import ConfigError, EvaluationError
 from intermash_core.files import append_jsonl, atomic_write_json
-from intermash_core.interfaces import EvalReport, Evaluator
+from intermash_core.interfaces import EvalReport, Evaluator, require
 from intermash_core.types import GraspBatch, GraspResult, ObjectMesh
 
 from .metrics import summarize
@@ -237,6 +237,7 @@ class SapienEvaluator(Evaluator):
         progress: Callable[[int, int], None] | None = None,
         indices=None,
     ) -> EvalReport:
+        require(hand, "kinematic_tree", "the SAPIEN evaluator")  # here, not first in a worker process
         return evaluate_run(self, hand, grasps, objects, out_dir, progress, indices)
 
     def run_identity(self, hand, grasps: GraspBatch, objects) -> dict:
@@ -321,7 +322,7 @@ class SapienEvaluator(Evaluator):
         return EvalReport(results, summary)
 
     def _pool_for(self, hand, n_workers: int) -> _Pool:
-        key = (hand.name, id(hand), getattr(getattr(hand, "manifest", None), "manifest_path", None))
+        key = (hand.name, id(hand), hand.source_files())
         if self._pool is None or self._pool_key != key:
             self.close()
             self._pool, self._pool_key = _Pool(hand, self.spec, self.cfg.seed, n_workers), key

@@ -11,6 +11,7 @@ import time
 import numpy as np
 import torch
 
+from intermash_core.interfaces import require
 from intermash_core.interfaces.embodiment import KEYPOINT_NAMES
 from intermash_core.types import GraspResult
 
@@ -22,10 +23,10 @@ __all__ = ["run_grasp", "closing_targets", "presqueeze", "penetration_mm", "coun
 def _joint_fingers(hand) -> dict[str, str]:
     """joint name -> finger whose chain it moves (joints outside the fingers are absent)."""
     out = {}
-    desc = hand.description
-    for fname, f in hand.manifest.fingers.items():
-        for ln in [*f.links, f.tip_link]:
-            j = desc.parent_joint(ln)
+    tree = require(hand, "kinematic_tree", "the SAPIEN evaluator")
+    for fname, links in tree.fingers.items():
+        for ln in links:
+            j = tree.parent_joint(ln)
             if j is not None and j.name in hand.joint_names:
                 out[j.name] = fname
     return out
@@ -59,7 +60,7 @@ def closing_targets(
     lo, hi = hand.lower.double().numpy(), hand.upper.double().numpy()
     outer, inner = q.astype(np.float64).copy(), q.astype(np.float64).copy()
     sign = np.zeros(len(q))
-    mimic = set(getattr(hand.manifest, "mimic", {}))
+    mimic = set(require(hand, "kinematic_tree", "the SAPIEN evaluator").mimic)
     for j, name in enumerate(hand.joint_names):
         if name in mimic or name not in fingers:
             continue
@@ -176,7 +177,7 @@ def _root_world(hand, q, root_pose) -> np.ndarray:
     """Pose of the description's root link in the object frame (the base link sits at ``root_pose``)."""
     with torch.no_grad():
         T = hand.link_poses(torch.as_tensor(q, dtype=hand.dtype)[None])[0]  # base-link frame
-    root_idx = hand.link_names.index(hand.description.root)
+    root_idx = hand.link_names.index(require(hand, "kinematic_tree", "the SAPIEN evaluator").root)
     return np.asarray(root_pose, dtype=np.float64) @ T[root_idx].double().numpy()
 
 

@@ -67,10 +67,8 @@ def grasps_hash(grasps: GraspBatch) -> str:
 def hand_hash(hand) -> str:
     """Hash of the hand's description: its manifest and model files, joint order and limits, and its info."""
     h = hashlib.sha256()
-    m = getattr(hand, "manifest", None)
-    for attr in ("manifest_path", "model_path"):
-        p = getattr(m, attr, None) if m is not None else None
-        if p is not None and Path(p).is_file():
+    for p in hand.source_files():  # the manifest and the model file (MANO: its model file)
+        if p and Path(p).is_file():
             h.update(Path(p).read_bytes())
     h.update(json.dumps(list(hand.joint_names)).encode())
     for t in (hand.lower, hand.upper):

@@ -1,8 +1,8 @@
 """Physics-only SAPIEN scenes from a hand embodiment and an object's convex parts (no metrics here).
 
 Nothing renders: scenes use ``PhysxCpuSystem`` only and no visual geometry, so no GPU or Vulkan device is
-needed. The hand is an articulation with a fixed root built from the embodiment's own description (URDF or
-MJCF alike), each link's collision geometry as convex hulls; the object is one dynamic body made of convex
+needed. The hand is an articulation with a fixed root built from the embodiment's kinematic tree (the
+``kinematic_tree`` capability; URDF or MJCF alike), each link's collision geometry as convex hulls; the object is one dynamic body made of convex
 parts.
 """
 
@@ -11,6 +11,8 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+
+from intermash_core.interfaces import require
 
 __all__ = ["HandPhysics", "build_scene", "SceneHandles", "import_sapien"]
 
@@ -63,13 +65,14 @@ class HandPhysics:
 
     @staticmethod
     def from_embodiment(hand) -> HandPhysics:
-        desc = hand.description
-        order = desc.dfs_links()
+        """What a scene needs of ``hand``, from its kinematic tree (a usage error for a hand without one)."""
+        tree = require(hand, "kinematic_tree", "the SAPIEN evaluator")
+        order = list(tree.links)
         idx = {n: i for i, n in enumerate(order)}
         movable = set(hand.joint_names)
         parents, jn, jt, pip, pic, lim = [], [], [], [], [], []
         for ln in order:
-            j = desc.parent_joint(ln)
+            j = tree.parent_joint(ln)
             if j is None:
                 (
                     parents.append(-1),
@@ -99,13 +102,13 @@ class HandPhysics:
             else:
                 lim.append((float(j.lower), float(j.upper)))
         hulls = {}
-        for ln, meshes in hand.collision_meshes.items():
+        for ln, meshes in tree.collision_meshes.items():
             hulls[ln] = [
                 np.asarray(m.convex_hull.vertices, dtype=np.float32) for m in meshes if len(m.vertices) >= 4
             ]
-        # drive limits: the description's efforts (URDF <limit effort>, MJCF actuator forcerange); joints without
+        # drive limits: the tree's efforts (URDF <limit effort>, MJCF actuator forcerange); joints without
         # one get the median of the others (e.g. tendon-driven MJCF joints), or no limit if none is given
-        given = {n: desc.joint(n).effort for n in hand.joint_names if desc.joint(n).effort}
+        given = {n: tree.joint(n).effort for n in hand.joint_names if tree.joint(n).effort}
         fallback = float(np.median(list(given.values()))) if given else float("inf")
         efforts = {n: float(given.get(n, fallback)) for n in hand.joint_names}
         return HandPhysics(
@@ -206,6 +209,10 @@ def build_scene(
         s.set_density(float(ph["object_density"]))
         s.set_collision_groups(OBJECT_GROUPS)
         ob.attach(s)
+    # optional object damping (the dga protocol's 10 / 100); PhysX defaults otherwise
+    if "object_linear_damping" in ph:
+        ob.linear_damping = float(ph["object_linear_damping"])
+        ob.angular_damping = float(ph["object_angular_damping"])
     oe = sapien.Entity()
     oe.name = "object"
     oe.add_component(ob)

@@ -113,10 +113,9 @@ def _identity(cfg: SynthJobConfig, hand, objects_ref: dict) -> dict:
 
 
 def _hand_hash(hand) -> str:
-    m = getattr(hand, "manifest", None)
     h = hashlib.sha256()
-    for p in (getattr(m, "manifest_path", None), getattr(m, "model_path", None)):
-        if p is not None and Path(p).is_file():
+    for p in hand.source_files():
+        if p and Path(p).is_file():
             h.update(Path(p).read_bytes())
     h.update(np.ascontiguousarray(hand.lower.double().cpu().numpy()).tobytes())
     h.update(np.ascontiguousarray(hand.upper.double().cpu().numpy()).tobytes())

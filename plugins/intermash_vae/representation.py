@@ -19,8 +19,10 @@ from intermash_core.interfaces import (
     DecodedGeometry,
     EncodedTokens,
     FeatureGroup,
+    PatchRepresentation,
     Representation,
     TokenLayout,
+    require,
 )
 from intermash_core.types import GraspBatch, ObjectMesh
 
@@ -68,16 +70,21 @@ class VAERepresentation(Representation):
         if cfg.dtype not in dtypes:
             raise ConfigError(f"representation 'vae': dtype must be float32 or float64, got {cfg.dtype!r}")
         self.dtype = dtypes[cfg.dtype]
-        # the patches are InterMASH's (anchors, correspondence, object patches), through the registry
-        self.patches = create(
-            "representations",
-            "intermash",
-            {
-                "n_anchors": cfg.n_anchors,
-                "radius": cfg.radius,
-                "points_per_patch": cfg.points_per_patch,
-                "seed": cfg.seed,
-            },
+        # the patches are InterMASH's (anchors, correspondence, object patches), through the registry and the
+        # PatchRepresentation interface
+        self.patches = require(
+            create(
+                "representations",
+                "intermash",
+                {
+                    "n_anchors": cfg.n_anchors,
+                    "radius": cfg.radius,
+                    "points_per_patch": cfg.points_per_patch,
+                    "seed": cfg.seed,
+                },
+            ),
+            PatchRepresentation,
+            "representation 'vae'",
         )
         self.anchors = self.patches.anchors
         self.frames = anchor_frames(self.anchors)
@@ -161,7 +168,7 @@ class VAERepresentation(Representation):
     def template_tokens(self, hand) -> torch.Tensor:
         """(n, latent) latents of the template hand's patches at its canonical pose."""
         self._require()
-        c, _, _ = self.patches.correspondence(hand)
+        c = self.patches.hand_patches(hand)
         h = hand.to(dtype="float64")
         T = torch.as_tensor(c.canonical, dtype=torch.float64)[None]
         with torch.no_grad():
