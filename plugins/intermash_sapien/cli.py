@@ -1,4 +1,4 @@
-"""``intermash eval GRASPS --protocol dro|dexgraspnet|geometric [--workers N] --out DIR``."""
+"""``intermash eval GRASPS --protocol dro|dexgraspnet|dga|geometric [--workers N] --out DIR``."""
 
 from __future__ import annotations
 
@@ -11,7 +11,9 @@ __all__ = ["add_commands"]
 def add_commands(subparsers) -> None:
     p = subparsers.add_parser("eval", help="evaluate grasps in SAPIEN (dro, dexgraspnet) or geometrically")
     p.add_argument("grasps", type=Path, help="a .grasps.safetensors file")
-    p.add_argument("--protocol", default="dro", help="dro | dexgraspnet | geometric | path/to/spec.yaml")
+    p.add_argument(
+        "--protocol", default="dro", help="dro | dexgraspnet | dga | geometric | path/to/spec.yaml"
+    )
     p.add_argument("--workers", type=int, default=1, help="worker subprocesses (0: in this process)")
     p.add_argument(
         "--out",

@@ -10,7 +10,7 @@ from intermash_core.types import GraspBatch
 
 from .protocols import closing_targets
 
-__all__ = ["moved_away", "opened"]
+__all__ = ["moved_away", "opened", "finger_opened"]
 
 
 def moved_away(
@@ -92,4 +92,35 @@ def opened(hand, grasps: GraspBatch, spec: dict) -> GraspBatch:
     out = grasps.select(np.arange(len(grasps)))
     out.joints = q
     out.meta = {**grasps.meta, "control": "joints at their opening limits"}
+    return out
+
+
+def finger_opened(hand, grasps: GraspBatch, finger: str, spec: dict) -> GraspBatch:
+    """The same grasps with one finger's closing joints at their opening limits (as :func:`opened` does for every
+    finger): the hand is opened on that finger's side only.
+
+    Raises
+    ------
+    ValueError
+        ``finger`` is not one of the hand's fingers (the message lists them).
+    """
+    from .protocols import _joint_fingers
+
+    h = hand.to(dtype="float64")
+    of = _joint_fingers(h)
+    if finger not in set(of.values()):
+        raise ValueError(
+            f"finger {finger!r} is not one of {h.name}'s fingers: {', '.join(sorted(set(of.values())))}"
+        )
+    mine = np.array([of.get(n) == finger for n in h.joint_names])
+    lo, hi = h.lower.numpy(), h.upper.numpy()
+    q = grasps.joints.copy()
+    for i in range(len(grasps)):
+        _, _, sign = closing_targets(h, grasps.joints[i], grasps.root_pose[i], spec)
+        sign = np.where(mine, sign, 0.0)
+        q[i] = np.where(sign > 0, lo, np.where(sign < 0, hi, q[i]))
+    q = h.expand(h.reduce(torch.as_tensor(q))).numpy()
+    out = grasps.select(np.arange(len(grasps)))
+    out.joints = q
+    out.meta = {**grasps.meta, "control": f"finger {finger} at its opening limits"}
     return out

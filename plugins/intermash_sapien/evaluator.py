@@ -28,7 +28,7 @@ __all__ = ["SapienConfig", "SapienEvaluator", "inputs_hash"]
 class SapienConfig:
     """Options of the ``sapien`` evaluator."""
 
-    protocol: str = "dro"  # "dro", "dexgraspnet", or the path of a spec YAML
+    protocol: str = "dro"  # "dro", "dexgraspnet", "dga", or the path of a spec YAML
     workers: int = 1  # worker subprocesses; 0 evaluates in this process (no crash isolation)
     seed: int = 0  # surface sampling seed for penetration / pre-squeeze
     coacd_threshold: float = 0.05  # concavity threshold for decomposing non-convex objects

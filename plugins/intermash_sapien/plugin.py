@@ -26,7 +26,7 @@ def register_evaluators(register):
         "sapien",
         _make_sapien,
         config=SapienConfig,
-        description="SAPIEN CPU physics: protocols dro (D(R,O)) and dexgraspnet; resumable, parallel",
+        description="SAPIEN CPU physics: protocols dro (D(R,O)), dexgraspnet and dga (DGA push test); resumable, parallel",
     )
     register(
         "geometric",

@@ -1,4 +1,5 @@
-"""The evaluation protocols, one grasp at a time: ``dro`` (D(R,O)) and ``dexgraspnet``.
+"""The evaluation protocols, one grasp at a time: ``dro`` (D(R,O)), ``dexgraspnet`` and ``dga`` (the
+GenDexGrasp / DexGrasp-Anything push test).
 
 Every constant comes from the spec (``specs/*.yaml``). World frame = object frame: the object starts at the
 origin with identity orientation, the hand's root link is fixed at the grasp pose.
@@ -17,7 +18,14 @@ from intermash_core.types import GraspResult
 
 from .scene import HandPhysics, SceneHandles, build_scene
 
-__all__ = ["run_grasp", "closing_targets", "presqueeze", "penetration_mm", "count_contact_links"]
+__all__ = [
+    "run_grasp",
+    "closing_targets",
+    "presqueeze",
+    "dga_squeeze",
+    "penetration_mm",
+    "count_contact_links",
+]
 
 
 def _joint_fingers(hand) -> dict[str, str]:
@@ -132,6 +140,69 @@ def presqueeze(
     return q_new[0].numpy(), len(sel)
 
 
+def dga_squeeze(
+    hand, q: np.ndarray, root_pose: np.ndarray, query, spec: dict, seed: int = 0
+) -> tuple[np.ndarray, int]:
+    """DexGrasp-Anything's squeeze (``_set_normal_force_pose``): one Adam step on the joints toward the contacts.
+
+    Every hand surface point within ``squeeze.contact_threshold`` of the nearest of ``squeeze.object_points``
+    object surface samples gets the target ``p + step_size * n`` (``n``: its outward hand normal, i.e. into the
+    object); the loss ``sum |p - target|`` gets one Adam step of ``learning_rate`` on the joint angles (the root
+    is not moved). Adam's first step moves each joint whose gradient is not zero by ``learning_rate`` against the
+    gradient's sign; joints with no contact point below them keep their value. The result is not clamped to the
+    joint limits (DGA's is not either: the PD target may lie past a limit, the limit holds the joint).
+
+    Parameters
+    ----------
+    hand : Embodiment
+        The hand (any dtype; float64 is used).
+    q : ndarray (J,)
+        The grasp's joints.
+    root_pose : ndarray (4, 4)
+        The grasp's root pose in the object frame.
+    query : MeshQuery
+        The (scaled) object mesh.
+    spec : dict
+        The ``dga`` spec (its ``squeeze`` section).
+    seed : int
+        Seed of the hand and object surface samples.
+
+    Returns
+    -------
+    tuple
+        ``(q_squeezed (J,), number of hand points in contact)``.
+    """
+    from scipy.spatial import cKDTree
+
+    from intermash_core.geometry.sampling import sample_mesh_points
+
+    sq = spec["squeeze"]
+    dt = torch.float64
+    h = hand.to(dtype="float64")
+    s = h.surface_samples(int(sq["hand_points"]), seed=seed)
+    root = torch.as_tensor(root_pose, dtype=dt)[None]
+    qd = h.reduce(torch.as_tensor(q, dtype=dt)[None]).clone().requires_grad_(True)
+    T = h.link_poses(h.expand(qd), root)[0]  # (L, 4, 4)
+    R = T[s.link_index, :3, :3]
+    pts = (R @ s.local[:, :, None])[:, :, 0] + T[s.link_index, :3, 3]  # (P, 3)
+    nrm = (R @ s.normal[:, :, None])[:, :, 0].detach()
+    m = query.mesh
+    obj = sample_mesh_points(
+        np.asarray(m.vertices), np.asarray(m.faces), int(sq["object_points"]), seed=seed
+    )[0]
+    d, _ = cKDTree(obj).query(pts.detach().numpy())
+    sel = np.where(d < float(sq["contact_threshold"]))[0]
+    if not len(sel):
+        return q.astype(np.float64), 0
+    target = (pts[sel] + float(sq["step_size"]) * nrm[sel]).detach()
+    loss = (pts[sel] - target).norm(dim=1).sum()
+    (g,) = torch.autograd.grad(loss, qd)
+    # Adam's first step: m = (1 - b1) g, v = (1 - b2) g^2, bias-corrected to g and g^2
+    step = float(sq["learning_rate"]) * g / (g.abs() + float(sq["adam_eps"]))
+    q_new = h.expand((qd - step).detach())
+    return q_new[0].numpy(), int(len(sel))
+
+
 def penetration_mm(hand, q: np.ndarray, root_pose: np.ndarray, query, n_points: int, seed: int = 0) -> float:
     """Maximum depth (mm) of hand surface points inside the object (exact inside test + distance)."""
     h = hand.to(dtype="float64")
@@ -171,6 +242,8 @@ def _set_hand(handles: SceneHandles, hp: HandPhysics, q_init: np.ndarray, q_targ
         limit = hp.efforts[n] if fl == "effort" else (float("inf") if fl in (None, "none") else float(fl))
         jt.set_drive_property(float(drive["stiffness"]), float(drive["damping"]), min(limit, 3.4e38))
         jt.set_drive_target(float(q_target[idx[n]]))
+        if drive.get("max_velocity") is not None:
+            jt.max_velocity = float(drive["max_velocity"])
 
 
 def _root_world(hand, q, root_pose) -> np.ndarray:
@@ -242,6 +315,8 @@ def run_grasp(
             timing,
             {"penetration_valid": float(valid)},
         )
+    if spec["protocol"] == "dga":
+        return _run_dga(hand, hp, index, q, root_pose, parts, query, spec, seed, pen, timing)
     # dexgraspnet
     t = time.perf_counter()
     q_sq, n_contact = presqueeze(hand, q, root_pose, query, spec, seed)
@@ -282,4 +357,51 @@ def run_grasp(
         {"penetration_valid": float(valid)},
     )
     res.timing_s["presqueeze_contacts"] = float(n_contact)
+    return res
+
+
+def _run_dga(hand, hp, index, q, root_pose, parts, query, spec, seed, pen, timing) -> GraspResult:
+    """The ``dga`` push test of one grasp: squeeze, then six pushes in sequence, each judged from its own start."""
+    t = time.perf_counter()
+    q_sq, n_contact = dga_squeeze(hand, q, root_pose, query, spec, seed)
+    timing["geometry"] += time.perf_counter() - t
+    t = time.perf_counter()
+    # the hand starts at the grasp's joints, its PD target the squeezed joints (DGA sets the DOF state to the grasp)
+    hs = build_scene(hp, _root_world(hand, q, root_pose), parts, spec)
+    _set_hand(hs, hp, q, q_sq, spec["drive"])
+    hs.object_body.disable_gravity = True
+    timing["build"] = time.perf_counter() - t
+    t = time.perf_counter()
+    for _ in range(int(spec["squeeze"]["steps"])):
+        hs.scene.step()
+    contacts = count_contact_links(hs, float(spec["contacts"]["max_separation"]))
+    push = spec["push"]
+    if push["volume"] == "mesh":
+        if not query.mesh.is_watertight:
+            raise ValueError(
+                "dga spec 'push.volume: mesh' needs a watertight object mesh; this one is not "
+                "(use 'push.volume: parts', the simulated convex parts)"
+            )
+        volume = abs(float(query.mesh.volume))
+    else:
+        volume = float(hs.object_body.mass) / float(spec["physics"]["object_density"])
+    f = float(push["force_per_volume"]) * volume
+    disp = []
+    for d in push["directions"]:
+        u = np.asarray(d, dtype=np.float64)
+        force = (f * u / np.linalg.norm(u)).astype(np.float32)
+        start = _pos(hs.object_body)
+        for _ in range(int(push["steps"])):
+            # at the body's origin, as Isaac's apply_rigid_body_force_at_pos_tensors at the body position
+            hs.object_body.add_force_at_point(force, _pos(hs.object_body).astype(np.float32))
+            hs.scene.step()
+        disp.append(float(np.linalg.norm(_pos(hs.object_body) - start)))
+    timing["simulate"] = time.perf_counter() - t
+    valid = pen <= float(spec["success"]["max_penetration_mm"])
+    lim = float(spec["success"]["max_displacement"])
+    ok = [bool(valid and np.isfinite(x) and x < lim) for x in disp]
+    res = GraspResult(
+        index, all(ok), disp, ok, pen, contacts, None, timing, {"penetration_valid": float(valid)}
+    )
+    res.timing_s["squeeze_points"] = float(n_contact)
     return res

@@ -1,6 +1,7 @@
 """Evaluation specs: versioned YAML files holding every constant of a protocol; hashed into every result.
 
-A spec is loaded into typed configs (:class:`DroSpec`, :class:`DexGraspNetSpec`: one dataclass per section) and
+A spec is loaded into typed configs (:class:`DroSpec`, :class:`DexGraspNetSpec`, :class:`DgaSpec`: one dataclass
+per section) and
 checked before anything runs: an unknown key, a value of the wrong type or out of its range is a
 :class:`~intermash_core.errors.ConfigError` naming the file and the key. The protocol code reads the plain dict
 form (:func:`load_spec`), converted back from the typed config: exactly the keys and values of the file, so the
@@ -29,10 +30,11 @@ __all__ = [
     "spec_hash",
     "DroSpec",
     "DexGraspNetSpec",
+    "DgaSpec",
 ]
 
 SPEC_DIR = Path(__file__).parent / "specs"
-PROTOCOLS = ("dro", "dexgraspnet")
+PROTOCOLS = ("dro", "dexgraspnet", "dga")
 SUPPORTED_SPEC_VERSION = 1
 
 _NUM = (int, float)
@@ -77,10 +79,26 @@ class DexGraspNetPhysics:
 
 
 @dataclasses.dataclass
+class DgaPhysics:
+    timestep: float = _f(0.0, 0.1, lo_open=True)
+    solver_position_iterations: int = _f(1, 255, kind=int)
+    solver_velocity_iterations: int = _f(0, 255, kind=int)
+    contact_offset: float = _f(0.0, 1.0, lo_open=True)
+    rest_offset: float = _f(0.0, 1.0)
+    gravity: list = _f(kind=_VEC3)  # m/s^2, world frame (DGA: the object's gravity is disabled)
+    friction: float = _f(0.0, 100.0)
+    object_density: float = _f(0.0, 1e5, lo_open=True)
+    hand_density: float = _f(0.0, 1e5, lo_open=True)
+    object_linear_damping: float = _f(0.0, 1e6)  # 1/s
+    object_angular_damping: float = _f(0.0, 1e6)
+
+
+@dataclasses.dataclass
 class Drive:
     force_limit: Any = _f(kind="force_limit")  # "effort" (the description's), "none", or a number of N m
     stiffness: float = _f(0.0, 1e9)
     damping: float = _f(0.0, 1e9)
+    max_velocity: float | None = _f(0.0, 1e6, lo_open=True, optional=True)  # rad/s (m/s); unset: no limit
 
 
 @dataclasses.dataclass
@@ -141,6 +159,35 @@ class Gravity:
 
 
 @dataclasses.dataclass
+class DgaSqueeze:
+    object_points: int = _f(
+        1, 1_000_000, kind=int
+    )  # object surface samples the contact test measures against
+    hand_points: int = _f(1, 1_000_000, kind=int)  # hand surface samples (with their outward normals)
+    contact_threshold: float = _f(0.0, 1.0)  # m: a hand point this close to an object sample is in contact
+    step_size: float = _f(0.0, 10.0)  # m: a contact point's target is this far along its hand normal
+    learning_rate: float = _f(
+        0.0, 10.0
+    )  # the one Adam step on the joints (first step: lr x sign of the gradient)
+    adam_eps: float = _f(0.0, 1.0)
+    steps: int = _f(0, 1_000_000, kind=int)  # PD steps toward the squeezed joints before the pushes
+
+
+@dataclasses.dataclass
+class DgaPush:
+    directions: list = _f(kind=_VEC3_LIST)
+    force_per_volume: float = _f(0.0, 1e9)  # N per m^3 of object volume
+    volume: str = _f(kind=str, choices=("parts", "mesh"))
+    steps: int = _f(1, 1_000_000, kind=int)  # per direction
+
+
+@dataclasses.dataclass
+class DgaSuccess:
+    max_penetration_mm: float = _f(0.0, 1000.0)
+    max_displacement: float = _f(0.0, 10.0, lo_open=True)  # m, per direction, from that direction's start
+
+
+@dataclasses.dataclass
 class DroSpec:
     """The ``dro`` protocol's spec (D(R,O)), section by section."""
 
@@ -166,7 +213,20 @@ class DexGraspNetSpec:
     contacts: Contacts
 
 
-SPEC_TYPES = {"dro": DroSpec, "dexgraspnet": DexGraspNetSpec}
+@dataclasses.dataclass
+class DgaSpec:
+    """The ``dga`` protocol's spec (the GenDexGrasp / DexGrasp-Anything push test), section by section."""
+
+    physics: DgaPhysics
+    drive: Drive
+    squeeze: DgaSqueeze
+    push: DgaPush
+    success: DgaSuccess
+    penetration: Penetration
+    contacts: Contacts
+
+
+SPEC_TYPES = {"dro": DroSpec, "dexgraspnet": DexGraspNetSpec, "dga": DgaSpec}
 
 
 def _type_name(kind) -> str:
@@ -240,8 +300,9 @@ def _section(cls, d, name: str, where: str):
     return cls(**values)
 
 
-def load_spec_config(protocol_or_path: str) -> tuple[DroSpec | DexGraspNetSpec, str]:
-    """The typed spec of a built-in protocol (``dro``, ``dexgraspnet``) or of a YAML file, and the file's path.
+def load_spec_config(protocol_or_path: str) -> tuple[DroSpec | DexGraspNetSpec | DgaSpec, str]:
+    """The typed spec of a built-in protocol (``dro``, ``dexgraspnet``, ``dga``) or of a YAML file, and the
+    file's path.
 
     Raises
     ------
@@ -309,7 +370,7 @@ def spec_to_dict(spec) -> dict:
     """The plain dict the protocol code reads: every section's keys, optional keys left out when unset."""
     body = {
         "spec_version": SUPPORTED_SPEC_VERSION,
-        "protocol": "dro" if isinstance(spec, DroSpec) else "dexgraspnet",
+        "protocol": next(k for k, t in SPEC_TYPES.items() if isinstance(spec, t)),
     }
     for f in dataclasses.fields(spec):
         sec = getattr(spec, f.name)
@@ -318,7 +379,7 @@ def spec_to_dict(spec) -> dict:
 
 
 def load_spec(protocol_or_path: str) -> dict:
-    """The spec of a built-in protocol (``dro``, ``dexgraspnet``) or of a YAML file, validated (see
+    """The spec of a built-in protocol (``dro``, ``dexgraspnet``, ``dga``) or of a YAML file, validated (see
     :func:`load_spec_config`), as the plain dict the protocols read (``_file``: where it came from)."""
     spec, path = load_spec_config(protocol_or_path)
     d = spec_to_dict(spec)
