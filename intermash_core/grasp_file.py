@@ -29,11 +29,27 @@ __all__ = [
     "load_grasps",
     "grasp_files",
     "read_schema_file",
+    "grasps_hash",
 ]
 
 SCHEMA = "intermash.grasps"
 SCHEMA_VERSION = 1
 SUFFIX = ".grasps.safetensors"
+
+
+def grasps_hash(grasps: GraspBatch) -> str:
+    """Hash of everything of the grasps an evaluation reads (poses, joints, joint order, objects, scales): what
+    an evaluation folder's ``run.json`` records as ``grasps_hash``, so that any reader of the folder can tell
+    whether a grasp file is the one evaluated."""
+    import hashlib
+
+    import numpy as np
+
+    h = hashlib.sha256()
+    for a in (grasps.joints, grasps.root_pose, grasps.object_scales):
+        h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    h.update(json.dumps([list(grasps.joint_names), list(grasps.object_ids)]).encode())
+    return h.hexdigest()[:16]
 
 
 def save_grasps(path: str | Path, batch: GraspBatch) -> Path:

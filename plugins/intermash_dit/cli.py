@@ -28,7 +28,11 @@ def add_commands(subparsers) -> None:
     )
     p.add_argument("--hand", required=True, help="any registered hand (untrained hands sample zero-shot)")
     p.add_argument("--objects", default="primitives", help="object set name or mesh file / folder")
-    p.add_argument("--split", default="test", help="train | test | all (objects of the set)")
+    p.add_argument(
+        "--split",
+        default=None,
+        help="train | test | all (objects of the set; default: test for a named set, all for a mesh file or folder)",
+    )
     p.add_argument("--num", type=int, default=16, help="grasps per object")
     p.add_argument(
         "--max-objects", type=int, default=0, help="at most this many objects, spread over the split"
@@ -68,6 +72,112 @@ def add_commands(subparsers) -> None:
 def _eval_dir(out: Path, name: str) -> Path:
     """``samples.grasps.safetensors`` + protocol ``dro`` -> ``samples.eval_dro`` beside it."""
     return out.with_name(out.name.replace(".grasps.safetensors", "") + f".eval_{name}")
+
+
+def _object_ids(objects, spec: str, split: str | None) -> list[str]:
+    """The object ids ``sample`` draws from: ``split`` of the set (default: ``test`` for a named set, every mesh
+    of a mesh file or folder, which has no split of its own unless its options give one)."""
+    from intermash_core.errors import UsageError
+    from intermash_core.interfaces.objects import PATH_OBJECT_SET
+
+    if split is None:
+        split = "all" if objects.name == PATH_OBJECT_SET else "test"
+    ids = objects.ids(None if split == "all" else split)
+    if not ids:
+        sizes = ", ".join(f"{k} {len(objects.ids(k))}" for k in ("train", "test"))
+        raise UsageError(
+            f"--objects {spec}: the object set {objects.name!r} has no {split!r} objects ({sizes}, all "
+            f"{len(objects.ids(None))}); pass --split all to sample every object, or --split train"
+        )
+    return ids
+
+
+def _sample_request(args, gen, objects, ids, sampling, ik_opts) -> dict:
+    """What the grasps of ``sample`` are made from (recorded in the grasp file's meta as ``sample_request``): the
+    checkpoint's bytes, the hand, the objects, the counts, the seed and every sampling and IK setting."""
+    import dataclasses
+
+    from intermash_core.files import sha256_file
+
+    req = {
+        "ckpt_sha256": sha256_file(args.ckpt)[:16],
+        "hand": args.hand,
+        "objects": objects.reference(),
+        "object_ids": list(ids),
+        "num": args.num,
+        "seed": args.seed,
+        "sampling": dataclasses.asdict(sampling),
+        "ik": dict(ik_opts),
+    }
+    return json.loads(json.dumps(req, default=str))  # as the grasp file's meta reads back
+
+
+def _check_eval_folder(eval_dir: Path, out: Path, request: dict, new=None) -> None:
+    """Refuse to sample into ``out`` when its evaluation folder holds results of other grasps.
+
+    Before sampling (``new`` None) the folder must be empty, or hold the results of ``out`` as it is, sampled by
+    the same ``request``; after sampling, ``new`` must be the grasps the folder evaluated. So a rerun with
+    another seed or setting never replaces the grasp file beside results that are not its own.
+
+    Raises
+    ------
+    UsageError
+        The evaluation folder holds results of other grasps; the message names them and the fix.
+    """
+    from intermash_core import load_grasps
+    from intermash_core.errors import IntermashError, UsageError
+    from intermash_core.grasp_file import grasps_hash
+
+    run_path = eval_dir / "run.json"
+    if not run_path.is_file() and not (eval_dir / "results.jsonl").is_file():
+        return
+    fix = (
+        f"give another --out file (its results folder is named after it: NAME{eval_dir.name[eval_dir.name.index('.eval_') :]} "
+        f"beside NAME.grasps.safetensors), rerun with the settings the folder's grasps were sampled with, or "
+        f"delete {eval_dir}"
+    )
+    try:
+        want = json.loads(run_path.read_text()).get("grasps_hash")
+    except (OSError, ValueError) as exc:
+        raise UsageError(f"--eval: {run_path} is not readable ({exc}); {fix}") from None
+    if new is not None:
+        if grasps_hash(new) != want:
+            raise UsageError(
+                f"--eval: the grasps sampled now differ from the ones evaluated in {eval_dir} (grasps_hash "
+                f"{grasps_hash(new)}, its run.json has {want}); {out} is left as it was; {fix}"
+            )
+        return
+    why = None
+    if not out.is_file():
+        why = f"{out} does not exist"
+    else:
+        try:
+            old = load_grasps(out)
+        except IntermashError as exc:
+            raise UsageError(
+                f"--eval: {eval_dir} holds results, and {out} is not readable ({exc}); {fix}"
+            ) from None
+        if grasps_hash(old) != want:
+            why = f"{out} is not the grasp file evaluated there (grasps_hash {grasps_hash(old)}, run.json {want})"
+        else:
+            before = old.meta.get("sample_request")
+            if before != request:
+                if isinstance(before, dict):
+                    keys = sorted(k for k in set(before) | set(request) if before.get(k) != request.get(k))
+                    shown = ", ".join(
+                        f"{k} (file: {before.get(k)!r}, this run: {request.get(k)!r})"
+                        if not isinstance(request.get(k), (dict, list))
+                        else k
+                        for k in keys
+                    )
+                    why = f"{out} was sampled with other settings: {shown} differ"
+                else:
+                    why = f"{out} records no sample_request (written by another command or an older version)"
+    if why:
+        raise UsageError(
+            f"--eval: {eval_dir} holds the results of other grasps than this run would sample ({why}); sampling "
+            f"would replace {out} and leave those results beside the wrong grasps. Nothing was sampled; {fix}"
+        )
 
 
 def _presets() -> list[str]:
@@ -118,18 +228,16 @@ def _cmd_sample(args) -> int:
     check_output_file(args.out, "--out", "grasp file")
     if args.tokens is not None:
         check_output_file(args.tokens, "--tokens", "token shard")
-    eval_name = None
+    eval_name = eval_dir = None
     if args.eval:
         eval_name = Path(args.eval).stem if Path(args.eval).suffix in (".yaml", ".yml") else args.eval
-        check_output_folder(_eval_dir(args.out, eval_name), "--eval (its results folder)")
-    if args.split not in ("train", "test", "all"):
+        eval_dir = check_output_folder(_eval_dir(args.out, eval_name), "--eval (its results folder)")
+    if args.split not in (None, "train", "test", "all"):
         raise UsageError(f"--split must be train, test or all, got {args.split!r}")
     gen = DiTGenerator.from_checkpoint(args.ckpt)
     create("hands", args.hand)  # an unknown hand fails here, listing the known ones, before any work
     objects = resolve_object_set(args.objects)
-    ids = objects.ids(None if args.split == "all" else args.split)
-    if not ids:
-        raise UsageError(f"object set {args.objects!r} has no {args.split!r} objects")
+    ids = _object_ids(objects, args.objects, args.split)
     if args.max_objects < 0:
         raise UsageError(f"--max-objects must be >= 0, got {args.max_objects}")
     if args.max_objects and args.max_objects < len(ids):
@@ -144,7 +252,15 @@ def _cmd_sample(args) -> int:
     s = gen.sampling.replace(over, "sample --sampling")
     ik_opts = key_values(args.ik, "--ik")
     create("ik_solvers", "patch", {**DEFAULT_IK, **ik_opts})  # a bad key or value fails here, before sampling
+    request = _sample_request(args, gen, objects, ids, s, ik_opts)
+    if eval_dir is not None:  # before sampling: the results folder must be this file's (or empty)
+        _check_eval_folder(eval_dir, args.out, request)
     res = sample_grasps(gen, args.hand, objects, ids, args.num, args.seed, s, ik_config=ik_opts or None)
+    res.grasps.meta = {**res.grasps.meta, "sample_request": request}
+    if (
+        eval_dir is not None
+    ):  # and after it, before the grasp file is replaced (sampling may not be bitwise equal)
+        _check_eval_folder(eval_dir, args.out, request, res.grasps)
     save_grasps(args.out, res.grasps)
     if args.tokens is not None:
         from intermash_core.token_file import TokenShard, save_tokens
@@ -172,7 +288,6 @@ def _cmd_sample(args) -> int:
     if args.eval:
         hand = create("hands", args.hand, {"dtype": "float64"})
         with create("evaluators", "sapien", {"protocol": args.eval, "workers": args.workers}) as ev:
-            eval_dir = _eval_dir(args.out, eval_name)
             rep = ev.evaluate(hand, res.grasps, objects, out_dir=eval_dir)
         s = rep.summary
         out["eval"] = {

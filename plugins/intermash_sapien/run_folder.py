@@ -19,6 +19,7 @@ import numpy as np
 
 from intermash_core.errors import DataFormatError, UsageError
 from intermash_core.files import atomic_write_json, read_jsonl, repair_jsonl_tail
+from intermash_core.grasp_file import grasps_hash  # in core: the viewer compares it too
 from intermash_core.types import GraspBatch, GraspResult
 
 __all__ = [
@@ -53,15 +54,6 @@ def check_joints(hand, grasps: GraspBatch) -> None:
         f"the grasps (hand {grasps.hand!r}) have {len(g)} joints, hand {hand.name!r} has {len(h)}; {first}. "
         f"Evaluate them with their own hand (--hand {grasps.hand}) or convert them to this hand's joint order"
     )
-
-
-def grasps_hash(grasps: GraspBatch) -> str:
-    """Hash of everything of the grasps an evaluation reads (poses, joints, joint order, objects, scales)."""
-    h = hashlib.sha256()
-    for a in (grasps.joints, grasps.root_pose, grasps.object_scales):
-        h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
-    h.update(json.dumps([list(grasps.joint_names), list(grasps.object_ids)]).encode())
-    return h.hexdigest()[:16]
 
 
 def hand_hash(hand) -> str:

@@ -210,6 +210,7 @@ class EvalFolderSource(GraspFileSource):
     def __init__(self, folder: Path, objects_spec: str | None = None, grasps_file: str | Path | None = None):
         from intermash_core import load_grasps
         from intermash_core.files import read_jsonl
+        from intermash_core.grasp_file import grasps_hash
 
         folder = Path(folder)
         cfg_path = folder / "eval_config.json"
@@ -251,10 +252,23 @@ class EvalFolderSource(GraspFileSource):
         run = json.loads(run_path.read_text()) if run_path.is_file() else {}
         self.protocol = str(run.get("protocol") or cfg.get("protocol") or "") or None
         n = len(grasps)
+        named = "--grasps names" if grasps_file is not None else "eval_config.json names"
         if run.get("n") not in (None, n):
             raise DataFormatError(
                 f"{run_path}: the results are for {run['n']} grasps, but {grasps_path} holds {n}; "
-                "eval_config.json names another grasp file than the one evaluated"
+                f"{named} another grasp file than the one evaluated"
+            )
+        if run.get("grasps_hash") and grasps_hash(grasps) != run["grasps_hash"]:
+            fix = (
+                "name the grasp file the evaluation ran on with --grasps FILE"
+                if grasps_file is not None
+                else "the file was overwritten after the evaluation (e.g. resampled); view it alone, or "
+                "evaluate it again into another folder"
+            )
+            raise DataFormatError(
+                f"{grasps_path} holds other grasps than the ones evaluated in {folder} (grasps_hash "
+                f"{grasps_hash(grasps)}, {run_path} has {run['grasps_hash']}), so the results would be shown on "
+                f"the wrong grasps; {fix}"
             )
         self.results = [None] * n
         for row in read_jsonl(folder / "results.jsonl"):  # a rerun appends: the last row of an index wins

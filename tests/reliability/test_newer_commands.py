@@ -17,6 +17,8 @@ import pytest
 from intermash_core import create, load_grasps, save_grasps
 from intermash_core.cli import main
 
+from .test_dit_findings import tokens  # noqa: F401  (the tiny encode folders and checkpoint)
+
 REPO = Path(__file__).resolve().parents[2]
 DATASET = REPO / "data" / "intermash-synth-v1"
 
@@ -185,3 +187,70 @@ def test_experiment_folder_without_identity_is_judged_by_its_table_or_refused(tm
     assert {k: v for k, v in _digest(out).items() if k.startswith("arms")} == {
         k: v for k, v in before.items() if k.startswith("arms")
     }
+
+
+# ------------------------------------------------- silent wrong results: results beside the wrong grasps
+
+
+@pytest.fixture(scope="module")
+def sampled(tokens, tmp_path_factory):
+    """The tiny checkpoint's grasps (seed 0) evaluated under dro beside them, and seed 1's grasps alone."""
+    d = tmp_path_factory.mktemp("sampled")
+    ck = tokens / "run_a" / "model.ckpt"
+    a, b = d / "s.grasps.safetensors", d / "other.grasps.safetensors"
+    assert _sample(ck, a, "--eval", "dro", "--workers", "0") == 0
+    assert _sample(ck, b, "--seed", "1") == 0
+    return ck, a, b, d / "s.eval_dro"
+
+
+def _sample(ck, out, *extra):
+    args = ["sample", "--ckpt", ck, "--hand", "allegro", "--num", "1", "--max-objects", "1", "--out", out]
+    return main([str(a) for a in [*args, *extra]])
+
+
+def test_sample_eval_rerun_with_another_seed_is_refused_before_the_grasp_file_is_replaced(sampled, capsys):
+    """Before: the rerun replaced the grasp file first and then refused the evaluation folder, saying "use
+    another --out folder" although --out is a file; the old results sat beside the new grasps."""
+    ck, out, _, ev = sampled
+    grasps_before, eval_before = out.read_bytes(), _digest(ev)
+    capsys.readouterr()
+    assert _sample(ck, out, "--seed", "1", "--eval", "dro", "--workers", "0") == 2
+    msg = capsys.readouterr().err
+    assert (
+        "seed (file: 0, this run: 1)" in msg and "another --out file" in msg and "Nothing was sampled" in msg
+    )
+    assert str(ev) in msg and "folder" not in msg.split("another --out")[1][:6], msg
+    assert out.read_bytes() == grasps_before and _digest(ev) == eval_before
+    # the same command as the first resumes (the results are its own)
+    assert _sample(ck, out, "--eval", "dro", "--workers", "0") == 0
+    assert load_grasps(out).meta["sample_request"]["seed"] == 0
+
+
+def test_view_eval_with_grasps_of_another_seed_is_refused(sampled, tmp_path, capsys):
+    """Before: `view EVAL --grasps FILE` showed one seed's grasps with another seed's results."""
+    _, out, other, ev = sampled
+    html = tmp_path / "v.html"
+    rc, msg = _cli(["view", ev, "--grasps", other, "--export", html], capsys)
+    assert rc == 2 and "other grasps than the ones evaluated" in msg and "grasps_hash" in msg, msg
+    assert "--grasps" in msg and not html.exists()
+    assert _cli(["view", ev, "--grasps", out, "--export", html], capsys)[0] == 0 and html.is_file()
+
+
+def test_sample_objects_from_a_users_mesh_folder_takes_every_mesh(tokens, tmp_path, capsys):
+    """Before: `sample --objects MY_MESH_FOLDER` failed with "object set ... has no 'test' objects" (the default
+    --split test belongs to the built-in set)."""
+    from intermash_core import create
+
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    prims = create("object_sets", "primitives")
+    for o in ("box_00", "sphere_00"):
+        prims[o].to_trimesh().export(meshes / f"{o}.stl")
+    out = tmp_path / "mine.grasps.safetensors"
+    ck = tokens / "run_a" / "model.ckpt"
+    args = ["sample", "--ckpt", ck, "--hand", "allegro", "--num", "1", "--objects", meshes, "--out", out]
+    rc, msg = _cli(args, capsys)
+    assert rc == 0, msg
+    assert sorted(set(load_grasps(out).object_ids)) == ["box_00", "sphere_00"]
+    rc, msg = _cli([*args, "--split", "test"], capsys)
+    assert rc == 2 and "no 'test' objects" in msg and "--split all" in msg, msg
