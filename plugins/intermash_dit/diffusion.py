@@ -652,8 +652,11 @@ def sample(
     device: torch.device | str | None = None,
     dtype: torch.dtype = torch.float32,
     self_condition: bool = False,
+    x_start: torch.Tensor | None = None,
+    t_start: int | None = None,
 ) -> torch.Tensor:
-    """Run the reverse process from ``N(0, I)`` over ``scheduler.timesteps``.
+    """Run the reverse process from ``N(0, I)`` over ``scheduler.timesteps`` (or, with ``x_start``, from
+    ``x_start`` noised to the first of them at or below ``t_start``: SDEdit).
 
     Parameters
     ----------
@@ -674,13 +677,33 @@ def sample(
     self_condition : bool
         ``model_fn(x_t, t, x0_prev)``: each step is given the previous step's clean-sample estimate (zeros at the
         first step), as :func:`training_loss` trains it.
+    x_start : Tensor, optional
+        (B, ...) clean samples to start from (SDEdit, Meng et al. 2022): they are noised by
+        :meth:`NoiseSchedule.q_sample` to ``t0``, the first of ``scheduler.timesteps`` at or below ``t_start``,
+        and only the steps from ``t0`` down run. The noise comes from ``generator``.
+    t_start : int, optional
+        Required with ``x_start``; ``0 <= t_start < T``.
 
     Returns
     -------
     Tensor
         (B, ...) samples, detached.
     """
-    x = randn(shape, generator, device, dtype)  # (B, ...)
+    timesteps = scheduler.timesteps.tolist()
+    if x_start is None:
+        x = randn(shape, generator, device, dtype)  # (B, ...)
+    else:
+        T = scheduler.schedule.num_train_timesteps
+        if t_start is None or not 0 <= int(t_start) < T:
+            raise ValueError(f"t_start = {t_start!r} must be in [0, {T}) when x_start is given")
+        if tuple(x_start.shape) != tuple(shape):
+            raise ValueError(f"x_start has shape {tuple(x_start.shape)}; expected {tuple(shape)}")
+        timesteps = [t for t in timesteps if t <= int(t_start)]
+        if not timesteps:
+            raise ValueError(f"no sampling timestep is at or below t_start = {t_start}")
+        x0 = x_start.to(device if device is not None else x_start.device, dtype)  # (B, ...)
+        t0 = torch.full((x0.shape[0],), timesteps[0], dtype=torch.long, device=x0.device)
+        x = scheduler.schedule.q_sample(x0, t0, randn(shape, generator, x0.device, dtype))  # (B, ...)
     prev = torch.zeros_like(x) if self_condition else None
 
     def call(x_in, t):
@@ -689,7 +712,7 @@ def sample(
     b = x.shape[0]
     dim = math.prod(x.shape[1:])
     sched = scheduler.schedule
-    for timestep in scheduler.timesteps.tolist():
+    for timestep in timesteps:
         t = torch.full((b,), timestep, dtype=torch.long, device=x.device)  # (B,)
         active = guidance is not None and guidance.active(timestep)
         grad = disp = None

@@ -12,7 +12,8 @@ runs no code)::
      "representation": name, "representation_config": {...},
      "weights": state_dict,   # the EMA weights of the denoiser
      "weights_sha256": hex,   # over the weights' names, dtypes, shapes and bytes (checked on load)
-     "train": {"step", ...}}
+     "train": {"step", ...},
+     "retrieval": {...}}      # optional: the training grasps for retrieval-seeded sampling (.retrieval)
 
 Loading checks the format, version and fields, the weights' checksum (when the file has one; checkpoints written
 before it was added have none), that every weight is finite, and that the weights fit the model, and raises one
@@ -42,6 +43,7 @@ from .diffusion import (
     sample,
 )
 from .model import PRESETS, Context, DiTConfig, GraspDiT
+from .retrieval import RetrievalBank
 
 __all__ = [
     "FORMAT",
@@ -75,6 +77,9 @@ class SamplingConfig:
         1.0  # classifier-free guidance weight on the object (1: conditional only; 0: no object)
     )
     guidance_weights: dict = dataclasses.field(default_factory=dict)  # PhysicsConfig overrides for guidance
+    init: str = "noise"  # noise | retrieval: start from the nearest training objects' grasps (SDEdit)
+    init_t: int = 300  # retrieval: the timestep the retrieved grasps are noised to
+    init_neighbours: int = 3  # retrieval: how many nearest training objects the grasps are drawn from
 
     def validate(self, where: str = "sampling") -> SamplingConfig:
         """Raise a :class:`ConfigError` naming the first bad field (``where.field``); returns ``self``."""
@@ -88,6 +93,9 @@ class SamplingConfig:
             ("guidance_t_min", 0 <= self.guidance_t_min <= self.guidance_t_max,
              "must satisfy 0 <= guidance_t_min <= guidance_t_max"),
             ("cfg_scale", self.cfg_scale >= 0, "must be >= 0 (1: conditional only)"),
+            ("init", self.init in ("noise", "retrieval"), "must be noise or retrieval"),
+            ("init_t", self.init_t >= 0, "must be >= 0 (a training timestep)"),
+            ("init_neighbours", self.init_neighbours >= 1, "must be >= 1"),
         ]  # fmt: skip
         for key, ok, why in checks:
             if not ok:
@@ -172,6 +180,11 @@ class TokenCodec:
         """(…, n, D) raw -> (…, n, Dg) normalised generated features."""
         m, s = self._ms(self.gen, tokens)
         return (tokens[..., self.gen.to(tokens.device)] - m) / s
+
+    def encode_gen(self, gen_raw: torch.Tensor) -> torch.Tensor:
+        """(…, n, Dg) raw generated channels -> normalised (what :meth:`encode_x` gives of full tokens)."""
+        m, s = self._ms(self.gen, gen_raw)
+        return (gen_raw - m) / s
 
     def encode_cond(self, cond_raw: torch.Tensor) -> torch.Tensor:
         """(…, n, Dc) raw condition features -> normalised."""
@@ -308,6 +321,7 @@ class DiTGenerator(Generator):
         representation_config: dict | None = None,
         weights: dict | None = None,
         train: dict | None = None,
+        bank: RetrievalBank | None = None,
     ):
         self._layout = layout
         self.stats = stats
@@ -317,7 +331,16 @@ class DiTGenerator(Generator):
         self.representation_name = representation
         self.representation_config = dict(representation_config or {})
         self.train_info = dict(train or {})
+        self.bank = bank  # the training grasps for sampling.init = "retrieval" (optional)
         self.codec = TokenCodec(layout, stats)
+        if bank is not None:
+            n, dg, dc = layout.n_tokens, len(self.codec.gen), len(self.codec.cond)
+            bad = [h for h, b in bank.hands.items() if tuple(b.codes.shape[1:]) != (n, dg)]
+            if bad or tuple(bank.object_condition.shape[1:]) != (n, dc):
+                raise DataFormatError(
+                    f"the retrieval bank does not fit the token layout ({n} tokens, {dg} generated and {dc} "
+                    f"condition channels){f': hands {bad}' if bad else ''}"
+                )
         self.model = GraspDiT(layout, model_config(self.config), generator=torch.Generator().manual_seed(0))
         if weights is not None:
             missing, unexpected = self.model.load_state_dict(weights, strict=False)
@@ -378,9 +401,14 @@ class DiTGenerator(Generator):
         *,
         sampling: SamplingConfig | None = None,
         guidance_loss=None,
+        init: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """See :meth:`Generator.sample`. ``guidance_loss(raw_tokens (B S, n, D)) -> (B S,)`` switches
-        physics-guided sampling on (with ``sampling.guidance_*``); :meth:`sample_grasps` builds it."""
+        physics-guided sampling on (with ``sampling.guidance_*``); :meth:`sample_grasps` builds it.
+
+        ``init`` (B, S, n, Dg) raw generated channels (:attr:`TokenCodec.gen`; e.g. a
+        :class:`~.retrieval.RetrievalBank` draw): each sample starts from these, noised to ``sampling.init_t``
+        (SDEdit, :func:`~.diffusion.sample`)."""
         s = sampling or self.sampling
         gen = generator if generator is not None else torch.Generator().manual_seed(0)
         dev = self.device
@@ -420,9 +448,24 @@ class DiTGenerator(Generator):
                 mode=s.guidance_mode,
                 grad=s.guidance_grad,
             )
+        shape = (B * num_samples, n, len(self.codec.gen))
+        x_start = None
+        if init is not None:
+            if tuple(init.shape) != (B, num_samples, *shape[1:]):
+                raise ValueError(
+                    f"init has shape {tuple(init.shape)}; expected {(B, num_samples, *shape[1:])}"
+                )
+            x_start = self.codec.encode_gen(init.to(dev, torch.float32).reshape(shape))  # (B S, n, Dg)
+        scheduler = self.scheduler(s)
+        if init is not None and int(scheduler.timesteps.min()) > s.init_t:
+            raise ConfigError(
+                f"sampling.init_t = {s.init_t} is below every sampling timestep (the lowest of the {s.steps} "
+                f"{s.sampler} steps is {int(scheduler.timesteps.min())}): raise init_t or the number of steps"
+            )
         x = sample(
-            model_fn, (B * num_samples, n, len(self.codec.gen)), self.scheduler(s), gen, guidance, device=dev,
-            self_condition=self.model.cfg.self_condition,
+            model_fn, shape, scheduler, gen, guidance, device=dev,
+            self_condition=self.model.cfg.self_condition, x_start=x_start,
+            t_start=s.init_t if init is not None else None,
         )  # fmt: skip
         return self.codec.decode(x, cond_rep).reshape(B, num_samples, n, self.layout.dim)
 
@@ -443,6 +486,7 @@ class DiTGenerator(Generator):
             "weights": weights,
             "weights_sha256": weights_checksum(weights),
             "train": self.train_info,
+            **({"retrieval": self.bank.state()} if self.bank is not None else {}),
         }
 
     def save(self, path: str | Path) -> Path:
@@ -466,6 +510,7 @@ class DiTGenerator(Generator):
             d.get("representation_config"),
             d["weights"],
             d.get("train"),
+            RetrievalBank.from_state(d["retrieval"]) if d.get("retrieval") is not None else None,
         )
 
     @classmethod

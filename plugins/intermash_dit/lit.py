@@ -100,6 +100,8 @@ class TrainConfig:
     select: str = "val/sample/nearest_mm"  # lower is better; model_best.ckpt keeps the best ("" : off)
     checkpoint_every: int = 250
     init_from: str = ""  # a checkpoint to start from (fine-tuning, e.g. the human prior)
+    # store every grasp of `data` (8-bit) in the checkpoint for sampling.init=retrieval (intermash_dit/retrieval.py)
+    retrieval_bank: bool = True
     accelerator: str = "auto"
     devices: int = 1
     num_nodes: int = 1
@@ -669,6 +671,13 @@ def train(cfg: TrainConfig, resolved=None) -> dict:
     module = GraspDiffusionModule(
         cfg, dm.layout, dm.stats, dm.hands, templates, dm.representation, dm.representation_config
     )
+    if cfg.retrieval_bank:
+        from intermash_core.token_data import TokenDataset
+
+        from .retrieval import bank_from_dataset
+
+        raw = TokenDataset(cfg.data, stats=dm.stats, normalize=False, hands=dm.hands, holdout=cfg.holdout)
+        module.generator_.bank = bank_from_dataset(module.codec, raw)
     if init is not None:
         if init["layout"] != dm.layout.to_json():
             raise ConfigError(f"init_from {cfg.init_from}: its token layout differs from the data's")
@@ -733,7 +742,7 @@ def train(cfg: TrainConfig, resolved=None) -> dict:
 RESUMABLE = {
     "out", "max_steps", "max_minutes", "stop_at_step", "keep_steps", "val_every", "val_geometry", "val_t",
     "val_sample_steps", "select", "checkpoint_every", "threads", "progress", "num_workers", "accelerator",
-    "devices", "num_nodes", "strategy", "sampling", "data",
+    "devices", "num_nodes", "strategy", "sampling", "data", "retrieval_bank",
 }  # fmt: skip
 
 

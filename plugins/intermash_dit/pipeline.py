@@ -36,6 +36,10 @@ class SampleResult:
     tokens: torch.Tensor  # (N, n, D) the sampled raw tokens, object-major
     zero_shot: bool
     seconds: dict
+    init: str = "noise"  # how the samples started: "noise" or "retrieval" (see .retrieval)
+    neighbours: dict = dataclasses.field(
+        default_factory=dict
+    )  # retrieval: object id -> training objects used
 
 
 def guidance_physics(gen: DiTGenerator, sampling: SamplingConfig) -> PhysicsConfig:
@@ -74,6 +78,11 @@ def sample_grasps(
 
     Deterministic for a given ``seed``: object ``k`` draws from a generator seeded with ``(seed, k)``.
     ``ik_config`` is merged over :data:`DEFAULT_IK` (pass ``{"penetration": 0}`` for the plain fit).
+
+    With ``sampling.init = "retrieval"`` the samples of each object start from training grasps of the
+    ``sampling.init_neighbours`` nearest training objects (:mod:`.retrieval`); a hand the checkpoint's bank holds
+    no grasps of (a zero-shot hand) starts from noise instead, which ``SampleResult.init`` and the grasps'
+    metadata record.
     """
     if num < 1:
         raise UsageError(f"sample: --num must be >= 1, got {num}")
@@ -81,6 +90,14 @@ def sample_grasps(
     rep = gen.representation
     hand = create("hands", hand_name, {"dtype": "float32"})
     tpl, zero_shot = hand_template(gen, hand)
+    init = s.init
+    if init == "retrieval" and gen.bank is None:
+        raise UsageError(
+            "sampling.init=retrieval: this checkpoint has no retrieval bank (add one with `intermash "
+            "retrieval-bank`, or sample with --sampling init=noise)"
+        )
+    if init == "retrieval" and hand_name not in gen.bank.hands:
+        init = "noise"  # a zero-shot hand: no training grasps to start from
     t0 = time.perf_counter()
     conds = torch.stack([rep.condition_tokens(objects[o], 1.0).float() for o in object_ids])  # (K, n, Dc)
     t_cond = time.perf_counter() - t0
@@ -92,6 +109,7 @@ def sample_grasps(
         phys = PhysicsLoss(rep, pcfg)
         tc = centres(rep, gen.codec.template_tokens(tpl[None]), "hand")  # (1, n, 3)
     toks = []
+    neighbours = {}
     t1 = time.perf_counter()
     for a in range(0, len(object_ids), batch_objects):
         ids = object_ids[a : a + batch_objects]
@@ -104,8 +122,14 @@ def sample_grasps(
                 def guidance(raw, _sdf=sdf):
                     return phys(raw.double(), _sdf, tc.expand(raw.shape[0], -1, -1).double()).float()
 
+            start = None
+            if init == "retrieval":
+                start, neighbours[oid] = gen.bank.draw(hand_name, conds[a + k], num, s.init_neighbours, g)
+                start = start[None]  # (1, num, n, Dg)
             part.append(
-                gen.sample(conds[a + k : a + k + 1], tpl, num, g, sampling=s, guidance_loss=guidance)[0]
+                gen.sample(
+                    conds[a + k : a + k + 1], tpl, num, g, sampling=s, guidance_loss=guidance, init=start
+                )[0]
             )
         toks += part
         if progress is not None:
@@ -123,6 +147,7 @@ def sample_grasps(
         "checkpoint_hands": gen.hands,
         "seed": seed,
         "sampling": dataclasses.asdict(s),
+        "init": init,
         "ik": ik_opts,
     }
     grasps = ik.solve(hand, rep, tokens.double(), ids_rep, np.ones(len(ids_rep)), meta, objects=objects)
@@ -133,4 +158,4 @@ def sample_grasps(
         "ik": t_ik,
         "per_grasp": (t_sample + t_ik) / len(ids_rep),
     }
-    return SampleResult(grasps, tokens, zero_shot, secs)
+    return SampleResult(grasps, tokens, zero_shot, secs, init, neighbours)

@@ -1,4 +1,5 @@
-"""hookimpls of the ``dit`` plugin: the ``dit`` generator, ``intermash train`` and ``intermash sample``."""
+"""hookimpls of the ``dit`` plugin: the ``dit`` generator, ``intermash train``, ``intermash sample`` and
+``intermash retrieval-bank``."""
 
 from __future__ import annotations
 
@@ -36,6 +37,8 @@ def register_generators(register):
 
 @hookimpl
 def register_commands(subparsers):
+    from .bank_cli import add_command
     from .cli import add_commands
 
     add_commands(subparsers)
+    add_command(subparsers)

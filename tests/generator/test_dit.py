@@ -304,3 +304,45 @@ def test_a_resumed_run_keeps_the_csv_rows_logged_before_it(token_folder, tmp_pat
     first, second = steps("metrics.part01.csv"), steps("metrics.csv")
     assert first and max(first) < 20, first  # the first part's rows survived the resume
     assert second and min(second) >= 20, second
+
+
+def test_retrieval_init_starts_from_the_nearest_training_objects_grasps(token_folder):
+    """``sampling.init=retrieval``: an untrained DiT (which predicts eps = 0) started at t = 19 returns its
+    start plus noise of std sqrt((1 - abar) / abar) < 0.05 (normalised units), so the samples sit on the bank's
+    grasps of the object they were asked for (and noise-started ones do not); a hand the bank lacks starts from
+    noise, and a checkpoint without a bank is a usage error."""
+    from intermash_core.errors import UsageError
+    from intermash_core.token_data import TokenDataset
+    from intermash_dit.pipeline import sample_grasps
+    from intermash_dit.retrieval import bank_from_dataset
+
+    gen = _generator(token_folder, sampling={"steps": 50})
+    objects = create("object_sets", "primitives")
+    with pytest.raises(UsageError, match="no retrieval bank"):
+        sample_grasps(
+            gen,
+            "allegro",
+            objects,
+            objects.ids("test")[:1],
+            2,
+            sampling=gen.sampling.replace({"init": "retrieval"}),
+        )
+    ds = TokenDataset([token_folder], holdout=0, normalize=False)
+    gen.bank = bank_from_dataset(gen.codec, ds)
+    oid = ds.object_ids[0]
+    own = gen.codec.encode_x(ds.raw[[i for i, o in enumerate(ds.object_ids) if o == oid]])  # (k, n, Dg)
+    s = gen.sampling.replace({"init": "retrieval", "init_t": 19, "init_neighbours": 1})
+    res = sample_grasps(gen, "allegro", objects, [oid], 4, seed=1, sampling=s)
+    assert (
+        res.init == "retrieval" and res.grasps.meta["init"] == "retrieval" and res.neighbours == {oid: [oid]}
+    )
+    x = gen.codec.encode_x(res.tokens.float())  # (4, n, Dg)
+    rms = (
+        (x[:, None] - own[None]).pow(2).mean(dim=(2, 3)).sqrt().min(1).values
+    )  # (4,) to the nearest own grasp
+    assert (rms < 0.1).all(), rms
+    noise = sample_grasps(gen, "allegro", objects, [oid], 4, seed=1, sampling=gen.sampling)
+    rms0 = (gen.codec.encode_x(noise.tokens.float())[:, None] - own[None]).pow(2).mean(dim=(2, 3)).sqrt()
+    assert (rms0.min(1).values > 0.5).all(), rms0
+    zs = sample_grasps(gen, "barrett", objects, [oid], 2, seed=1, sampling=s)
+    assert zs.zero_shot and zs.init == "noise" and zs.grasps.meta["init"] == "noise"
