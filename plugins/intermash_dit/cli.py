@@ -257,9 +257,7 @@ def _cmd_sample(args) -> int:
         _check_eval_folder(eval_dir, args.out, request)
     res = sample_grasps(gen, args.hand, objects, ids, args.num, args.seed, s, ik_config=ik_opts or None)
     res.grasps.meta = {**res.grasps.meta, "sample_request": request}
-    if (
-        eval_dir is not None
-    ):  # and after it, before the grasp file is replaced (sampling may not be bitwise equal)
+    if eval_dir is not None:  # again before the grasp file is replaced (sampling may not be bit-equal)
         _check_eval_folder(eval_dir, args.out, request, res.grasps)
     save_grasps(args.out, res.grasps)
     if args.tokens is not None:

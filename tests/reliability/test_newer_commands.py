@@ -17,8 +17,6 @@ import pytest
 from intermash_core import create, load_grasps, save_grasps
 from intermash_core.cli import main
 
-from .test_dit_findings import tokens  # noqa: F401  (the tiny encode folders and checkpoint)
-
 REPO = Path(__file__).resolve().parents[2]
 DATASET = REPO / "data" / "intermash-synth-v1"
 
