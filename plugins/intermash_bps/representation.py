@@ -11,6 +11,7 @@ from collections.abc import Mapping
 
 import torch
 
+from intermash_core.dtypes import torch_dtype
 from intermash_core.geometry.sampling import fibonacci_sphere
 from intermash_core.interfaces import (
     DecodedGeometry,
@@ -47,7 +48,7 @@ class BPS(Representation):
             fibonacci_sphere(self.cfg.n_anchors, self.cfg.radius), dtype=torch.float64
         )
         self.device = torch.device(self.cfg.device)
-        self.dtype = {"float32": torch.float32, "float64": torch.float64}[self.cfg.dtype]
+        self.dtype = torch_dtype(self.cfg.dtype, "representation 'bps'")
         self._layout = TokenLayout(
             self.cfg.n_anchors,
             (

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from intermash_core.dtypes import torch_dtype
 from intermash_core.errors import HandAssetError, UsageError
 from intermash_core.files import sha256_file
 from intermash_core.geometry.rigid import invert_rigid, pose_link_points
@@ -38,15 +39,6 @@ __all__ = ["Embodiment", "load_embodiment"]
 
 #: what every Embodiment offers beyond the required interface (see HAND_CAPABILITIES)
 CAPABILITIES = frozenset({"kinematic_tree", "description", "manifest", "collision_meshes", "surface_meshes"})
-
-
-def _dtype(d) -> torch.dtype:
-    if isinstance(d, torch.dtype):
-        return d
-    m = {"float32": torch.float32, "float64": torch.float64, "float": torch.float32, "double": torch.float64}
-    if d not in m:
-        raise HandAssetError(f"dtype {d!r} is not supported; use float32 or float64")
-    return m[d]
 
 
 def _build_chain(desc: RobotDescription):
@@ -140,7 +132,7 @@ class Embodiment(HandEmbodiment):
         self._device = torch.device("cpu")
         self._dtype = torch.float64
         self._samples_cache: dict = {}
-        self._to_inplace(torch.device(device), _dtype(dtype))
+        self._to_inplace(torch.device(device), torch_dtype(dtype, f"hand {self.name!r}"))
         self._proxy_pairs = self._compute_proxy_pairs()
 
     # -- factories ------------------------------------------------------------------------------------
@@ -263,7 +255,7 @@ class Embodiment(HandEmbodiment):
 
     def to(self, device=None, dtype=None) -> Embodiment:
         device = self._device if device is None else torch.device(device)
-        dtype = self._dtype if dtype is None else _dtype(dtype)
+        dtype = self._dtype if dtype is None else torch_dtype(dtype, f"hand {self.name!r}")
         if device == self._device and dtype == self._dtype:
             return self
         new = copy.copy(self)

@@ -20,6 +20,7 @@ import time
 import numpy as np
 import torch
 
+from intermash_core.dtypes import torch_dtype
 from intermash_core.geometry.chamfer import chamfer_l1, chamfer_l1_np
 from intermash_core.geometry.rigid import pose_link_points
 from intermash_core.geometry.rotations import matrix_to_rot6d, rot6d_to_matrix, umeyama
@@ -87,7 +88,7 @@ class PatchIK:
     def __init__(self, hand, representation, cfg: IKConfig | None = None):
         self.cfg = cfg = cfg or IKConfig()
         self.device = torch.device(cfg.device)
-        self.dtype = {"float32": torch.float32, "float64": torch.float64}[cfg.dtype]
+        self.dtype = torch_dtype(cfg.dtype, "IK solver 'patch'")
         self.hand = hand.to(device=self.device, dtype=self.dtype)
         self.rep = representation
         # representations that do not declare PatchRepresentation (BPS-like: points anywhere on the hand) are

@@ -17,6 +17,7 @@ import math
 import numpy as np
 import torch
 
+from intermash_core.dtypes import torch_dtype
 from intermash_core.geometry.sampling import sample_surface
 from intermash_core.interfaces.embodiment import KEYPOINT_NAMES, HandEmbodiment, SurfaceSamples
 
@@ -47,10 +48,6 @@ def _rodrigues(aa: torch.Tensor) -> torch.Tensor:
     s, c = torch.sin(theta)[..., None], torch.cos(theta)[..., None]
     eye = torch.eye(3, dtype=aa.dtype, device=aa.device).expand_as(K)
     return eye + s * K + (1 - c) * (K @ K)
-
-
-def _torch_dtype(dtype):
-    return {"float32": torch.float32, "float64": torch.float64}.get(str(dtype), dtype)
 
 
 class ManoHand(HandEmbodiment):
@@ -102,7 +99,7 @@ class ManoHand(HandEmbodiment):
         self._joint_axis = torch.arange(45) % 3
         self._device, self._dtype = torch.device("cpu"), f64
         self._samples: dict = {}
-        self._move(torch.device(device), _torch_dtype(dtype))
+        self._move(torch.device(device), torch_dtype(dtype, f"hand {name!r}"))
 
     @classmethod
     def from_model_file(
@@ -131,7 +128,7 @@ class ManoHand(HandEmbodiment):
         self._samples = {}
 
     def to(self, device=None, dtype=None):
-        dt = _torch_dtype(dtype) if dtype is not None else self._dtype
+        dt = torch_dtype(dtype, f"hand {self.name!r}") if dtype is not None else self._dtype
         dev = torch.device(device) if device is not None else self._device
         new = copy.copy(self)
         new._move(dev, dt)

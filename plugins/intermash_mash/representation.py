@@ -25,6 +25,7 @@ import numpy as np
 import torch
 from scipy.optimize import linear_sum_assignment
 
+from intermash_core.dtypes import torch_dtype
 from intermash_core.files import atomic_write_bytes, cache_dir
 from intermash_core.geometry.rigid import pose_link_points
 from intermash_core.geometry.sampling import farthest_point_sampling, fibonacci_sphere
@@ -94,7 +95,7 @@ class InterMASH(Representation, PatchRepresentation):
         self.cfg = cfg = cfg or InterMASHConfig()
         self.spec = PatchSpec(cfg.sh_degree, cfg.mask_degree, cfg.rotation, cfg.inversion, cfg.stretch)
         self.device = torch.device(cfg.device)
-        self.dtype = {"float32": torch.float32, "float64": torch.float64}[cfg.dtype]
+        self.dtype = torch_dtype(cfg.dtype, "representation 'intermash'")
         self._anchors = torch.as_tensor(fibonacci_sphere(cfg.n_anchors, cfg.radius), dtype=torch.float64)
         self.fit_cfg = FitConfig(
             schedule=cfg.schedule,

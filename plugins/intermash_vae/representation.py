@@ -14,6 +14,7 @@ from pathlib import Path
 
 import torch
 
+from intermash_core.dtypes import torch_dtype
 from intermash_core.errors import ConfigError
 from intermash_core.interfaces import (
     DecodedGeometry,
@@ -66,10 +67,7 @@ class VAERepresentation(Representation):
         from intermash_core import create
 
         self.cfg = cfg = cfg or VAEConfig()
-        dtypes = {"float32": torch.float32, "float64": torch.float64}
-        if cfg.dtype not in dtypes:
-            raise ConfigError(f"representation 'vae': dtype must be float32 or float64, got {cfg.dtype!r}")
-        self.dtype = dtypes[cfg.dtype]
+        self.dtype = torch_dtype(cfg.dtype, "representation 'vae'")
         # the patches are InterMASH's (anchors, correspondence, object patches), through the registry and the
         # PatchRepresentation interface
         self.patches = require(
