@@ -82,7 +82,7 @@ class _Evaluation:
         return res.to_json()
 
 
-def _worker_main(conn, hand, spec, seed):
+def _worker_main(conn, spec, seed):
     import signal
 
     import torch
@@ -93,16 +93,20 @@ def _worker_main(conn, hand, spec, seed):
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
     torch.set_num_threads(1)  # one core per worker: the workers are the parallelism
-    ev = _Evaluation(hand, spec, seed)
-    conn.send(("ready",))
-    while True:
-        msg = conn.recv()
-        if msg[0] == "stop":
-            return
-        if msg[0] == "object":
-            ev.add_object(*msg[1:])
-        elif msg[0] == "grasp":
-            conn.send(("result", ev.run(*msg[1:])))
+    try:
+        hand = conn.recv()[1]  # ("hand", hand): sent over the pipe, not as a spawn argument (see _Worker)
+        ev = _Evaluation(hand, spec, seed)
+        conn.send(("ready",))
+        while True:
+            msg = conn.recv()
+            if msg[0] == "stop":
+                return
+            if msg[0] == "object":
+                ev.add_object(*msg[1:])
+            elif msg[0] == "grasp":
+                conn.send(("result", ev.run(*msg[1:])))
+    except (EOFError, BrokenPipeError, ConnectionResetError):
+        return  # the parent is gone (killed, SIGTERM): nothing to report to, and no traceback to print
 
 
 @contextlib.contextmanager
@@ -139,20 +143,33 @@ def start_with_sigint_blocked(proc) -> None:
 
 
 class _Worker:
+    """One spawned evaluation process and the parent's end of its pipe.
+
+    The hand (large: its meshes) goes over the pipe after the start, not as an argument of the spawn: multiprocessing
+    writes a spawn's arguments to the child while it still holds the pipe's read end itself, so a child that dies
+    before reading them left the parent blocked in that write for good. Over the pipe, whose child end only the
+    worker holds, a dead worker is a ``BrokenPipeError`` or an end of file, seen within :data:`START_POLL_S`.
+    """
+
     def __init__(self, ctx, hand, spec, seed):
         self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_worker_main, args=(child, hand, spec, seed), daemon=True)
+        self.proc = ctx.Process(target=_worker_main, args=(child, spec, seed), daemon=True)
         start_with_sigint_blocked(self.proc)
         child.close()
         self.objects: set[str] = set()
         self.inflight: int | None = None
         try:
+            self.conn.send(("hand", hand))
+            while not self.conn.poll(START_POLL_S):  # a worker that dies while it starts is noticed here
+                if not self.proc.is_alive():
+                    raise EOFError
             msg = self.conn.recv()
-        except EOFError:
+        except (EOFError, BrokenPipeError, ConnectionResetError):
+            self.proc.join(5)
             raise EvaluationError(
-                "an evaluation worker process failed to start (exit code "
-                f"{self.proc.join(5) or self.proc.exitcode}); scripts that evaluate with workers > 0 must guard their "
-                "entry point with `if __name__ == '__main__':` (worker processes are spawned), or use workers=0"
+                f"an evaluation worker process died while it started (exit code {self.proc.exitcode}); scripts "
+                "that evaluate with workers > 0 must guard their entry point with `if __name__ == '__main__':` "
+                "(worker processes are spawned); rerun with workers=0 to see the error in this process"
             ) from None
         if msg[0] != "ready":  # pragma: no cover
             raise EvaluationError(f"evaluation worker failed to start: {msg}")
@@ -171,6 +188,10 @@ class _Worker:
         self.proc.join(timeout=5)
         if self.proc.is_alive():
             self.proc.kill()
+
+
+#: seconds between the parent's checks that a starting worker is still alive
+START_POLL_S = 0.5
 
 
 class _Pool:
@@ -334,18 +355,39 @@ class SapienEvaluator(Evaluator):
         queue = list(pending)
         try:
 
-            def dispatch(w: _Worker):
+            def dispatch(w: _Worker, retried: bool = False):
                 if not queue:
                     return
                 i = queue.pop(0)
                 oid = grasps.object_ids[i]
                 key = (oid, _mesh_key(objects[oid]))
-                if key not in w.objects:
-                    w.conn.send(("object", oid, parts[oid], objects[oid].vertices, objects[oid].faces))
-                    w.objects.add(key)
-                w.conn.send(
-                    ("grasp", i, grasps.joints[i], grasps.root_pose[i], oid, float(grasps.object_scales[i]))
-                )
+                try:
+                    if key not in w.objects:
+                        w.conn.send(("object", oid, parts[oid], objects[oid].vertices, objects[oid].faces))
+                        w.objects.add(key)
+                    w.conn.send(
+                        (
+                            "grasp",
+                            i,
+                            grasps.joints[i],
+                            grasps.root_pose[i],
+                            oid,
+                            float(grasps.object_scales[i]),
+                        )
+                    )
+                except (BrokenPipeError, ConnectionResetError, OSError):
+                    # the worker died between grasps (nothing of this grasp ran): a fresh worker takes it, once
+                    queue.insert(0, i)
+                    w.proc.join(timeout=5)
+                    if retried:
+                        raise EvaluationError(
+                            f"evaluation workers die before they take a grasp (exit code {w.proc.exitcode}); "
+                            "rerun with workers=0 to see the error in this process"
+                        ) from None
+                    k = workers.index(w)
+                    workers[k] = pool.replace(w)
+                    dispatch(workers[k], retried=True)
+                    return
                 w.inflight = i
 
             for w in workers:
