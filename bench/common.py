@@ -133,26 +133,16 @@ def synth_grasps(hand: str, n: int, root: Path):
     """
 
     cands, ok = _candidates(hand, Path(root))
-    by_obj: dict[str, list[int]] = {}
-    for i, o in enumerate(cands.object_ids):
-        by_obj.setdefault(o, []).append(i)
-    orders = [[i for i in ids if ok[i]] + [i for i in ids if not ok[i]] for _, ids in sorted(by_obj.items())]
     total = len(cands)
     if n > total:
         raise SystemExit(f"{root} has {total} grasps of {hand!r}; asked for {n}")
-    picked: list[int] = []
-    k = 0
-    while len(picked) < n:
-        for order in orders:
-            if k < len(order) and len(picked) < n:
-                picked.append(order[k])
-        k += 1
-    chosen = cands.select(sorted(picked))
+    picked = cands.spread_over_objects(n, first=ok)
+    chosen = cands.select(picked)
     rest_idx = sorted(set(range(total)) - set(picked))
     rest = cands.select(rest_idx) if rest_idx else None
     info = {
         "source": str(root),
-        "objects": len(by_obj),
+        "objects": len(set(cands.object_ids)),
         "candidates": total,
         "accepted": int(ok.sum()),
         "accepted_in_set": int(ok[sorted(picked)].sum()),

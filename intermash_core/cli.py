@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 from .errors import IntermashError, UsageError
 
-__all__ = ["main", "run_command", "build_parser", "console", "command_group"]
+__all__ = ["main", "run_command", "build_parser", "console", "command_group", "key_values", "add_ik_option"]
 
 
 def console():
@@ -134,6 +134,21 @@ def key_values(items: Sequence[str], flag: str) -> dict:
             raise UsageError(f"{flag} {item!r}: give KEY=VALUE, e.g. {flag} penetration=0")
         out[key.strip()] = yaml.safe_load(value)
     return out
+
+
+def add_ik_option(parser, note: str) -> None:
+    """Declare the repeatable ``--ik KEY=VALUE`` option of a command that runs the patch IK solver.
+
+    Each value is an option of the ``patch`` IK solver (``IKConfig``); the handler reads them with
+    ``key_values(args.ik, "--ik")``. ``note`` ends the help (what the command does with them).
+    """
+    parser.add_argument(
+        "--ik",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help=f"an option of the patch IK solver (repeatable), {note}",
+    )
 
 
 def run_command(argv: Sequence[str], quiet: bool = True) -> str:

@@ -79,13 +79,21 @@ def save_grasps(path: str | Path, batch: GraspBatch) -> Path:
 
 
 def read_schema_file(
-    path: str | Path, schema: str, version: int, *, framework: str, kind: str, suffix: str
+    path: str | Path,
+    schema: str,
+    version: int,
+    *,
+    framework: str,
+    kind: str,
+    suffix: str,
+    tensors: bool = True,
 ) -> tuple[dict, dict]:
     """Read a schema-versioned safetensors file: returns ``(metadata, tensors)`` after checking both fields.
 
     The one reader behind every intermash safetensors container (grasp files here, token shards in the data
-    plugin). ``framework`` is safetensors' (``"numpy"`` or ``"pt"``); ``kind`` and ``suffix`` name the file in
-    the messages.
+    plugin, the viewer's shard headers). ``framework`` is safetensors' (``"numpy"`` or ``"pt"``); ``kind`` and
+    ``suffix`` name the file in the messages; ``tensors=False`` reads and checks the header only (the tensors
+    returned are ``{}``).
 
     Raises
     ------
@@ -102,7 +110,7 @@ def read_schema_file(
     try:
         with safe_open(str(path), framework=framework) as f:
             meta = f.metadata() or {}
-            tensors = {k: f.get_tensor(k) for k in f.keys()}
+            arrays = {k: f.get_tensor(k) for k in f.keys()} if tensors else {}
     except Exception as exc:
         raise DataFormatError(f"{path}: not a readable {kind} ({exc}); expected a {suffix} file") from exc
     if meta.get("schema") != schema:
@@ -114,7 +122,7 @@ def read_schema_file(
             f"{path}: {kind} schema_version {meta.get('schema_version')!r} is not supported by this "
             f"intermash (reads version {version}); convert it with the intermash version that wrote it"
         )
-    return meta, tensors
+    return meta, arrays
 
 
 def load_grasps(path: str | Path) -> GraspBatch:

@@ -145,6 +145,32 @@ class GraspBatch:
             meta=dict(self.meta),
         )
 
+    def spread_over_objects(self, n: int, first: Sequence[bool] | np.ndarray | None = None) -> list[int]:
+        """Indices of ``n`` grasps picked round-robin over the objects, sorted.
+
+        Objects take turns in id order, one grasp each per round; each object's grasps go in index order, those
+        with ``first[i]`` true before the others (e.g. the simulator-accepted ones).
+
+        Raises
+        ------
+        ValueError
+            ``n`` is larger than the batch.
+        """
+        if n > len(self):
+            raise ValueError(f"asked for {n} grasps of a batch of {len(self)}")
+        by_obj: dict[str, list[int]] = {}
+        for i, o in enumerate(self.object_ids):
+            by_obj.setdefault(o, []).append(i)
+        orders = [ids for _, ids in sorted(by_obj.items())]
+        if first is not None:
+            orders = [[i for i in ids if first[i]] + [i for i in ids if not first[i]] for ids in orders]
+        picked: list[int] = []
+        k = 0
+        while len(picked) < n:
+            picked += [ids[k] for ids in orders if k < len(ids)][: n - len(picked)]
+            k += 1
+        return sorted(picked)
+
     @staticmethod
     def concatenate(batches: Sequence[GraspBatch]) -> GraspBatch:
         """Concatenate batches of the same hand and joint order."""

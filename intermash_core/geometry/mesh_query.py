@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-__all__ = ["point_triangle_distance", "winding_number", "MeshQuery"]
+__all__ = ["point_triangle_distance", "closest_points_on_triangles", "winding_number", "MeshQuery"]
 
 
 def winding_number(points: torch.Tensor, tris: torch.Tensor, chunk: int = 512) -> torch.Tensor:
@@ -123,8 +123,32 @@ def _brute_force(points: torch.Tensor, tris: torch.Tensor):
     return torch.cat(out_d), torch.cat(out_c), torch.cat(out_f)
 
 
+def closest_points_on_triangles(points, tris):
+    """The closest point of each triangle to each point (Ericson, Real-Time Collision Detection, 5.1.5).
+
+    Parameters
+    ----------
+    points : Tensor or ndarray
+        (..., 3) points.
+    tris : Tensor or ndarray
+        (..., 3, 3) triangles (vertex-major), broadcast against ``points``: (M, 3) with (M, 3, 3) pairs them,
+        (n, 1, 3) with (F, 3, 3) gives every point against every triangle.
+
+    Returns
+    -------
+    Tensor or ndarray
+        (..., 3) closest points, a NumPy array when both inputs are NumPy arrays.
+    """
+    as_numpy = isinstance(points, np.ndarray) and isinstance(tris, np.ndarray)
+    p, t = torch.as_tensor(points), torch.as_tensor(tris)
+    a, b, c = t[..., 0, :], t[..., 1, :], t[..., 2, :]
+    res = _closest_on_triangles(p, a, b, c, b - a, c - a)
+    return res.numpy() if as_numpy else res
+
+
 def _closest_on_triangles(p, a, b, c, ab, ac):
-    """Closest points on each triangle to each point (Ericson, Real-Time Collision Detection, 5.1.5)."""
+    """Closest points on each triangle to each point, with the edges ``ab``, ``ac`` given (see
+    :func:`closest_points_on_triangles`)."""
     ap = p - a
     d1, d2 = (ab * ap).sum(-1), (ac * ap).sum(-1)
     bp = p - b

@@ -20,7 +20,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from ..types import ObjectMesh
     from .embodiment import HandEmbodiment, SurfaceSamples
 
-__all__ = ["HandPatches", "PatchRepresentation"]
+__all__ = ["HandPatches", "PatchRepresentation", "anchor_colours"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,3 +77,13 @@ class PatchRepresentation(abc.ABC):
     @abc.abstractmethod
     def object_patch_points(self, obj: ObjectMesh, scale: float) -> tuple[torch.Tensor, torch.Tensor]:
         """``(points (n, K, 3), valid (n, K) bool)``: the object's patch points at ``scale``, anchor order."""
+
+
+def anchor_colours(anchors) -> Any:
+    """(n, 3) float64 RGB in [0, 1] per anchor: its unit direction ``d`` mapped to ``0.15 + 0.7 (d + 1) / 2``, so
+    neighbouring patches look alike and a patch has the same colour in every picture and on every hand."""
+    import numpy as np
+
+    a = np.asarray(anchors, dtype=np.float64)
+    d = a / np.maximum(np.linalg.norm(a, axis=1, keepdims=True), 1e-12)
+    return 0.15 + 0.7 * (d + 1) / 2

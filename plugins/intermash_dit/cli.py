@@ -11,6 +11,8 @@ CONFIG_DIR = Path(__file__).parent / "configs"
 
 
 def add_commands(subparsers) -> None:
+    from intermash_core.cli import add_ik_option
+
     p = subparsers.add_parser("train", help="train the conditional DiT on token folders (Lightning; resumes)")
     p.add_argument(
         "config", nargs="?", default=None, help=f"a YAML config, or a preset name ({', '.join(_presets())})"
@@ -58,13 +60,10 @@ def add_commands(subparsers) -> None:
         default=None,
         help="also write the sampled tokens as a token shard (for `intermash ik`)",
     )
-    p.add_argument(
-        "--ik",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="an option of the patch IK solver (repeatable), merged over the default penetration=30 (the "
-        "IK's object-aware phase); --ik penetration=0 gives the plain fit",
+    add_ik_option(
+        p,
+        "merged over the default penetration=30 (the IK's object-aware phase); --ik penetration=0 gives the "
+        "plain fit",
     )
     p.set_defaults(func=_cmd_sample)
 

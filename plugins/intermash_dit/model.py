@@ -155,26 +155,13 @@ PRESETS: dict[str, DiTConfig] = {
 
 
 def as_layout(layout: TokenLayout | Mapping[str, Any]) -> TokenLayout:
-    """A :class:`TokenLayout` from itself or from a dict shaped like ``TokenLayout.to_json()`` plus ``positions``.
-
-    The dict needs ``n_tokens``, ``groups`` (dicts with ``name, start, stop, unit, role`` and optionally
-    ``description``) and may have ``positions`` ((n, 3) nested lists) and ``dim`` (ignored, recomputed).
-    """
+    """A :class:`TokenLayout` from itself or from its ``to_json()`` dict (:meth:`TokenLayout.from_json`, which
+    checks the keys, the groups' fields and ``dim``; a ``DataFormatError`` otherwise)."""
     if isinstance(layout, TokenLayout):
         return layout
     if not isinstance(layout, Mapping):
         raise ValueError(f"layout must be a TokenLayout or a mapping, got {type(layout).__name__}")
-    missing = {"n_tokens", "groups"} - set(layout)
-    if missing:
-        raise ValueError(f"layout mapping lacks keys {sorted(missing)}; has {sorted(layout)}")
-    groups = tuple(
-        FeatureGroup(
-            g["name"], int(g["start"]), int(g["stop"]), g["unit"], g["role"], g.get("description", "")
-        )
-        for g in layout["groups"]
-    )
-    positions = tuple(tuple(float(c) for c in p) for p in layout.get("positions", ()))
-    return TokenLayout(int(layout["n_tokens"]), groups, positions)
+    return TokenLayout.from_json(layout)
 
 
 def generated_groups(layout: TokenLayout) -> tuple[FeatureGroup, ...]:
@@ -188,8 +175,8 @@ def condition_groups(layout: TokenLayout) -> tuple[FeatureGroup, ...]:
 
 
 def template_groups(layout: TokenLayout, prefix: str = "hand.") -> tuple[FeatureGroup, ...]:
-    """Generated groups whose name starts with ``prefix``, in layout order (the template hand's tokens)."""
-    return tuple(g for g in generated_groups(layout) if g.name.startswith(prefix))
+    """Generated groups whose name starts with ``prefix``, in layout order (:meth:`TokenLayout.template_groups`)."""
+    return layout.template_groups(prefix)
 
 
 def packed_slices(groups: Sequence[FeatureGroup]) -> dict[str, slice]:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from intermash_core.interfaces.patches import anchor_colours
+
 __all__ = ["add_commands", "anchor_colours", "render_patches"]
 
 
@@ -19,14 +21,6 @@ def add_commands(subparsers) -> None:
     p.add_argument("--png", type=Path, required=True)
     p.add_argument("--anchors", type=int, default=128)
     p.set_defaults(func=_cmd_patches)
-
-
-def anchor_colours(anchors):
-    """(n, 3) RGB in [0, 1] for anchors: the anchor direction mapped to a colour, so neighbours look alike."""
-    import numpy as np
-
-    d = anchors / np.linalg.norm(anchors, axis=1, keepdims=True)
-    return 0.15 + 0.7 * (d + 1) / 2
 
 
 def render_patches(names, png: Path, n_anchors: int = 128) -> Path:

@@ -172,17 +172,7 @@ def _data_subset(dataset, hand: str, n: int, out: Path) -> Path:
         return path
     g = dataset.load(hand)
     if n and n < len(g):
-        by = {}
-        for i, o in enumerate(g.object_ids):
-            by.setdefault(o, []).append(i)
-        order = [ids for _, ids in sorted(by.items())]
-        pick, k = [], 0
-        while len(pick) < n:
-            for ids in order:
-                if k < len(ids) and len(pick) < n:
-                    pick.append(ids[k])
-            k += 1
-        g = g.select(sorted(pick))
+        g = g.select(g.spread_over_objects(n))
     save_grasps(path, g)
     return path
 

@@ -40,6 +40,8 @@ def _cmd_experiment(args) -> int:
 
 @hookimpl
 def register_commands(subparsers):
+    from intermash_core.cli import add_ik_option
+
     from .experiments import EXPERIMENTS, PRESETS
 
     p = subparsers.add_parser(
@@ -57,13 +59,9 @@ def register_commands(subparsers):
         default=None,
         help="a token folder shared by experiments (each hand encoded once; default OUT/tokens)",
     )
-    p.add_argument(
-        "--ik",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="a patch-IK option for sampling (repeatable), passed to `intermash sample --ik`; "
-        "penetration=0 is the plain fit the designs run before 2026-12-18 used",
+    add_ik_option(
+        p,
+        "passed to `intermash sample --ik`; penetration=0 is the plain fit the designs run before 2026-12-18 used",
     )
     p.set_defaults(func=_cmd_experiment)
 

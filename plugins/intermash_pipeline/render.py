@@ -19,25 +19,13 @@ VIEWS = ((30, 25), (150, 15), (270, 60))
 
 
 def posed_hand_mesh(hand, q: np.ndarray, root_pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The hand's surface triangles at one pose: ``(vertices (V, 3), faces (F, 3))`` in the object frame."""
-    import torch
+    """The hand's surface triangles at one pose: ``(vertices (V, 3), faces (F, 3))`` in the object frame (a usage
+    error for a hand without ``surface_meshes``)."""
+    from intermash_core.geometry.hand_mesh import posed_hand_mesh as posed
 
-    meshes = hand.require("surface_meshes", "grasp pictures")
-    with torch.no_grad():
-        T = hand.link_poses(
-            torch.as_tensor(q, dtype=hand.dtype)[None], torch.as_tensor(root_pose, dtype=hand.dtype)[None]
-        )
-    T = T[0].double().numpy()
-    vs, fs, off = [], [], 0
-    for link, m in meshes.items():
-        if link not in hand.link_names:
-            continue
-        Tl = T[hand.link_names.index(link)]
-        v = np.asarray(m.vertices) @ Tl[:3, :3].T + Tl[:3, 3]
-        vs.append(v)
-        fs.append(np.asarray(m.faces) + off)
-        off += len(v)
-    return np.concatenate(vs), np.concatenate(fs)
+    hand.require("surface_meshes", "grasp pictures")
+    v, f, _ = posed(hand, q, root_pose)
+    return v, f
 
 
 def _rot(az: float, el: float) -> np.ndarray:

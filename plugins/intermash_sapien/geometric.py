@@ -18,6 +18,7 @@ import torch
 
 from intermash_core.errors import ConfigError
 from intermash_core.files import append_jsonl, atomic_write_json
+from intermash_core.geometry.mesh_query import closest_points_on_triangles
 from intermash_core.interfaces import EvalReport, Evaluator
 from intermash_core.interfaces.embodiment import FINGER_NAMES, KEYPOINT_NAMES
 from intermash_core.types import GraspResult
@@ -39,36 +40,6 @@ class GeometricConfig:
     max_penetration_mm: float = 5.0  # success: penetration at most this ...
     min_contacts: int = 2  # ... and at least this many links touching
     seed: int = 0
-
-
-def _closest_on_triangles(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
-    """(M, 3) closest points on triangles ``tri`` (M, 3, 3) to points ``p`` (M, 3), paired (Ericson, Real-Time
-    Collision Detection 5.1.5)."""
-    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
-    ab, ac, ap = b - a, c - a, p - a
-    d1, d2 = np.einsum("ij,ij->i", ab, ap), np.einsum("ij,ij->i", ac, ap)
-    bp = p - b
-    d3, d4 = np.einsum("ij,ij->i", ab, bp), np.einsum("ij,ij->i", ac, bp)
-    cp = p - c
-    d5, d6 = np.einsum("ij,ij->i", ab, cp), np.einsum("ij,ij->i", ac, cp)
-    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
-    eps = 1e-30
-    with np.errstate(divide="ignore", invalid="ignore"):
-        denom = np.maximum(va + vb + vc, eps)
-        res = a + ab * (vb / denom)[:, None] + ac * (vc / denom)[:, None]  # interior
-        m = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-        res[m] = (a + ab * (d1 / np.maximum(d1 - d3, eps))[:, None])[m]
-        m = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
-        res[m] = (a + ac * (d2 / np.maximum(d2 - d6, eps))[:, None])[m]
-        m = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
-        res[m] = (b + (c - b) * ((d4 - d3) / np.maximum((d4 - d3) + (d5 - d6), eps))[:, None])[m]
-    m = (d1 <= 0) & (d2 <= 0)
-    res[m] = a[m]
-    m = (d3 >= 0) & (d4 <= d3)
-    res[m] = b[m]
-    m = (d6 >= 0) & (d5 <= d6)
-    res[m] = c[m]
-    return res
 
 
 class _CellGrid:
@@ -137,7 +108,7 @@ class _Query:
             dc = np.linalg.norm(p[:, None] - self.centre[None], axis=2)  # (n, F)
             ub = (dc + self.radius).min(1)
             owner, tri = np.nonzero(dc - self.radius <= ub[:, None])
-            d = np.linalg.norm(_closest_on_triangles(p[owner], self.tris[tri]) - p[owner], axis=1)
+            d = np.linalg.norm(closest_points_on_triangles(p[owner], self.tris[tri]) - p[owner], axis=1)
             first = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
             out[s : s + 64] = np.minimum.reduceat(d, first)
         return out
@@ -152,7 +123,7 @@ class _Query:
         owner, tri = self._grids[r].pairs(pts)
         if len(owner) == 0:
             return out
-        d = np.linalg.norm(_closest_on_triangles(pts[owner], self.tris[tri]) - pts[owner], axis=1)
+        d = np.linalg.norm(closest_points_on_triangles(pts[owner], self.tris[tri]) - pts[owner], axis=1)
         first = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
         out[owner[first]] = np.minimum.reduceat(d, first)
         out[out > r] = np.inf

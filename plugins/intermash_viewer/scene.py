@@ -7,8 +7,9 @@ object frame, metres) plus a Markdown caption. :class:`SceneBuilder` makes the s
 Colours
 -------
 * object: green :data:`OBJECT_COLOUR`; hand: blue :data:`HAND_COLOUR`;
-* anchors and patches: :func:`anchor_colours`, the rule of ``intermash hand patches`` (the anchor direction
-  mapped to RGB, ``0.15 + 0.7 (d + 1) / 2``), so a patch has the same colour in every view and on every hand;
+* anchors and patches: :func:`anchor_colours`, the core's rule that ``intermash hand patches`` uses too (the
+  anchor direction mapped to RGB, ``0.15 + 0.7 (d + 1) / 2``), so a patch has the same colour in every view and
+  on every hand;
 * contact: :func:`contact_colours` (matplotlib's ``YlOrRd``), from pale yellow (:data:`CONTACT_MIN`, about
   2 cm away) to dark red (1, touching); object points below :data:`CONTACT_MIN` are not drawn, so the object keeps
   its colour where nothing touches it. For grasp files the contact value is computed from the geometry with the contact kernel of the
@@ -22,6 +23,9 @@ import dataclasses
 from typing import Any
 
 import numpy as np
+
+from intermash_core.geometry.hand_mesh import hand_link_meshes, posed_hand_mesh
+from intermash_core.interfaces.patches import anchor_colours as patch_colours
 
 __all__ = [
     "Layer",
@@ -141,14 +145,8 @@ class Scene:
 
 # -- colours ------------------------------------------------------------------------------------------------
 def anchor_colours(anchors: np.ndarray) -> np.ndarray:
-    """(n, 3) uint8 colour per anchor: its direction mapped to RGB, so neighbouring anchors look alike.
-
-    The same rule as ``intermash hand patches`` (``0.15 + 0.7 (d + 1) / 2`` for the unit direction ``d``),
-    re-implemented here because plugins do not import each other.
-    """
-    a = np.asarray(anchors, dtype=np.float64)
-    d = a / np.maximum(np.linalg.norm(a, axis=1, keepdims=True), 1e-12)
-    return np.round(255 * (0.15 + 0.7 * (d + 1) / 2)).astype(np.uint8)
+    """(n, 3) uint8 colour per anchor: :func:`intermash_core.interfaces.patches.anchor_colours` in bytes."""
+    return np.round(255 * patch_colours(anchors)).astype(np.uint8)
 
 
 def contact_colours(values: np.ndarray) -> np.ndarray:
@@ -166,62 +164,6 @@ def contact_kernel(distance: np.ndarray, sharpness: float = 100.0) -> np.ndarray
 
 
 # -- hands ----------------------------------------------------------------------------------------------------
-def hand_link_meshes(hand) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """``link -> (vertices, faces)`` in link frames: ``surface_meshes``, else merged ``collision_meshes``."""
-    meshes = getattr(hand, "surface_meshes", None)
-    out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    if meshes:
-        for link, m in meshes.items():
-            out[link] = (np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64))
-        return out
-    for link, parts in (getattr(hand, "collision_meshes", None) or {}).items():
-        vs, fs, o = [], [], 0
-        for m in parts:
-            vs.append(np.asarray(m.vertices, dtype=np.float64))
-            fs.append(np.asarray(m.faces, dtype=np.int64) + o)
-            o += len(m.vertices)
-        if vs:
-            out[link] = (np.concatenate(vs), np.concatenate(fs))
-    return out
-
-
-def link_poses_np(hand, q: np.ndarray, root_pose: np.ndarray | None = None) -> np.ndarray:
-    """(L, 4, 4) link poses of one joint vector (no gradients)."""
-    import torch
-
-    dtype = getattr(hand, "dtype", torch.float64)
-    qt = torch.as_tensor(np.asarray(q, dtype=np.float64)[None], dtype=dtype)
-    rt = None if root_pose is None else torch.as_tensor(np.asarray(root_pose)[None], dtype=dtype)
-    with torch.no_grad():
-        return hand.link_poses(qt, rt)[0].double().numpy()
-
-
-def posed_hand_mesh(hand, q: np.ndarray, root_pose: np.ndarray | None = None, link_meshes=None):
-    """The hand's link meshes moved by forward kinematics, merged.
-
-    Returns
-    -------
-    (vertices (V, 3), faces (F, 3), link_of_vertex (V,)) or ``None`` when the hand has no link meshes.
-    """
-    meshes = hand_link_meshes(hand) if link_meshes is None else link_meshes
-    if not meshes:
-        return None
-    T = link_poses_np(hand, q, root_pose)
-    index = {n: i for i, n in enumerate(hand.link_names)}
-    vs, fs, ls, o = [], [], [], 0
-    for link, (v, f) in meshes.items():
-        if link not in index:
-            continue
-        Tl = T[index[link]]
-        vs.append(v @ Tl[:3, :3].T + Tl[:3, 3])
-        fs.append(f + o)
-        ls.append(np.full(len(v), index[link], dtype=np.int64))
-        o += len(v)
-    if not vs:
-        return None
-    return np.concatenate(vs), np.concatenate(fs), np.concatenate(ls)
-
-
 def _batch(hand, q, root_pose):
     import torch
 

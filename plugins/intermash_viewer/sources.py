@@ -350,29 +350,13 @@ class TokenFolderSource(ViewSource):
 
 
 def _token_meta(path: Path) -> dict:
-    """A token shard's metadata without reading its tensors."""
-    from safetensors import safe_open
-
+    """A token shard's metadata, its schema checked by the core's reader, without reading its tensors."""
+    from intermash_core.grasp_file import read_schema_file
     from intermash_core.token_file import SCHEMA, SCHEMA_VERSION
 
-    try:
-        with safe_open(str(path), framework="pt") as f:
-            meta = f.metadata() or {}
-    except Exception as exc:
-        raise DataFormatError(
-            f"{path}: not a readable token file ({exc}); expected a {TOKEN_SUFFIX} file"
-        ) from exc
-    if meta.get("schema") != SCHEMA:
-        raise DataFormatError(
-            f"{path}: metadata field 'schema' is {meta.get('schema')!r}, expected {SCHEMA!r}"
-        )
-    if meta.get("schema_version") != str(SCHEMA_VERSION):
-        from intermash_core.errors import SchemaVersionError
-
-        raise SchemaVersionError(
-            f"{path}: token file schema_version {meta.get('schema_version')!r} is not supported (reads "
-            f"version {SCHEMA_VERSION})"
-        )
+    meta, _ = read_schema_file(
+        path, SCHEMA, SCHEMA_VERSION, framework="pt", kind="token file", suffix=TOKEN_SUFFIX, tensors=False
+    )
     try:
         return {
             "hand": meta["hand"],
