@@ -12,6 +12,8 @@ export INTERMASH_CACHE_DIR      ?= $(CACHE)/intermash
 export MPLCONFIGDIR             ?= $(CACHE)/matplotlib
 export TORCHINDUCTOR_CACHE_DIR  ?= $(CACHE)/torchinductor
 export XDG_CACHE_HOME           ?= $(CACHE)/xdg
+# The reference assets (real robot hands; `intermash experiment zero-shot`) live beside the checkout.
+export INTERMASH_SHARED_ASSETS  ?= $(abspath $(CURDIR)/../shared/assets)
 export MESA_SHADER_CACHE_DIR    ?= $(CACHE)/mesa
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 

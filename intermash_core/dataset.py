@@ -151,11 +151,8 @@ def write_manifest(root: str | Path, fields: dict[str, Any]) -> Path:
 
 
 def default_dataset() -> Path:
-    """The dataset shipped with the repository (``data/intermash-synth-v1`` beside the installed package), or
-    ``INTERMASH_DATASET`` when set."""
-    import os
+    """The shipped dataset: the location ``dataset`` (``INTERMASH_DATASET``, default
+    ``<project>/data/intermash-synth-v1``; :mod:`intermash_core.locations`)."""
+    from .locations import location
 
-    env = os.environ.get("INTERMASH_DATASET")
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[1] / "data" / "intermash-synth-v1"
+    return location("dataset")

@@ -21,6 +21,8 @@ os.environ.setdefault("INTERMASH_CACHE_DIR", str(REPO / ".cache" / "intermash"))
 os.environ.setdefault("MPLCONFIGDIR", str(REPO / ".cache" / "matplotlib"))
 os.environ.setdefault("TORCHINDUCTOR_CACHE_DIR", str(REPO / ".cache" / "torchinductor"))
 os.environ.setdefault("XDG_CACHE_HOME", str(REPO / ".cache" / "xdg"))
+# the reference assets are named, never derived from the code's location (intermash_core.locations)
+os.environ.setdefault("INTERMASH_SHARED_ASSETS", str(SHARED_ASSETS))
 # A test run started in the background of a non-interactive shell (`nohup make test &`, some CI runners) inherits
 # SIGINT ignored, and so would every process a test starts: the Ctrl-C tests would see no interrupt. A Python
 # handler is reset to the default on exec, so installing one here gives the test's children a working Ctrl-C.

@@ -249,17 +249,15 @@ def _extra_hands(out: Path) -> None:
         tree.write(urdf)
         run_command(["hand", "add", str(urdf), "--name", "allegro_3f", "--force"])
     if "asset_shadow_sr" not in names:
-        import os
+        from intermash_core.locations import location
 
-        assets = Path(
-            os.environ.get(
-                "INTERMASH_SHARED_ASSETS", Path(__file__).resolve().parents[3] / "shared" / "assets"
-            )
-        )
-        asset = assets / "hands" / "shadowhand_sr_grasp"
-        urdf = asset / "urdf" / "shadowhand_relpath.urdf"
+        assets = location("assets", "the zero-shot experiment (its real Shadow hand)")
+        urdf = assets / "hands" / "shadowhand_sr_grasp" / "urdf" / "shadowhand_relpath.urdf"
         if not urdf.is_file():
-            raise UsageError(f"zero-shot: the asset hand {urdf} is not there (../shared/assets)")
+            raise UsageError(
+                f"zero-shot: the asset hand {urdf} is not there; INTERMASH_SHARED_ASSETS names the reference "
+                "assets folder"
+            )
         run_command(["hand", "add", str(urdf), "--name", "asset_shadow_sr", "--force"])
     from intermash_core.plugins import reset_plugin_manager
 

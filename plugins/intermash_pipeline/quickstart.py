@@ -30,13 +30,11 @@ __all__ = ["QuickstartConfig", "run_quickstart", "default_checkpoint"]
 
 
 def default_checkpoint() -> Path:
-    """The checkpoint shipped with the repository (``INTERMASH_CHECKPOINT`` overrides)."""
-    import os
+    """The shipped checkpoint: the location ``checkpoint`` (``INTERMASH_CHECKPOINT``, default
+    ``<project>/data/checkpoints/intermash-dit-cpu/model.ckpt``; :mod:`intermash_core.locations`)."""
+    from intermash_core.locations import location
 
-    env = os.environ.get("INTERMASH_CHECKPOINT")
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[2] / "data" / "checkpoints" / "intermash-dit-cpu" / "model.ckpt"
+    return location("checkpoint")
 
 
 @dataclasses.dataclass

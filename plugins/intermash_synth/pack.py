@@ -25,9 +25,11 @@ def code_version() -> dict:
     """The intermash version and, in a git checkout, the commit (and whether the tree had changes)."""
     from importlib.metadata import version
 
-    root = Path(__file__).resolve().parents[2]
+    from intermash_core.locations import project_dir
+
     out = {"intermash": version("intermash"), "commit": None, "dirty": None}
     try:
+        root = project_dir()
         out["commit"] = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
         ).stdout.strip()
@@ -35,7 +37,7 @@ def code_version() -> dict:
             ["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True, text=True
         ).stdout
         out["dirty"] = bool(status.strip())
-    except (OSError, subprocess.CalledProcessError):
+    except (OSError, subprocess.CalledProcessError, UsageError):  # not a checkout: no commit to record
         pass
     return out
 

@@ -1,0 +1,47 @@
+"""The ``vae`` plugin's command: ``intermash vae train``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["add_commands"]
+
+
+def _cmd_train(args) -> int:
+    import numpy as np
+
+    from intermash_core import create, load_grasps
+    from intermash_core.grasp_file import grasp_files
+    from intermash_core.interfaces import resolve_object_set
+
+    from .representation import VAEConfig, VAERepresentation, collect_patches, train_vae
+
+    cfg = VAEConfig(seed=args.seed)
+    rep = VAERepresentation(cfg)
+    data = []
+    for f in [g for d in args.data for g in grasp_files(d)]:
+        b = load_grasps(f)
+        if args.max_grasps:
+            b = b.select(np.arange(min(len(b), args.max_grasps)))
+        data.append((create("hands", b.hand, {"dtype": "float32"}), b))
+    objects = resolve_object_set(args.objects, data[0][1].meta)
+    patches = collect_patches(rep, data, objects)
+    out = train_vae(patches, args.out, cfg, max_steps=args.steps)
+    print(f"trained on {len(patches)} patches; weights: {out} (config {Path(out).with_suffix('.json')})")
+    return 0
+
+
+def add_commands(subparsers) -> None:
+    from intermash_core.cli import command_group
+
+    g = command_group(subparsers, "vae", "the VAE patch-embedding baseline")
+    p = g.add_parser("train", help="train the patch VAE with Lightning on the patches of grasp files")
+    p.add_argument("data", nargs="+", type=Path, help="grasp files or folders")
+    p.add_argument(
+        "--objects", default=None, help="object set or mesh folder (default: from the grasp files)"
+    )
+    p.add_argument("--out", type=Path, required=True, help="weights file (.safetensors)")
+    p.add_argument("--steps", type=int, default=2000)
+    p.add_argument("--max-grasps", type=int, default=0, help="use at most this many grasps per file")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_cmd_train)
