@@ -30,6 +30,10 @@ For each hand, ``--samples`` grasps per test object of the ``primitives`` set (1
 * ``retrieval`` (a memoriser): for each test object, the encoded grasps of the train object whose condition
   tokens are nearest, with their object channels replaced by the test object's, solved by the same IK on the
   test object: what a generator that returns the grasps of the closest training object would reach;
+* ``bank`` (the memoriser of retrieval-seeded sampling): the checkpoint's retrieval bank draws, i.e. exactly the
+  training grasps that ``sampling.init=retrieval`` starts from (``init_neighbours`` nearest training objects, the
+  same seeds), not denoised, with the test object's condition channels, solved by the same IK: what the
+  denoising adds over them;
 * ``synth``: the optimisation synthesizer (``intermash data synth``, the hand's recipe in
   ``data/recipes/intermash-synth-v1``) with its iterations cut so that it spends the trained generator's seconds
   per grasp (measured in this run): a 20-iteration calibration run at the row's own batch gives the seconds per
@@ -149,6 +153,26 @@ def _retrieval_row(hand, folder, objects, test_ids, n, out_dir, workers, ik):
         out_ids += [o] * n
     print(json.dumps({"hand": hand, "retrieval_nearest": nearest}), flush=True)
     return _tokens_row(hand, torch.cat(out_tok), out_ids, objects, out_dir, workers, ik)
+
+
+def _bank_row(gen, hand, objects, test_ids, n, seed, sampling_over, out_dir, workers, ik):
+    """The memoriser of retrieval-seeded sampling: the very grasps ``sampling.init=retrieval`` starts from (the
+    checkpoint's bank, the same per-object generators as :func:`sample_grasps`), not denoised, on the test
+    objects' condition channels, solved by the same IK."""
+    from intermash_core import create
+
+    s = gen.sampling.replace(dict(sampling_over or {}))
+    rep = gen.representation
+    out, ids, nearest = [], [], {}
+    for k, o in enumerate(test_ids):
+        cond = rep.condition_tokens(objects[o], 1.0).float()  # (n, Dc)
+        g = torch.Generator().manual_seed(int(np.random.SeedSequence([seed, k]).generate_state(1)[0]))
+        start, nearest[o] = gen.bank.draw(hand, cond, n, s.init_neighbours, g)  # (n, n_tok, Dg)
+        x = gen.codec.encode_gen(start)
+        out.append(gen.codec.decode(x, cond.expand(n, -1, -1)))
+        ids += [o] * n
+    print(json.dumps({"hand": hand, "bank_nearest": nearest}), flush=True)
+    return _tokens_row(hand, torch.cat(out), ids, objects, out_dir, workers, ik)
 
 
 def _recipe_synthesis(hand) -> dict:
@@ -322,6 +346,10 @@ def main(argv=None) -> int:
                     s, spg = _retrieval_row(
                         hand, args.tokens / hand, objects, ids, args.samples, d, args.workers, ik
                     )
+                elif row == "bank":
+                    s, spg = _bank_row(
+                        gen, hand, objects, ids, args.samples, args.seed, sampling_over, d, args.workers, ik
+                    )
                 elif row in ("trained+refine", "random+refine"):
                     from intermash_core import load_grasps
 
@@ -356,7 +384,7 @@ def main(argv=None) -> int:
                     raise SystemExit(f"unknown row {row!r}")
                 if args.label and row in ("trained", "guided"):
                     row = args.label + (" guided" if row == "guided" else "")
-                if row in ("trained", "guided", "untrained", "encoded", "retrieval") or (
+                if row in ("trained", "guided", "untrained", "encoded", "retrieval", "bank") or (
                     args.label and row.startswith(args.label)
                 ):
                     row += ik_suffix

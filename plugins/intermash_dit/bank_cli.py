@@ -26,14 +26,20 @@ def add_command(subparsers) -> None:
         help="encode folders (one per hand) the checkpoint was trained on",
     )
     p.add_argument("--out", type=Path, required=True, help="the checkpoint to write (may be --ckpt itself)")
+    p.add_argument(
+        "--sampling", action="append", default=[], metavar="KEY=VALUE",
+        help="also store this sampling default in the checkpoint (repeatable), e.g. init=retrieval init_t=300",
+    )  # fmt: skip
     p.set_defaults(func=_cmd)
 
 
 def _cmd(args) -> int:
+    from intermash_core.cli import key_values
     from intermash_core.files import check_output_file
 
     from .retrieval import attach_bank
 
     check_output_file(args.out, "--out", "checkpoint")
-    print(json.dumps(attach_bank(args.ckpt, args.data, args.out)))
+    sampling = key_values(args.sampling, "--sampling")
+    print(json.dumps(attach_bank(args.ckpt, args.data, args.out, sampling)))
     return 0

@@ -218,11 +218,13 @@ def bank_from_dataset(codec, dataset) -> RetrievalBank:
     return build_bank(codec, shards, lambda o: codec.condition_of(raw[first[o]]))
 
 
-def attach_bank(checkpoint, data: list, out) -> dict:
+def attach_bank(checkpoint, data: list, out, sampling: dict | None = None) -> dict:
     """Write ``out``: the generator of ``checkpoint`` with a retrieval bank of the token folders ``data``.
 
     The folders must have the checkpoint's token layout and representation (what ``intermash train`` checks
-    for ``init_from``). Returns ``{"out", "hands": {hand: grasps}, "objects", "bytes"}``.
+    for ``init_from``). ``sampling`` (SamplingConfig fields) also changes the sampling defaults stored in the
+    checkpoint (what ``intermash sample`` uses unless told otherwise), e.g. ``{"init": "retrieval"}``.
+    Returns ``{"out", "hands": {hand: grasps}, "objects", "bytes", "sampling"}``.
     """
     from pathlib import Path
 
@@ -243,10 +245,14 @@ def attach_bank(checkpoint, data: list, out) -> dict:
             f"{gen.representation_name!r}"
         )
     gen.bank = bank_from_dataset(gen.codec, ds)
+    if sampling:
+        gen.sampling = gen.sampling.replace(sampling, "retrieval-bank --sampling")
+        gen.config["sampling"] = dataclasses.asdict(gen.sampling)
     path = gen.save(out)
     return {
         "out": str(path),
         "hands": {h: len(b.codes) for h, b in gen.bank.hands.items()},
         "objects": len(gen.bank.objects),
         "bytes": Path(path).stat().st_size,
+        "sampling": dataclasses.asdict(gen.sampling),
     }
