@@ -159,7 +159,6 @@ def _bank_row(gen, hand, objects, test_ids, n, seed, sampling_over, out_dir, wor
     """The memoriser of retrieval-seeded sampling: the very grasps ``sampling.init=retrieval`` starts from (the
     checkpoint's bank, the same per-object generators as :func:`sample_grasps`), not denoised, on the test
     objects' condition channels, solved by the same IK."""
-    from intermash_core import create
 
     s = gen.sampling.replace(dict(sampling_over or {}))
     rep = gen.representation
