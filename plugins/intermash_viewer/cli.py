@@ -108,6 +108,29 @@ def _check_args(args) -> None:
         raise UsageError(f"--max-grasps must be at least 1, got {args.max_grasps}")
     if not 0 <= args.port < 65536:
         raise UsageError(f"--port must lie in [0, 65535], got {args.port}")
+    if args.export is None and args.screenshot is None:
+        check_host(args.host)
+
+
+def check_host(host: str) -> None:
+    """Refuse a ``--host`` this machine cannot listen on (before: the server retried port after port, forever).
+
+    Raises
+    ------
+    UsageError
+        ``host`` does not resolve, or is not an address of this machine.
+    """
+    import socket
+
+    try:
+        family, kind, _, _, addr = socket.getaddrinfo(host, 0, type=socket.SOCK_STREAM)[0]
+        with socket.socket(family, kind) as s:
+            s.bind(addr)
+    except OSError as exc:
+        raise UsageError(
+            f"--host {host}: cannot listen there ({exc.strerror or exc}); give an address of this machine: "
+            "127.0.0.1 (this machine only, the default) or 0.0.0.0 (every network interface)"
+        ) from None
 
 
 def _builder(args):

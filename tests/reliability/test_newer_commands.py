@@ -252,3 +252,21 @@ def test_sample_objects_from_a_users_mesh_folder_takes_every_mesh(tokens, tmp_pa
     assert sorted(set(load_grasps(out).object_ids)) == ["box_00", "sphere_00"]
     rc, msg = _cli([*args, "--split", "test"], capsys)
     assert rc == 2 and "no 'test' objects" in msg and "--split all" in msg, msg
+
+
+def test_view_on_a_host_this_machine_cannot_listen_on_is_an_error_not_a_hang(tmp_path):
+    """Before: `view --host 999.1.1.1` hung with no output (the server retried port after port). In a process of
+    its own with a timeout, so the old hang fails the test instead of stalling the suite."""
+    import subprocess
+    import sys
+
+    for host in ("999.1.1.1", "10.255.255.1"):
+        r = subprocess.run(
+            [sys.executable, "-m", "intermash_core.cli", "view", "--hand", "allegro", "--host", host],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            cwd=tmp_path,
+        )
+        assert r.returncode == 2 and f"--host {host}: cannot listen there" in r.stderr, r.stderr
+        assert "127.0.0.1" in r.stderr and "Traceback" not in r.stderr
