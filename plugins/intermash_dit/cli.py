@@ -276,6 +276,7 @@ def _cmd_sample(args) -> int:
         "objects": len(ids),
         "hand": args.hand,
         "zero_shot": res.zero_shot,
+        "init": res.init,  # noise, or retrieval (the nearest training objects' grasps, SDEdit)
         "trained_hands": gen.hands,
         "seconds": res.seconds,
         "ik_residual_mm_mean": float(res.grasps.extras["ik_residual_m"].mean() * 1000),
@@ -300,5 +301,7 @@ def _cmd_sample(args) -> int:
         print(
             f"note: {args.hand!r} was not in training ({', '.join(gen.hands)}); sampled zero-shot from its template"
         )
+    if res.init != s.init:
+        print(f"note: the checkpoint holds no training grasps of {args.hand!r}; sampled from noise (init=noise)")
     print(json.dumps(out, indent=2))
     return 0
