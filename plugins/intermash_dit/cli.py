@@ -302,6 +302,8 @@ def _cmd_sample(args) -> int:
             f"note: {args.hand!r} was not in training ({', '.join(gen.hands)}); sampled zero-shot from its template"
         )
     if res.init != s.init:
-        print(f"note: the checkpoint holds no training grasps of {args.hand!r}; sampled from noise (init=noise)")
+        print(
+            f"note: the checkpoint holds no training grasps of {args.hand!r}; sampled from noise (init=noise)"
+        )
     print(json.dumps(out, indent=2))
     return 0
