@@ -400,6 +400,23 @@ def check_experiment_folder(out: Path, ident: dict) -> None:
         )
 
 
+#: designs whose table also reports the DexGrasp-Anything push test (``dga``: Suc.6 / Suc.1 on the same samples),
+#: the figure the paper's single-hand table quotes, beside ``dro``'s
+DGA_COLUMNS = ("single-hand",)
+
+
+def _evaluate_dga(arm: Arm, hand: str, preset: Preset, out: Path) -> dict:
+    """``intermash eval --protocol dga`` on the arm's samples of ``hand`` (resumes; returns its summary)."""
+    res_dir = out / "arms" / _slug(arm.name) / "eval"
+    folder = res_dir / f"{hand}.dga"
+    if not (folder / "summary.json").is_file():
+        run_command(
+            ["eval", str(res_dir / f"{hand}.grasps.safetensors"), "--protocol", "dga",
+             "--workers", str(preset.eval_workers), "--out", str(folder)]
+        )  # fmt: skip
+    return json.loads((folder / "summary.json").read_text())
+
+
 def _slug(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
 
@@ -474,6 +491,9 @@ def run_experiment(
                     "ik": r.get("ik"),  # None: a report written before the options were recorded
                 }
             )
+            if name in DGA_COLUMNS:
+                d = _evaluate_dga(arm, h, preset, out)
+                rows[-1].update({"dga_suc6": d["suc6"], "dga_suc1": d["suc1"]})
     doc = {"experiment": name, "preset": preset_name, "what": what, "paper": PAPER[name],
            "preset_sizes": dataclasses.asdict(preset), "rows": rows}  # fmt: skip
     atomic_write_json(out / "table.json", doc)
@@ -489,6 +509,8 @@ def _fmt(v) -> str:
 
 def table_markdown(doc: dict) -> str:
     cols = ["arm", "hand", "success", "suc6", "suc1", "penetration_mm", "diversity", "grasps", "train_steps"]
+    if any("dga_suc6" in r for r in doc["rows"]):  # the dga push test beside dro (DGA_COLUMNS)
+        cols[5:5] = ["dga_suc6", "dga_suc1"]
     lines = [
         f"# {doc['experiment']} ({doc['preset']} preset)",
         "",

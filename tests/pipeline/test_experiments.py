@@ -24,7 +24,7 @@ pytestmark = pytest.mark.skipif(
 )
 def test_tiny_preset_runs_and_writes_its_table(name, tmp_path):
     from intermash_dit.pipeline import DEFAULT_IK
-    from intermash_pipeline.experiments import EXPERIMENTS, PRESETS, _slug, run_experiment
+    from intermash_pipeline.experiments import DGA_COLUMNS, EXPERIMENTS, PRESETS, _slug, run_experiment
 
     rows = run_experiment(name, "tiny", tmp_path, progress=lambda m: None)
     _, arms, _ = EXPERIMENTS[name]
@@ -43,6 +43,15 @@ def test_tiny_preset_runs_and_writes_its_table(name, tmp_path):
         assert ev["eval"]["success_rate"] == r["success"] and ev["grasps"] == r["grasps"]
         # the options the samples were solved with, as `intermash sample` reports them
         assert r["ik"] == DEFAULT_IK
+        if name in DGA_COLUMNS:  # the dga push test of the same samples, beside dro
+            dga = json.loads(
+                (
+                    tmp_path / "arms" / _slug(r["arm"]) / "eval" / f"{r['hand']}.dga" / "summary.json"
+                ).read_text()
+            )
+            assert dga["protocol"] == "dga" and dga["n"] == r["grasps"]
+            assert (r["dga_suc6"], r["dga_suc1"]) == (dga["suc6"], dga["suc1"])
+    assert ("dga_suc6" in md) == (name in DGA_COLUMNS)
     # a rerun resumes: nothing is trained or sampled again, the same table comes back
     again = run_experiment(name, "tiny", tmp_path, progress=lambda m: None)
     assert again == rows
