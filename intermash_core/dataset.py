@@ -74,6 +74,37 @@ class Dataset:
 
         return load_grasps(self.grasp_file(hand, kind))
 
+    def limit_violations(self, tol: float = 1e-6) -> dict[str, dict]:
+        """Per hand, the accepted grasps whose joints lie outside the hand's own limits by more than ``tol`` rad.
+
+        Returns
+        -------
+        dict
+            hand -> ``{"grasps": N, "outside": n, "max_rad": m, "joints": {joint: [count, max_rad]}}``; a grasp
+            outside its limits is not the grasp the simulator accepted (it clamps such joints).
+        """
+        import numpy as np
+
+        from .config import create
+
+        out = {}
+        for hand in self.hands:
+            g = self.load(hand)
+            h = create("hands", hand, {"dtype": "float64"})
+            over = np.maximum(h.lower.numpy() - g.joints, g.joints - h.upper.numpy())
+            bad = over > tol
+            joints = {
+                h.joint_names[j]: [int(bad[:, j].sum()), round(float(over[:, j].max()), 4)]
+                for j in np.flatnonzero(bad.any(0))
+            }
+            out[hand] = {
+                "grasps": len(g),
+                "outside": int(bad.any(1).sum()),
+                "max_rad": round(float(max(over.max(), 0.0)), 4),
+                "joints": joints,
+            }
+        return out
+
     def info(self) -> dict:
         """What ``intermash data info`` prints: per hand, counts (per object too), the recipe, the code version."""
         return {

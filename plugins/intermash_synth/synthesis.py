@@ -8,7 +8,7 @@ Energy (protocols.md section 2.1; weights from DexGraspNet):
 * ``E_dis``: sum of |signed distance| of the contact points (4 of the hand's automatic contact candidates);
 * ``E_pen``: penetration of hand surface points into the object (sum of depths; the object's SDF grid);
 * ``E_spen``: self-penetration of the hand's automatic proxy spheres;
-* ``E_joints``: joint-limit violations.
+* ``E_joints``: joint-limit violations (zero for the returned grasps: every step is projected into the limits).
 
 Optimiser (section 2.2): RMSProp-scaled gradient steps with a decaying step size, contact indices resampled
 with probability 0.5, and Metropolis acceptance with an annealed temperature. Initialisation: the hand's palm
@@ -277,7 +277,8 @@ class GraspSynthesizer:
         root_pose : ndarray
             (K M, 4, 4) the grasps' root poses, object-major (the M grasps of object 0 first).
         joints : ndarray
-            (K M, J) their joint angles (mimic joints follow their leaders; limits are a soft energy term).
+            (K M, J) their joint angles (mimic joints follow their leaders; every step is projected into the
+            joint limits).
         M : int
             Grasps per object.
         generators : list of torch.Generator
@@ -299,11 +300,20 @@ class GraspSynthesizer:
         dev = self.device
         root = torch.as_tensor(root_pose, dtype=torch.float32, device=dev)  # (B, 4, 4)
         q = torch.as_tensor(joints, dtype=torch.float32, device=dev)  # (B, J)
-        qd = self.hand.reduce(q)  # (B, D); limits are the energy's E_joints term, as in optimize
+        qd = self.hand.reduce(q)  # (B, D); projected into the limits by _anneal, as in optimize
         t, r6 = root[:, :3, 3].clone(), matrix_to_rot6d(root[:, :3, :3])  # (B, 3), (B, 6)
         sdf = sdf.to(device=dev, dtype=torch.float32)
         n_it = self.cfg.iterations if iterations is None else iterations
         return self._anneal(sdf, t, r6, qd, M, generators, n_it, progress)
+
+    def _within_limits(self, x: torch.Tensor) -> torch.Tensor:
+        """``x`` (B, 9 + D) with its joint part projected into the hand's limits (detached).
+
+        The soft ``E_joints`` term alone let joints drift past their limits (barrett's spread by up to 0.28 rad in
+        the shipped dataset): the simulator then clamps them, so the accepted grasp was not the stored one.
+        """
+        x = x.detach()
+        return torch.cat([x[:, :9], torch.maximum(torch.minimum(x[:, 9:], self.hi_d), self.lo_d)], dim=1)
 
     def _anneal(self, sdf, t, r6, qd, M, generators, iterations, progress) -> SynthesisResult:
         """Simulated-annealing RMSProp steps from (B, 3), (B, 6), (B, D) poses; per-object statistics."""
@@ -312,7 +322,7 @@ class GraspSynthesizer:
         B = K * M
         nc = cfg.n_contact
         contacts = torch.cat([torch.randint(self.n_cand, (M, nc), generator=g) for g in generators]).to(dev)
-        x = torch.cat([t, r6, qd], dim=1).requires_grad_(True)  # (B, 9 + D)
+        x = self._within_limits(torch.cat([t, r6, qd], dim=1)).requires_grad_(True)  # (B, 9 + D)
 
         def split(x):
             return x[:, :3], x[:, 3:9], x[:, 9:]
@@ -329,7 +339,7 @@ class GraspSynthesizer:
             temp = cfg.temperature * cfg.temperature_decay ** (step // cfg.temperature_decay_every)
             g2 = (g**2).reshape(K, M, -1).mean(1, keepdim=True).expand(K, M, -1).reshape(B, -1)  # per object
             v = cfg.rmsprop_mu * g2 + (1 - cfg.rmsprop_mu) * v
-            x_new = (x - s * g / (v.sqrt() + 1e-6)).detach().requires_grad_(True)
+            x_new = self._within_limits(x - s * g / (v.sqrt() + 1e-6)).requires_grad_(True)
             u_switch, c_rand, u_accept = draws()
             c_new = torch.where(u_switch < cfg.switch_probability, c_rand, contacts)
             E_new, terms_new = self.energy(*split(x_new), c_new, sdf)

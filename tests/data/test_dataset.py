@@ -104,6 +104,31 @@ def test_the_shipped_dataset_is_complete_and_verified():
     assert ds.info()["bytes"] < 25e6
 
 
+#: grasps of intermash-synth-v1 outside their hand's joint limits by more than 1e-6 rad (measured 2026-12-20,
+#: issue 28): it was synthesized with soft limits only (E_joints), so joints drifted out (barrett: only the
+#: spread pair bh_j11/bh_j21, below its lower limit 0 by up to 0.28 rad; the limits equal D(R,O)'s model.urdf,
+#: so it is the data, not a mimic convention). The simulator clamps such joints: the accepted grasp is not the
+#: stored one. Synthesis projects every step into the limits now; a dataset version after 1 must have none.
+V1_OUTSIDE_LIMITS = {"allegro": 593, "barrett": 994, "shadow": 447, "human": 246}
+
+
+def test_the_shipped_dataset_joints_are_within_the_hands_limits():
+    from intermash_core.dataset import default_dataset, open_dataset
+
+    path = default_dataset()
+    if not (path / "manifest.json").is_file():
+        pytest.skip(f"{path} is not built yet (make data)")
+    ds = open_dataset(path)
+    v = ds.limit_violations(tol=1e-6)
+    outside = {h: r["outside"] for h, r in v.items()}
+    if ds.manifest["name"] == "intermash-synth-v1" and ds.manifest["version"] == 1:
+        assert outside == V1_OUTSIDE_LIMITS, v  # the known state of v1, exactly (no new kind of violation)
+        assert set(v["barrett"]["joints"]) == {"bh_j11_joint", "bh_j21_joint"}
+        assert max(r["max_rad"] for r in v.values()) < 0.4
+    else:
+        assert not any(outside.values()), f"grasps outside their hand's joint limits: {v}"
+
+
 @pytest.mark.sapien
 def test_data_pack_cli_packs_with_a_version(packed, tmp_path):
     """`intermash data pack --version N` packs (its option must not be taken for the top-level --version)."""

@@ -196,3 +196,16 @@ def test_two_processes_give_the_same_merged_output_as_one(tmp_path):
         assert sa[k] == sb[k] or (sa[k] != sa[k] and sb[k] != sb[k]), k  # NaN (nothing accepted) equals NaN
     # each rank wrote its own chunks: rank 1 took the odd ones
     assert json.loads((tmp_path / "two" / "eval" / "timing_rank1_of_2.json").read_text())["optimize_s"] > 0
+
+
+def test_synthesized_joints_stay_within_the_hands_limits():
+    """Barrett's spread pair drifted below its 0 limit under the soft E_joints term alone (0.28 rad in the shipped
+    dataset; 12 of 16 grasps in 300 steps here): the simulator clamps such joints, so the accepted grasp was not
+    the stored one. Every step is projected into the limits now."""
+    h = create("hands", "barrett", {"dtype": "float64"})
+    r = _synth(ids=("cylinder_01",), iters=80, M=8, hand="barrett")
+    lo, hi = h.lower.numpy(), h.upper.numpy()
+    over = np.maximum(lo - r.joints, r.joints - hi)
+    assert over.max() <= 1e-6, (
+        f"{int((over > 1e-6).any(1).sum())} grasps out of limits, by up to {over.max():.3f}"
+    )
