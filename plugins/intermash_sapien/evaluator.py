@@ -151,13 +151,21 @@ class _Worker:
     worker holds, a dead worker is a ``BrokenPipeError`` or an end of file, seen within :data:`START_POLL_S`.
     """
 
-    def __init__(self, ctx, hand, spec, seed):
+    def __init__(self, ctx, hand, spec, seed, wait: bool = True):
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_worker_main, args=(child, spec, seed), daemon=True)
         start_with_sigint_blocked(self.proc)
         child.close()
         self.objects: set[str] = set()
         self.inflight: int | None = None
+        self._hand = hand
+        if wait:
+            self.wait_ready()
+
+    def wait_ready(self) -> None:
+        """Send the hand and wait until the worker is ready (a pool starts all its workers first, then waits:
+        they import and load the hand side by side)."""
+        hand, self._hand = self._hand, None
         try:
             self.conn.send(("hand", hand))
             while not self.conn.poll(START_POLL_S):  # a worker that dies while it starts is noticed here
@@ -200,7 +208,13 @@ class _Pool:
     def __init__(self, hand, spec, seed, n: int):
         self.ctx = mp.get_context("spawn")
         self.hand, self.spec, self.seed = hand, spec, seed
-        self.workers = [_Worker(self.ctx, hand, spec, seed) for _ in range(n)]
+        self.workers = [_Worker(self.ctx, hand, spec, seed, wait=False) for _ in range(n)]
+        try:
+            for w in self.workers:  # all started before the first is waited for: they start in parallel
+                w.wait_ready()
+        except BaseException:
+            self.kill()
+            raise
 
     def replace(self, w: _Worker) -> _Worker:
         k = self.workers.index(w)
