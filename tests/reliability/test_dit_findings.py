@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 import torch
 
 from intermash_core.cli import main
@@ -88,13 +89,36 @@ def test_train_into_another_runs_folder_is_refused_before_anything_changes(token
     assert "max_steps" not in ident and ident["lr"] == 1e-3
 
 
-def test_an_unreadable_last_ckpt_is_an_error_naming_it(tokens, tmp_path, capsys):
+@pytest.mark.parametrize("kind", ["text", "truncated", "random bytes"])
+def test_an_unreadable_last_ckpt_is_an_error_naming_it(tokens, tmp_path, capsys, kind):
+    """Before: `PytorchStreamReader failed reading zip archive` or an unpickling traceback on resume."""
+    import os
+
     run = tmp_path / "run"
     run.mkdir()
-    (run / "last.ckpt").write_text("not a checkpoint")
+    good = (tokens / "run_a" / "last.ckpt").read_bytes()
+    data = {
+        "text": b"not a checkpoint",
+        "truncated": good[: len(good) // 2],
+        "random bytes": os.urandom(len(good)),
+    }[kind]
+    (run / "last.ckpt").write_bytes(data)
     assert main(_train(tokens / "tok_a", run, "max_steps=2")) == 2
     err = capsys.readouterr().err
-    assert str(run / "last.ckpt") in err and "delete it" in err
+    assert str(run / "last.ckpt") in err and "delete it" in err and "Traceback" not in err
+
+
+def test_resuming_a_run_folder_with_another_preset_is_refused_naming_the_model_settings(tokens, capsys):
+    """Before: a page of `size mismatch for ema...` from load_state_dict (the issue's `cpu` over a `tiny` run); the
+    message names the settings that differ (model, diffusion, preset)."""
+    run = tokens / "run_a"
+    before = (run / "last.ckpt").read_bytes()
+    args = ["train", "cpu", f"data=[{tokens / 'tok_a'}]", f"out={run}", "holdout=0", "progress=false"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "holds another run" in err and "model: {} -> {" in err and "preset" in err, err
+    assert "size mismatch" not in err and "Traceback" not in err
+    assert (run / "last.ckpt").read_bytes() == before
 
 
 def test_init_from_another_representation_is_refused_before_the_data_is_read(tokens, tmp_path, capsys):

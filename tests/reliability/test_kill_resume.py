@@ -350,3 +350,34 @@ def test_train_killed_mid_run_resumes_to_the_same_step_count_with_finite_weights
     assert all(bool(torch.isfinite(v).all()) for v in ck["weights"].values())
     metrics = (run / "logs" / "metrics.csv").read_text().splitlines()
     assert len(metrics) > 1
+
+
+# --------------------------------------------------------------------------------------------------- sample
+
+
+@pytest.fixture(scope="module")
+def sample_case(tokens, tmp_path_factory):
+    """``intermash sample`` of the tiny checkpoint (2 grasps on each of 2 objects), and an uninterrupted run."""
+    d = tmp_path_factory.mktemp("sample")
+    cmd = [INTERMASH, "sample", "--ckpt", str(tokens / "run_a" / "model.ckpt"), "--hand", "allegro"]
+    cmd += ["--num", "2", "--max-objects", "2", "--seed", "3"]
+    ref = d / "reference.grasps.safetensors"
+    span, _ = _run(cmd + ["--out", str(ref)])
+    return cmd, span, load_grasps(ref)
+
+
+@pytest.mark.slow  # 25-70 s: two interrupted starts and a full rerun
+def test_sample_killed_then_rerun_equals_an_uninterrupted_run(sample_case, tmp_path):
+    """SIGKILL and Ctrl-C during `sample`: no grasp file, or a complete one (written atomically); Ctrl-C exits 130
+    without a traceback; the rerun writes the grasps of the uninterrupted run."""
+    cmd, span, ref = sample_case
+    out = tmp_path / "s.grasps.safetensors"
+    log = interrupt_repeatedly(cmd + ["--out", str(out)], span, 2, seed=5, progress=out.is_file)
+    _check_interrupts(log)
+    if out.is_file():  # a kill after the rename: the file is whole
+        assert len(load_grasps(out)) == len(ref)
+    _run(cmd + ["--out", str(out)])
+    got = load_grasps(out)
+    assert got.object_ids == ref.object_ids
+    np.testing.assert_allclose(got.joints, ref.joints, atol=1e-9)
+    np.testing.assert_allclose(got.root_pose, ref.root_pose, atol=1e-9)
