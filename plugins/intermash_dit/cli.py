@@ -203,6 +203,10 @@ def _cmd_train(args) -> int:
         else:
             files = [p]
     cfg, resolved = load_config(TrainConfig, files, args.overrides)
+    if cfg.out:
+        from intermash_core.files import check_output_folder
+
+        check_output_folder(cfg.out, "out")  # a file or an unwritable place: before the data is read
     res = train(cfg, resolved)
     print(json.dumps(res, indent=2))
     return 0
@@ -255,6 +259,7 @@ def _cmd_sample(args) -> int:
     if eval_dir is not None:  # before sampling: the results folder must be this file's (or empty)
         _check_eval_folder(eval_dir, args.out, request)
     res = sample_grasps(gen, args.hand, objects, ids, args.num, args.seed, s, ik_config=ik_opts or None)
+    fell_back = res.init != s.init  # a hand the retrieval bank lacks samples from noise
     res.grasps.meta = {**res.grasps.meta, "sample_request": request}
     if eval_dir is not None:  # again before the grasp file is replaced (sampling may not be bit-equal)
         _check_eval_folder(eval_dir, args.out, request, res.grasps)
@@ -301,7 +306,7 @@ def _cmd_sample(args) -> int:
         print(
             f"note: {args.hand!r} was not in training ({', '.join(gen.hands)}); sampled zero-shot from its template"
         )
-    if res.init != s.init:
+    if fell_back:
         print(
             f"note: the checkpoint holds no training grasps of {args.hand!r}; sampled from noise (init=noise)"
         )
