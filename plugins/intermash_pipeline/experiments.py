@@ -448,7 +448,9 @@ def run_experiment(
         raise UnknownComponentError("experiment preset", preset_name, list(PRESETS))
     preset = PRESETS[preset_name]
     what, arms, factor = EXPERIMENTS[name]
-    out = Path(out)
+    from intermash_core.files import check_output_folder
+
+    out = check_output_folder(Path(out), "--out")  # a file or an unwritable place: before any work
     dataset = open_dataset(default_dataset())
     ident = experiment_identity(name, preset_name, dataset, dict(ik or {}))
     check_experiment_folder(out, ident)  # before anything is written: another run's folder is refused

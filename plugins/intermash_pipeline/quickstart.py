@@ -207,7 +207,9 @@ def run_quickstart(cfg: QuickstartConfig, progress=None) -> dict:
     if progress is None:  # library code does not print; the CLI passes a callback that does
         progress = lambda message: None  # noqa: E731
 
-    out = Path(cfg.out)
+    from intermash_core.files import check_output_folder
+
+    out = check_output_folder(Path(cfg.out), "out")  # a file or an unwritable place: before any stage
     out.mkdir(parents=True, exist_ok=True)
     save_resolved(cfg, out)
     path = out / "report.json"

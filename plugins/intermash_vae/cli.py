@@ -11,11 +11,14 @@ def _cmd_train(args) -> int:
     import numpy as np
 
     from intermash_core import create, load_grasps
+    from intermash_core.files import check_output_file
     from intermash_core.grasp_file import grasp_files
     from intermash_core.interfaces import resolve_object_set
 
     from .representation import VAEConfig, VAERepresentation, collect_patches, train_vae
 
+    check_output_file(args.out, "--out", ".safetensors weights file")  # before the patches are collected
+    check_output_file(Path(args.out).with_suffix(".json"), "--out (its .json config beside it)", ".json file")
     cfg = VAEConfig(seed=args.seed)
     rep = VAERepresentation(cfg)
     data = []

@@ -372,7 +372,10 @@ def test_sample_killed_then_rerun_equals_an_uninterrupted_run(sample_case, tmp_p
     without a traceback; the rerun writes the grasps of the uninterrupted run."""
     cmd, span, ref = sample_case
     out = tmp_path / "s.grasps.safetensors"
-    log = interrupt_repeatedly(cmd + ["--out", str(out)], span, 2, seed=5, progress=out.is_file)
+    # early in the span: the reference run paid for cold caches, so a later kill may come after a warm run's end
+    log = interrupt_repeatedly(
+        cmd + ["--out", str(out)], span, 2, seed=5, progress=out.is_file, window=(0.05, 0.4)
+    )
     _check_interrupts(log)
     if out.is_file():  # a kill after the rename: the file is whole
         assert len(load_grasps(out)) == len(ref)

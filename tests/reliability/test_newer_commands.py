@@ -270,3 +270,20 @@ def test_view_on_a_host_this_machine_cannot_listen_on_is_an_error_not_a_hang(tmp
         )
         assert r.returncode == 2 and f"--host {host}: cannot listen there" in r.stderr, r.stderr
         assert "127.0.0.1" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_experiment_quickstart_vae_and_train_check_their_output_before_the_work(blocked, tokens, capsys):
+    """Before: FileExistsError / NotADirectoryError tracebacks from mkdir (found beyond the issue's list)."""
+    f, d, _ = blocked
+    shipped = DATASET / "allegro" / "grasps.grasps.safetensors"
+    for args, said in (
+        (["experiment", "zero-shot", "--out", f], "--out"),
+        (["experiment", "zero-shot", "--out", f / "sub"], "--out"),
+        (["quickstart", "--out", f], "out"),
+        (["vae", "train", shipped, "--out", f / "w.safetensors", "--steps", "1"], "--out"),
+        (["vae", "train", shipped, "--out", d, "--steps", "1"], "--out"),
+        (["train", "tiny", f"data=[{tokens / 'tok_a'}]", f"out={f}", "holdout=0"], "out"),
+    ):
+        rc, msg = _cli(args, capsys)
+        assert rc == 2 and msg.startswith(f"intermash: error: {said} ") and "Traceback" not in msg, (args, msg)
+        assert any(w in msg for w in ("is a file", "not a folder", "is a folder")), msg
