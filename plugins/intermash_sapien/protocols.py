@@ -203,6 +203,77 @@ def dga_squeeze(
     return q_new[0].numpy(), int(len(sel))
 
 
+_HULL_PLANES: dict = {}
+
+
+def _hull_planes(hp: HandPhysics) -> dict[str, list[np.ndarray]]:
+    """Per link, each collision hull's face planes ``(F, 4)``: ``n . p + d <= 0`` inside (cached per hand)."""
+    from scipy.spatial import ConvexHull
+
+    key = (hp.name, id(hp))
+    if key not in _HULL_PLANES:
+        _HULL_PLANES.clear()  # one hand per process at a time
+        _HULL_PLANES[key] = {
+            ln: [ConvexHull(np.asarray(v, dtype=np.float64)).equations for v in hulls]
+            for ln, hulls in hp.hulls.items()
+            if hulls
+        }
+    return _HULL_PLANES[key]
+
+
+def hand_penetration_energy(
+    hand, hp: HandPhysics, q: np.ndarray, root_pose: np.ndarray, query, n_points: int, seed: int = 0
+) -> float:
+    """DexGraspNet's E_pen: the sum over object surface points of their depth inside the hand (m).
+
+    ``n_points`` object surface samples (seeded, area-weighted; DexGraspNet takes 2000 farthest points of a dense
+    sample) are tested against every link's collision hulls posed at ``q``; a point's depth is its largest
+    distance to the boundary over the hulls that contain it (for a convex hull, the smallest distance to its
+    face planes). DexGraspNet's synthesis keeps grasps with E_pen < 0.001 and its validator accepts only those.
+
+    Parameters
+    ----------
+    hand : Embodiment
+        The hand.
+    hp : HandPhysics
+        Its collision hulls (link frames).
+    q : ndarray (J,)
+        Joints.
+    root_pose : ndarray (4, 4)
+        Root pose in the object frame.
+    query : MeshQuery
+        The (scaled) object mesh.
+    n_points : int
+        Object surface samples.
+    seed : int
+        Seed of the samples.
+
+    Returns
+    -------
+    float
+        E_pen in metres (a sum of depths).
+    """
+    from intermash_core.geometry.sampling import sample_mesh_points
+
+    m = query.mesh
+    pts = sample_mesh_points(np.asarray(m.vertices), np.asarray(m.faces), int(n_points), seed=seed)[0]
+    with torch.no_grad():
+        T = hand.link_poses(torch.as_tensor(q, dtype=torch.float64)[None], torch.as_tensor(root_pose)[None])
+    T = T[0].double().numpy()
+    index = {n: i for i, n in enumerate(hand.link_names)}
+    depth = np.zeros(len(pts))
+    for ln, planes in _hull_planes(hp).items():
+        if ln not in index:
+            continue
+        Ti = T[index[ln]]
+        local = (pts - Ti[:3, 3]) @ Ti[:3, :3]  # object points in the link frame
+        for eq in planes:
+            sd = local @ eq[:, :3].T + eq[:, 3]  # (P, F): <= 0 inside every face
+            d = -sd.max(axis=1)  # > 0 inside: the distance to the nearest face plane
+            np.maximum(depth, d, out=depth)
+    return float(depth.sum())
+
+
 def penetration_mm(hand, q: np.ndarray, root_pose: np.ndarray, query, n_points: int, seed: int = 0) -> float:
     """Maximum depth (mm) of hand surface points inside the object (exact inside test + distance)."""
     h = hand.to(dtype="float64")
@@ -343,6 +414,13 @@ def run_grasp(
         ok_env.append(n >= int(spec["success"]["min_contacts"]))
         timing["simulate"] += time.perf_counter() - t
     valid = pen <= float(spec["success"]["max_penetration_mm"])
+    metrics = {}
+    if spec["success"].get("max_e_pen") is not None:  # DexGraspNet's acceptance energy
+        t = time.perf_counter()
+        e_pen = hand_penetration_energy(hand, hp, q, root_pose, query, spec["success"]["e_pen_points"], seed)
+        timing["geometry"] += time.perf_counter() - t
+        metrics["e_pen"] = e_pen
+        valid = valid and e_pen < float(spec["success"]["max_e_pen"])
     ok_env = [bool(valid and o) for o in ok_env]
     success = all(ok_env)
     res = GraspResult(
@@ -354,7 +432,7 @@ def run_grasp(
         int(contacts0 or 0),
         None,
         timing,
-        {"penetration_valid": float(valid)},
+        {"penetration_valid": float(valid), **metrics},
     )
     res.timing_s["presqueeze_contacts"] = float(n_contact)
     return res

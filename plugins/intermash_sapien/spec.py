@@ -132,6 +132,10 @@ class DexGraspNetSuccess:
     max_penetration_mm: float = _f(0.0, 1000.0)
     min_contacts: int = _f(0, 1000, kind=int)
     max_displacement: float = _f(0.0, 10.0, lo_open=True)
+    # DexGraspNet's acceptance energy: sum over e_pen_points object samples of their depth inside the hand (m);
+    # unset: not computed (the released grasps were filtered by it at synthesis)
+    max_e_pen: float | None = _f(0.0, 1e3, lo_open=True, optional=True)
+    e_pen_points: int | None = _f(1, 1_000_000, kind=int, optional=True)
 
 
 @dataclasses.dataclass
@@ -352,6 +356,12 @@ def _check_consistency(spec, p: Path) -> None:
         raise ConfigError(
             f"{p}: 'physics.rest_offset' ({ph.rest_offset}) must be below 'physics.contact_offset' "
             f"({ph.contact_offset})"
+        )
+    if isinstance(spec, DexGraspNetSpec) and (spec.success.max_e_pen is None) != (
+        spec.success.e_pen_points is None
+    ):
+        raise ConfigError(
+            f"{p}: 'success.max_e_pen' and 'success.e_pen_points' go together: set both or neither"
         )
     if isinstance(spec, DroSpec):
         g = spec.grasp
