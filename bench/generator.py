@@ -13,9 +13,11 @@ plain fit, ``ik`` = ``plain``). Peak memory is the process's resident-set growth
 ``torch.cuda.max_memory_allocated`` (GPU).
 
 The first row, ``defaults``, is what ``intermash sample`` runs: the checkpoint's stored sampling settings (its
-sampler, steps, classifier-free guidance weight and physics guidance, if on) and ``DEFAULT_IK``.
+sampler, steps, classifier-free guidance weight, physics guidance if on, and the retrieval start if
+``sampling.init`` is ``retrieval``: the bank draw is timed with the sampling, and only the steps at or below
+``init_t`` run) and ``DEFAULT_IK``. The other rows start from noise (``init``: ``noise``).
 
-JSON layout: ``{"rows": [{"row", "sampler", "guidance", "cfg_scale", "ik", "batch", "steps", "samples_per_s",
+JSON layout: ``{"rows": [{"row", "init", "sampler", "guidance", "cfg_scale", "ik", "batch", "steps", "samples_per_s",
 "end_to_end_seconds_per_grasp", "peak_memory_mb"}], "machine": {...}}``.
 """
 
@@ -31,6 +33,7 @@ from common import machine, print_table, write_json
 
 COLUMNS = [
     "row",
+    "init",
     "sampler",
     "guidance",
     "cfg_scale",
@@ -96,19 +99,25 @@ def main(argv=None) -> int:
     }
     ddim_steps = args.ddim_steps or (gen.sampling.steps if gen.sampling.sampler == "ddim" else 16)
     rows = []
-    plain = {"guidance": False, "cfg_scale": 1.0}
+    plain = {"guidance": False, "cfg_scale": 1.0, "init": "noise"}
     configs = [
         ("defaults", {}, "object-aware"),
         ("ddim", {**plain, "sampler": "ddim", "steps": ddim_steps}, "object-aware"),
         (
             "ddim guided",
-            {"sampler": "ddim", "steps": ddim_steps, "guidance": True, "cfg_scale": 1.0},
+            {"sampler": "ddim", "steps": ddim_steps, "guidance": True, "cfg_scale": 1.0, "init": "noise"},
             "object-aware",
         ),
         ("ddpm", {**plain, "sampler": "ddpm", "steps": args.ddpm_steps}, "object-aware"),
         (
             "ddpm guided",
-            {"sampler": "ddpm", "steps": args.ddpm_steps, "guidance": True, "cfg_scale": 1.0},
+            {
+                "sampler": "ddpm",
+                "steps": args.ddpm_steps,
+                "guidance": True,
+                "cfg_scale": 1.0,
+                "init": "noise",
+            },
             "object-aware",
         ),
         ("ddim plain IK", {**plain, "sampler": "ddim", "steps": ddim_steps}, "plain"),
@@ -135,9 +144,14 @@ def main(argv=None) -> int:
             torch.cuda.reset_peak_memory_stats()
         rss0 = _rss_mb()
         t_samples, t_iks = [], []
+        retrieval = s.init == "retrieval" and gen.bank is not None and args.hand in gen.bank.hands
         for _ in range(max(1, args.repeats)):  # the same seed each time: the same work, timed again
             t = time.perf_counter()
-            tokens = gen.sample(cond, tpl, args.batch, torch.Generator().manual_seed(1), sampling=s,
+            g = torch.Generator().manual_seed(1)
+            start = None
+            if retrieval:  # the bank draw is part of the sampling time
+                start = gen.bank.draw(args.hand, cond[0], args.batch, s.init_neighbours, g)[0][None]
+            tokens = gen.sample(cond, tpl, args.batch, g, sampling=s, init=start,
                                 guidance_loss=guidance if guided else None)[0]  # fmt: skip
             t_samples.append(time.perf_counter() - t)
             t = time.perf_counter()
@@ -154,6 +168,7 @@ def main(argv=None) -> int:
         rows.append(
             {
                 "row": label,
+                "init": f"retrieval (t {s.init_t})" if retrieval else "noise",
                 "sampler": s.sampler,
                 "guidance": guided,
                 "cfg_scale": s.cfg_scale,
