@@ -1,7 +1,10 @@
 #!/usr/bin/env python
 """SAPIEN evaluation throughput: grasps per second per protocol with 1 and 2 workers, and the per-grasp split.
 
-    python bench/evaluation.py [--grasps 300] [--json PATH]
+    python bench/evaluation.py [--grasps 300] [--protocols dro,dga,dexgraspnet] [--workers 1,2] [--json PATH]
+
+``cold``: a new evaluator (its worker processes start inside the timing); ``warm``: a second evaluation of the
+same grasps by the same evaluator (its workers already running). ``start_s`` is cold minus warm.
 
 Inputs: DexGraspNet's released grasps (every k-th of ../shared/assets/grasps/dexgraspnet_samples, on the MJCF
 Shadow they were made for, added with `hand add`) when the assets exist; otherwise built-in Allegro poses
@@ -69,25 +72,33 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--grasps", type=int, default=300)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--protocols", default="dro,dga,dexgraspnet")
+    ap.add_argument("--workers", default="1,2")
     args = ap.parse_args(argv)
     label, hand, grasps, objects = inputs(args.grasps)
     rows = []
-    for proto in ("dro", "dexgraspnet"):
+    for proto in args.protocols.split(","):
         create("evaluators", "sapien", {"protocol": proto, "workers": 0}).evaluate(
             hand, grasps.select([0]), objects
         )
-        for workers in (1, 2):
+        for workers in (int(w) for w in args.workers.split(",")):
             ev = create("evaluators", "sapien", {"protocol": proto, "workers": workers})
             t = time.perf_counter()
             rep = ev.evaluate(hand, grasps, objects)
-            dt = time.perf_counter() - t
+            cold = time.perf_counter() - t
+            t = time.perf_counter()
+            ev.evaluate(hand, grasps, objects)
+            warm = time.perf_counter() - t
+            ev.close()
             e = rep.summary.timing
             rows.append(
                 {
                     "protocol": proto,
                     "workers": workers,
                     "grasps": len(grasps),
-                    "grasps_per_s": len(grasps) / dt,
+                    "grasps_per_s": len(grasps) / cold,
+                    "warm_grasps_per_s": len(grasps) / warm,
+                    "start_s": cold - warm,
                     "build_s": e["build_s_mean"],
                     "decompose_s": e["decompose_s_mean"],
                     "simulate_s": e["simulate_s_mean"],
@@ -95,9 +106,12 @@ def main(argv=None) -> int:
                     "success_rate": rep.summary.success_rate,
                 }
             )
+            print(rows[-1], file=sys.stderr, flush=True)
     for r in rows:
-        base = next(x for x in rows if x["protocol"] == r["protocol"] and x["workers"] == 1)
-        r["speedup_vs_1_worker"] = r["grasps_per_s"] / base["grasps_per_s"]
+        base = next(x for x in rows if x["protocol"] == r["protocol"])
+        r["speedup_vs_1_worker"] = (
+            r["grasps_per_s"] / base["grasps_per_s"] if base["workers"] == 1 else float("nan")
+        )
     print_table(
         rows,
         [
@@ -105,6 +119,8 @@ def main(argv=None) -> int:
             "workers",
             "grasps",
             "grasps_per_s",
+            "warm_grasps_per_s",
+            "start_s",
             "speedup_vs_1_worker",
             "build_s",
             "decompose_s",
