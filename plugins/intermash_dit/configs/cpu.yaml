@@ -23,3 +23,8 @@ diffusion:
 sampling:
   sampler: ddim
   steps: 16  # DDIM 16 (docs/generator.md)
+  # retrieval-seeded: each sample starts from a training grasp of the 3 nearest training objects, noised to
+  # t = 300 (docs/generator.md "Retrieval-seeded sampling"); init: noise samples from pure noise
+  init: retrieval
+  init_t: 300
+  init_neighbours: 3
