@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from intermash_core import load_grasps, save_grasps
+from intermash_core import create, load_grasps, save_grasps
 
 REPO = Path(__file__).resolve().parents[2]
 DATASET = REPO / "data" / "intermash-synth-v1"
@@ -47,7 +47,14 @@ def _refine(g, **kw):
 def test_refinement_lowers_the_energy_and_the_penetration(pushed_in):
     start = _refine(pushed_in, iterations=0)  # no steps: the energy of the given poses
     np.testing.assert_allclose(start.root_pose, pushed_in.root_pose, atol=1e-5)  # float32 round trip
-    np.testing.assert_allclose(start.joints, pushed_in.joints, atol=1e-6)  # float32 round trip
+    # the given joints, projected into the hand's limits (synthesis keeps every step inside them since 9519a0b;
+    # the shipped v1 barrett grasps have their spread pair below 0), computed here from the limits by name
+    hand = create("hands", "barrett", {"dtype": "float64"})
+    col = [list(hand.joint_names).index(n) for n in pushed_in.joint_names]
+    lo, hi = hand.lower.numpy()[col], hand.upper.numpy()[col]
+    np.testing.assert_allclose(
+        start.joints, np.clip(pushed_in.joints, lo, hi), atol=1e-6
+    )  # float32 round trip
     assert np.median(start.extras["E_pen"]) > 0.003, "the pushed-in grasps penetrate"
     ref = _refine(pushed_in, iterations=60)
     assert ref.object_ids == pushed_in.object_ids and ref.hand == pushed_in.hand
