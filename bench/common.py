@@ -155,3 +155,37 @@ def chamfer_l1(a, b, workers: int = 2) -> float:
     from intermash_core.geometry.chamfer import chamfer_l1_np
 
     return chamfer_l1_np(a, b, workers=workers)
+
+
+def dexgraspnet_released(hand_name: str):
+    """``(hand, grasps, objects)``: DexGraspNet's released, Isaac-validated sample grasps on the MJCF Shadow hand
+    (added under ``hand_name`` in a temporary ``INTERMASH_HOME``), from the reference assets
+    (``INTERMASH_SHARED_ASSETS``; a usage error naming it when unset or without the samples)."""
+    import os
+    import tempfile
+
+    from intermash_core import create
+    from intermash_core.errors import UsageError
+    from intermash_core.locations import location
+    from intermash_hands.cli import add_hand
+
+    assets = location("assets", "the DexGraspNet sample grasps")
+    if not (assets / "grasps/dexgraspnet_samples").is_dir():
+        raise UsageError(
+            f"{assets / 'grasps/dexgraspnet_samples'} is missing (INTERMASH_SHARED_ASSETS={assets})"
+        )
+    os.environ.setdefault("INTERMASH_HOME", tempfile.mkdtemp(prefix="intermash-bench-"))
+    add_hand(
+        assets / "hands/shadowhand_dexgraspnet_mjcf/mjcf/shadow_hand_wrist_free.xml",
+        hand_name,
+        out=Path(os.environ["INTERMASH_HOME"]) / "hands",
+        force=True,
+    )
+    fmt = create(
+        "grasp_formats",
+        "dexgraspnet",
+        {"meshes": str(assets / "objects/dexgraspnet_samples"), "hand": hand_name},
+    )
+    [b] = fmt.read(assets / "grasps/dexgraspnet_samples")
+    objects = create("object_sets", "mesh_folder", b.meta["objects"]["options"])
+    return create("hands", hand_name, {"dtype": "float64"}), b, objects

@@ -17,39 +17,24 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from common import dexgraspnet_released  # the script's folder is on sys.path
 
 from intermash_core import create
 
-ASSETS = Path(__file__).resolve().parents[2] / "shared" / "assets"
-
 
 def _inputs():
-    if not (ASSETS / "grasps/dexgraspnet_samples").is_dir():
-        raise SystemExit(f"needs {ASSETS / 'grasps/dexgraspnet_samples'} (../shared/assets)")
-    os.environ.setdefault("INTERMASH_HOME", tempfile.mkdtemp(prefix="intermash-diag-"))
-    from intermash_hands.cli import add_hand
+    """(hand, grasps, objects) of DexGraspNet's released samples (``INTERMASH_SHARED_ASSETS``)."""
+    from intermash_core.errors import UsageError
 
-    add_hand(
-        ASSETS / "hands/shadowhand_dexgraspnet_mjcf/mjcf/shadow_hand_wrist_free.xml",
-        "diag_shadow_mjcf",
-        out=Path(os.environ["INTERMASH_HOME"]) / "hands",
-        force=True,
-    )
-    fmt = create(
-        "grasp_formats",
-        "dexgraspnet",
-        {"meshes": str(ASSETS / "objects/dexgraspnet_samples"), "hand": "diag_shadow_mjcf"},
-    )
-    [b] = fmt.read(ASSETS / "grasps/dexgraspnet_samples")
-    objects = create("object_sets", "mesh_folder", b.meta["objects"]["options"])
-    return create("hands", "diag_shadow_mjcf", {"dtype": "float64"}), b, objects
+    try:
+        return dexgraspnet_released("diag_shadow_mjcf")
+    except UsageError as exc:
+        raise SystemExit(str(exc)) from None
 
 
 def run(spec_name: str, indices: list[int]) -> list[dict]:

@@ -14,44 +14,26 @@ around built-in objects. Decompositions are cached before timing (a first pass f
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import tempfile
 import time
-from pathlib import Path
 
 import numpy as np  # noqa: E402
-from common import print_table, write_json  # the script's folder is on sys.path
+from common import dexgraspnet_released, print_table, write_json  # the script's folder is on sys.path
 
 from intermash_core import create  # noqa: E402
 
-ASSETS = Path(__file__).resolve().parents[2] / "shared" / "assets"
-
 
 def inputs(n: int):
-    if (ASSETS / "grasps/dexgraspnet_samples").is_dir():
-        os.environ.setdefault("INTERMASH_HOME", tempfile.mkdtemp(prefix="intermash-bench-"))
-        from intermash_hands.cli import add_hand
+    """The DexGraspNet samples (``INTERMASH_SHARED_ASSETS``) when present, else allegro poses on primitives."""
+    from intermash_core.errors import UsageError
 
-        add_hand(
-            ASSETS / "hands/shadowhand_dexgraspnet_mjcf/mjcf/shadow_hand_wrist_free.xml",
-            "bench_shadow_mjcf",
-            out=Path(os.environ["INTERMASH_HOME"]) / "hands",
-            force=True,
-        )
-        fmt = create(
-            "grasp_formats",
-            "dexgraspnet",
-            {"meshes": str(ASSETS / "objects/dexgraspnet_samples"), "hand": "bench_shadow_mjcf"},
-        )
-        [b] = fmt.read(ASSETS / "grasps/dexgraspnet_samples")
+    try:
+        hand, b, objects = dexgraspnet_released("bench_shadow_mjcf")
+    except UsageError:
+        hand = None
+    if hand is not None:
         sel = b.select(np.linspace(0, len(b) - 1, n).astype(int))
-        return (
-            "dexgraspnet samples / MJCF shadow",
-            create("hands", "bench_shadow_mjcf", {"dtype": "float64"}),
-            sel,
-            create("object_sets", "mesh_folder", b.meta["objects"]["options"]),
-        )
+        return "dexgraspnet samples / MJCF shadow", hand, sel, objects
     from intermash_core import GraspBatch
 
     hand = create("hands", "allegro", {"dtype": "float64"})
