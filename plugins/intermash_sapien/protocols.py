@@ -97,6 +97,17 @@ def closing_targets(
     return to(outer), to(inner), sign
 
 
+def _squeeze_inputs(hand, q: np.ndarray, root_pose: np.ndarray, points: int, seed: int):
+    """What both squeeze steps start from: the float64 hand, ``points`` seeded surface samples, the (1, 4, 4) root
+    pose and the (1, D) reduced joints as a leaf tensor that takes a gradient."""
+    dt = torch.float64
+    h = hand.to(dtype="float64")
+    s = h.surface_samples(points, seed=seed)
+    root = torch.as_tensor(root_pose, dtype=dt)[None]
+    qd = h.reduce(torch.as_tensor(q, dtype=dt)[None]).clone().requires_grad_(True)
+    return h, s, root, qd
+
+
 def presqueeze(
     hand, q: np.ndarray, root_pose: np.ndarray, query, spec: dict, seed: int = 0
 ) -> tuple[np.ndarray, int]:
@@ -105,11 +116,7 @@ def presqueeze(
     Returns ``(q_squeezed (J,), number of contact links)``.
     """
     ps = spec["presqueeze"]
-    dt = torch.float64
-    h = hand.to(dtype="float64")
-    s = h.surface_samples(int(ps["links_points"]), seed=seed)
-    root = torch.as_tensor(root_pose, dtype=dt)[None]
-    qd = h.reduce(torch.as_tensor(q, dtype=dt)[None]).clone().requires_grad_(True)
+    h, s, root, qd = _squeeze_inputs(hand, q, root_pose, int(ps["links_points"]), seed)
     pts = h.surface_points(h.expand(qd), s, root)[0]  # (P, 3)
     P = pts.detach().numpy()
     # only points near the object can be contacts: exact distances for those, +inf for the rest
@@ -132,7 +139,7 @@ def presqueeze(
     if not sel:
         return q.astype(np.float64), 0
     sel = np.array(sel)
-    target = torch.as_tensor(P[sel] + normal[sel] * float(ps["move"]), dtype=dt)
+    target = torch.as_tensor(P[sel] + normal[sel] * float(ps["move"]), dtype=torch.float64)
     loss = ((target - pts[sel]) ** 2).sum()
     (grad,) = torch.autograd.grad(loss, qd)
     q_new = h.expand((qd + float(ps["gradient_factor"]) * grad).detach())
@@ -177,11 +184,7 @@ def dga_squeeze(
     from intermash_core.geometry.sampling import sample_mesh_points
 
     sq = spec["squeeze"]
-    dt = torch.float64
-    h = hand.to(dtype="float64")
-    s = h.surface_samples(int(sq["hand_points"]), seed=seed)
-    root = torch.as_tensor(root_pose, dtype=dt)[None]
-    qd = h.reduce(torch.as_tensor(q, dtype=dt)[None]).clone().requires_grad_(True)
+    h, s, root, qd = _squeeze_inputs(hand, q, root_pose, int(sq["hand_points"]), seed)
     T = h.link_poses(h.expand(qd), root)[0]  # (L, 4, 4)
     R = T[s.link_index, :3, :3]
     pts = (R @ s.local[:, :, None])[:, :, 0] + T[s.link_index, :3, 3]  # (P, 3)
