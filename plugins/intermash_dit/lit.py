@@ -157,7 +157,7 @@ class GraspDataModule(_lightning().LightningDataModule):
     def __init__(self, cfg: TrainConfig, stats=None, hands=None):
         super().__init__()
         self.cfg, self._stats, self._hands = cfg, stats, hands
-        self.train_set = self.val_set = None
+        self.train_set = self.val_set = self.all_raw = None
 
     def setup(self, stage=None):
         from intermash_core.token_data import TokenDataset
@@ -166,6 +166,7 @@ class GraspDataModule(_lightning().LightningDataModule):
             return
         c = self.cfg
         full = TokenDataset(c.data, stats=self._stats, normalize=False, hands=self._hands, holdout=c.holdout)
+        self.all_raw = full  # every grasp of the folders, raw (the checkpoint's retrieval bank)
         self.stats = full.stats
         if self._stats is None and c.normalization == "anchor":
             from intermash_core.tokens import TokenStats
@@ -672,12 +673,9 @@ def train(cfg: TrainConfig, resolved=None) -> dict:
         cfg, dm.layout, dm.stats, dm.hands, templates, dm.representation, dm.representation_config
     )
     if cfg.retrieval_bank:
-        from intermash_core.token_data import TokenDataset
-
         from .retrieval import bank_from_dataset
 
-        raw = TokenDataset(cfg.data, stats=dm.stats, normalize=False, hands=dm.hands, holdout=cfg.holdout)
-        module.generator_.bank = bank_from_dataset(module.codec, raw)
+        module.generator_.bank = bank_from_dataset(module.codec, dm.all_raw)
     if init is not None:
         if init["layout"] != dm.layout.to_json():
             raise ConfigError(f"init_from {cfg.init_from}: its token layout differs from the data's")

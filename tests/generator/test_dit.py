@@ -346,3 +346,26 @@ def test_retrieval_init_starts_from_the_nearest_training_objects_grasps(token_fo
     assert (rms0.min(1).values > 0.5).all(), rms0
     zs = sample_grasps(gen, "barrett", objects, [oid], 2, seed=1, sampling=s)
     assert zs.zero_shot and zs.init == "noise" and zs.grasps.meta["init"] == "noise"
+
+
+def test_train_stores_a_retrieval_bank_of_every_grasp_of_its_data(token_folder, tmp_path):
+    """``intermash train`` writes the bank of its data into ``model.ckpt``: every grasp of the folder (the 32 here,
+    holdout included), dequantised within half a step of the raw tokens; ``retrieval_bank: false`` writes none."""
+    from intermash_core.token_data import TokenDataset
+    from intermash_dit.generator import DiTGenerator
+    from intermash_dit.lit import TrainConfig, train
+
+    common = dict(
+        data=[str(token_folder)], preset="tiny", batch_size=8, max_steps=2, warmup_steps=1, holdout=4,
+        checkpoint_every=0, val_every=10_000, val_geometry=False, val_sample_steps=0, progress=False, threads=1,
+    )  # fmt: skip
+    train(TrainConfig(out=str(tmp_path / "a"), **common))
+    gen = DiTGenerator.from_checkpoint(tmp_path / "a" / "model.ckpt")
+    ds = TokenDataset([token_folder], holdout=0, normalize=False)
+    hb = gen.bank.hands["allegro"]
+    assert list(gen.bank.hands) == ["allegro"] and len(hb.codes) == len(ds) == 32
+    assert gen.bank.objects == list(dict.fromkeys(ds.object_ids))
+    err = (hb.tokens(torch.arange(32)) - ds.raw[..., gen.codec.gen].float()).abs().amax(dim=(0, 1))  # (Dg,)
+    assert (err <= hb.max_error() * 1.001 + 1e-6).all(), err
+    train(TrainConfig(out=str(tmp_path / "b"), retrieval_bank=False, **common))
+    assert DiTGenerator.from_checkpoint(tmp_path / "b" / "model.ckpt").bank is None
