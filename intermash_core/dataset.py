@@ -30,6 +30,7 @@ __all__ = [
     "is_dataset",
     "write_manifest",
     "default_dataset",
+    "code_version",
 ]
 
 SCHEMA = "intermash.dataset"
@@ -179,6 +180,29 @@ def write_manifest(root: str | Path, fields: dict[str, Any]) -> Path:
         files[f.relative_to(root).as_posix()] = {"sha256": sha256_file(f), "bytes": f.stat().st_size}
     manifest = {"schema": SCHEMA, "schema_version": SCHEMA_VERSION, **fields, "files": files}
     return atomic_write_json(root / MANIFEST, manifest)
+
+
+def code_version() -> dict:
+    """The intermash version and, in a git checkout, the commit (and whether the tree had changes)."""
+    import subprocess
+    from importlib.metadata import version
+
+    from .errors import UsageError
+    from .locations import project_dir
+
+    out = {"intermash": version("intermash"), "commit": None, "dirty": None}
+    try:
+        root = project_dir()
+        out["commit"] = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        status = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True, text=True
+        ).stdout
+        out["dirty"] = bool(status.strip())
+    except (OSError, subprocess.CalledProcessError, UsageError):  # not a checkout: no commit to record
+        pass
+    return out
 
 
 def default_dataset() -> Path:

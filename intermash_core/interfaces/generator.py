@@ -25,9 +25,35 @@ __all__ = ["Generator"]
 
 
 class Generator(abc.ABC):
-    """A conditional generative model over token sequences."""
+    """A conditional generative model over token sequences.
+
+    Attributes
+    ----------
+    name : str
+    representation_name : str
+        The registered representation whose tokens it generates ("" when unknown).
+    representation_config : dict
+        That representation's options (tokens for fine-tuning it are encoded with exactly these).
+    """
 
     name: str
+    representation_name: str = ""
+    representation_config: dict = {}  # noqa: RUF012 (read-only default; instances set their own)
+
+    @property
+    def training_preset(self) -> str | None:
+        """The training config preset its network was built from (``intermash train PRESET``), or None."""
+        return None
+
+    @property
+    def retrieval_hands(self) -> list[str]:
+        """The hands whose training grasps it holds for retrieval-seeded sampling (empty: none)."""
+        return []
+
+    @property
+    def sampling_defaults(self) -> dict:
+        """The sampling settings it uses unless told otherwise (plain values; empty when it has none)."""
+        return {}
 
     @property
     @abc.abstractmethod

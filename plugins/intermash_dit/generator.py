@@ -365,6 +365,18 @@ class DiTGenerator(Generator):
         return list(self._hands)
 
     @property
+    def training_preset(self) -> str | None:
+        return self.config.get("preset")
+
+    @property
+    def retrieval_hands(self) -> list[str]:
+        return sorted(self.bank.hands) if self.bank is not None else []
+
+    @property
+    def sampling_defaults(self) -> dict:
+        return dataclasses.asdict(self.sampling)
+
+    @property
     def representation(self):
         if self._rep is None:
             from intermash_core import create

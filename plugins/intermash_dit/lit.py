@@ -102,6 +102,9 @@ class TrainConfig:
     init_from: str = ""  # a checkpoint to start from (fine-tuning, e.g. the human prior)
     # store every grasp of `data` (8-bit) in the checkpoint for sampling.init=retrieval (intermash_dit/retrieval.py)
     retrieval_bank: bool = True
+    # hands whose retrieval grasps are init_from's bank (kept whole) instead of this run's data (e.g. a replay
+    # subset of them; `intermash adapt`)
+    bank_keep: list[str] = dataclasses.field(default_factory=list)
     accelerator: str = "auto"
     devices: int = 1
     num_nodes: int = 1
@@ -676,6 +679,8 @@ def train(cfg: TrainConfig, resolved=None) -> dict:
         from .retrieval import bank_from_dataset
 
         module.generator_.bank = bank_from_dataset(module.codec, dm.all_raw)
+        if cfg.bank_keep:
+            module.generator_.bank = _keep_init_bank(cfg, init, module.generator_.bank)
     if init is not None:
         if init["layout"] != dm.layout.to_json():
             raise ConfigError(f"init_from {cfg.init_from}: its token layout differs from the data's")
@@ -740,7 +745,7 @@ def train(cfg: TrainConfig, resolved=None) -> dict:
 RESUMABLE = {
     "out", "max_steps", "max_minutes", "stop_at_step", "keep_steps", "val_every", "val_geometry", "val_t",
     "val_sample_steps", "select", "checkpoint_every", "threads", "progress", "num_workers", "accelerator",
-    "devices", "num_nodes", "strategy", "sampling", "data", "retrieval_bank",
+    "devices", "num_nodes", "strategy", "sampling", "data", "retrieval_bank", "bank_keep",
 }  # fmt: skip
 
 
@@ -815,6 +820,25 @@ def _check_init_fits_data(cfg: TrainConfig, init: dict) -> None:
             f"token layout than {cfg.data[0]} ({folder.representation!r}); fine-tune on tokens of the same "
             f"representation and config"
         )
+
+
+def _keep_init_bank(cfg: TrainConfig, init, bank):
+    """``bank`` (of this run's data) with the hands of ``cfg.bank_keep`` taken from ``init_from``'s bank."""
+    from .retrieval import RetrievalBank, merge_banks
+
+    if init is None or init.get("retrieval") is None:
+        raise ConfigError(
+            f"train: bank_keep={list(cfg.bank_keep)} keeps hands of init_from's retrieval bank, but "
+            f"{cfg.init_from or 'no init_from'} holds none; set bank_keep=[] or give an init_from with a bank"
+        )
+    base = RetrievalBank.from_state(init["retrieval"], str(cfg.init_from))
+    missing = [h for h in cfg.bank_keep if h not in base.hands]
+    if missing:
+        raise ConfigError(
+            f"train: bank_keep names {missing}, which init_from {cfg.init_from}'s bank lacks "
+            f"(it holds {sorted(base.hands)})"
+        )
+    return merge_banks(base, bank, list(cfg.bank_keep))
 
 
 def _stats(init):

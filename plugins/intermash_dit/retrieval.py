@@ -29,7 +29,7 @@ import torch
 
 from intermash_core.errors import DataFormatError, UsageError
 
-__all__ = ["HandBank", "RetrievalBank", "build_bank", "bank_from_dataset", "attach_bank"]
+__all__ = ["HandBank", "RetrievalBank", "build_bank", "bank_from_dataset", "attach_bank", "merge_banks"]
 
 
 @dataclasses.dataclass
@@ -200,6 +200,44 @@ def build_bank(codec, shards_by_hand: dict, condition_of_object) -> RetrievalBan
         hands[hand] = HandBank.quantise(torch.cat(gen_parts), torch.cat(idx_parts))
     if not hands:
         raise UsageError("retrieval bank: no token shards given")
+    return RetrievalBank(objects, torch.stack(conds).to(torch.float16), hands)
+
+
+def merge_banks(base: RetrievalBank, new: RetrievalBank | None, keep: list[str]) -> RetrievalBank:
+    """The grasps of hands ``keep`` from ``base`` and of every other hand from ``new``.
+
+    How a fine-tuned checkpoint keeps the full bank of the hands it was trained on while its own data (a
+    replay subset of those hands and a new hand's grasps) is banked for the new hand only (``intermash adapt``).
+    Objects are the union (``base``'s first); an object in both keeps ``base``'s condition tokens.
+
+    Raises
+    ------
+    UsageError
+        A hand of ``keep`` that ``base`` does not hold.
+    """
+    missing = [h for h in keep if h not in base.hands]
+    if missing:
+        raise UsageError(
+            f"retrieval bank: the bank to keep hands from holds no grasps of {missing} (it has {sorted(base.hands)})"
+        )
+    objects = list(base.objects)
+    conds = [base.object_condition[i] for i in range(len(objects))]
+    hands = {h: base.hands[h] for h in keep}
+    if new is not None:
+        index = {o: i for i, o in enumerate(objects)}
+        remap = []
+        for o, c in zip(new.objects, new.object_condition):
+            if o not in index:
+                index[o] = len(objects)
+                objects.append(o)
+                conds.append(c)
+            remap.append(index[o])
+        remap_t = torch.as_tensor(remap, dtype=torch.long)  # (M_new,) new object index -> merged index
+        for h, hb in new.hands.items():
+            if h not in hands:
+                hands[h] = HandBank(hb.codes, hb.lo, hb.hi, remap_t[hb.object_index])
+    if not hands:
+        raise UsageError("retrieval bank: nothing to merge (no hands kept and no new grasps)")
     return RetrievalBank(objects, torch.stack(conds).to(torch.float16), hands)
 
 

@@ -144,11 +144,13 @@ def _cmd_info(args) -> int:
         print(f"  objects: {info['objects']}  filter protocol: {info['protocol']}")
         print(f"  {info['files']} files, {info['bytes'] / 1e6:.2f} MB, checksums verified")
         for h, e in info["hands"].items():
-            counts = list(e["per_object"].values())
+            counts = list(e["per_object"].values()) or [0]
+            div = e.get("diversity")
             print(
                 f"  {h}: {e['accepted']} accepted grasps of {e['candidates']} candidates "
                 f"({e['success_before']:.1%} accepted), {e['objects_with_grasps']} of {e['objects']} objects, "
-                f"{min(counts)}-{max(counts)} per object, diversity {e['diversity']:.3f} rad, recipe {e['config']}"
+                f"{min(counts)}-{max(counts)} per object, diversity "
+                f"{'-' if div is None else f'{div:.3f}'} rad, recipe {e['config']}"
             )
         return 0
     info = data_info(args.data)

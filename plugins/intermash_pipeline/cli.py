@@ -1,4 +1,5 @@
-"""The ``pipeline`` plugin's commands: ``intermash quickstart`` and ``intermash experiment NAME``."""
+"""The ``pipeline`` plugin's commands: ``intermash quickstart``, ``intermash experiment NAME`` and
+``intermash adapt HAND``."""
 
 from __future__ import annotations
 
@@ -38,6 +39,27 @@ def _cmd_experiment(args) -> int:
     return 0
 
 
+def _cmd_adapt(args) -> int:
+    import json
+
+    from intermash_core.config import load_config
+
+    from .adapt import AdaptConfig, run_adapt
+    from .quickstart import default_checkpoint
+
+    over = [f"hand={args.hand}", f"ckpt={args.ckpt or default_checkpoint()}"]
+    for key in ("objects", "minutes", "rounds", "out", "workers"):
+        v = getattr(args, key)
+        if v is not None:
+            over.append(f"{key}={v}")
+    cfg, _ = load_config(AdaptConfig, args.config or [], [*args.overrides, *over])
+    report = run_adapt(cfg, progress=lambda m: print(m, flush=True))
+    out = cfg.out or f"runs/adapt/{cfg.hand}"
+    print(json.dumps({k: report[k] for k in ("hand", "zero_shot", "rounds", "minutes", "stopped")}, indent=2))
+    print(f"report: {out}/report.md, checkpoint: {out}/model.ckpt, dataset: {out}/dataset")
+    return 0
+
+
 def add_commands(subparsers) -> None:
     from intermash_core.cli import add_ik_option
 
@@ -63,6 +85,27 @@ def add_commands(subparsers) -> None:
         "passed to `intermash sample --ik`; penetration=0 is the plain fit the designs run before 2026-12-18 used",
     )
     p.set_defaults(func=_cmd_experiment)
+
+    p = subparsers.add_parser(
+        "adapt",
+        help="a new hand to good grasps with no dataset: sample, refine, simulate, fine-tune, repeat",
+        description=(
+            "Each round samples HAND on the train objects (zero-shot first), refines the samples with the "
+            "synthesis energy, keeps those that pass the simulator in OUT/dataset, fine-tunes the checkpoint on "
+            "them (replaying its own hands) and measures the raw generator on the test objects. Stops after "
+            "--rounds or --minutes; a rerun resumes; OUT/model.ckpt is the last finished round's model."
+        ),
+    )
+    p.add_argument("hand", help="a registered hand (e.g. added with `intermash hand add`)")
+    p.add_argument("--ckpt", default=None, help="the DiT checkpoint to adapt (default: the shipped one)")
+    p.add_argument("--objects", default=None, help="object set with train and test objects (default primitives)")
+    p.add_argument("--minutes", type=float, default=None, help="time budget (default 60)")
+    p.add_argument("--rounds", type=int, default=None, help="at most this many rounds (default 10)")
+    p.add_argument("--out", default=None, help="output folder (default runs/adapt/HAND); a rerun resumes")
+    p.add_argument("--workers", type=int, default=None, help="simulation workers (default 2)")
+    p.add_argument("--config", action="append", help="YAML config file(s) (AdaptConfig)")
+    p.add_argument("overrides", nargs="*", help="key=value settings (AdaptConfig: plugins/intermash_pipeline/adapt.py)")
+    p.set_defaults(func=_cmd_adapt)
 
     p = subparsers.add_parser("quickstart", help="run the main job on the built-in defaults (small, CPU)")
     p.add_argument("--out", default=None, help="output folder (default runs/quickstart)")

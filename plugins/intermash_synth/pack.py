@@ -11,35 +11,14 @@ from __future__ import annotations
 import datetime
 import json
 import shutil
-import subprocess
 from pathlib import Path
 
 import numpy as np
 
+from intermash_core.dataset import code_version
 from intermash_core.errors import UsageError
 
 __all__ = ["pack_dataset", "code_version"]
-
-
-def code_version() -> dict:
-    """The intermash version and, in a git checkout, the commit (and whether the tree had changes)."""
-    from importlib.metadata import version
-
-    from intermash_core.locations import project_dir
-
-    out = {"intermash": version("intermash"), "commit": None, "dirty": None}
-    try:
-        root = project_dir()
-        out["commit"] = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
-        ).stdout.strip()
-        status = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True, text=True
-        ).stdout
-        out["dirty"] = bool(status.strip())
-    except (OSError, subprocess.CalledProcessError, UsageError):  # not a checkout: no commit to record
-        pass
-    return out
 
 
 def _candidates(run: Path):
