@@ -94,6 +94,13 @@ def add_hand(
         raise UsageError(f"{target / MANIFEST_NAME} exists; pass --force to overwrite it")
     desc = load_description(path, mjcf_root_body=mjcf_root_body)
     problems = geometry_problems(desc)
+    from .geometry import link_meshes
+
+    if not problems and not link_meshes(desc, "surface"):
+        problems = [
+            f"{path}: no link has visual or collision geometry, so the hand has no surface to collide, touch or "
+            "draw; add <collision> (or <visual>) elements (meshes or primitives) to the palm and finger links"
+        ]
     if problems:
         more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
         raise HandAssetError(problems[0] + more)

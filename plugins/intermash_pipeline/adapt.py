@@ -56,6 +56,8 @@ class AdaptConfig:
     finetune_steps: int = 150  # training steps per round
     replay: int = 64  # grasps of each of the checkpoint's own hands replayed in fine-tuning (0: none)
     replay_dataset: str = ""  # where the replayed grasps come from (default: the shipped dataset)
+    # where their token folders are kept (default OUT/replay); runs that adapt the same checkpoint can share one
+    replay_dir: str = ""
     new_hand_ratio: float = 0.5  # share of each training batch drawn from HAND's grasps
     lr: float = 3e-4
     muon_lr: float = 0.005
@@ -91,7 +93,7 @@ class AdaptConfig:
 
 
 #: settings a rerun may change: the budget and the resources (everything else is the run's identity)
-RESUMABLE = ("minutes", "rounds", "workers", "out")
+RESUMABLE = ("minutes", "rounds", "workers", "out", "replay_dir")
 
 
 # -- preparation ---------------------------------------------------------------------------------------------
@@ -268,13 +270,14 @@ def _replay(cfg: AdaptConfig, plan: _Plan, progress) -> dict[str, Path]:
             f"{ds.hands}); give replay_dataset=FOLDER with them, or replay=0 to fine-tune without replay"
         )
     folders = {}
+    where = Path(cfg.replay_dir) if cfg.replay_dir else plan.out / "replay"
     for h in plan.own_hands:
-        folder = plan.out / "replay" / h
+        folder = where / f"{h}-{cfg.replay}"
         if not (folder / "index.json").is_file():
             progress(f"[replay] encoding {cfg.replay} grasps of {h} from {ds.name}")
             g = ds.load(h)
             idx = np.unique(np.linspace(0, len(g) - 1, min(cfg.replay, len(g))).round().astype(int))
-            f = plan.out / "replay" / f"{h}.grasps.safetensors"
+            f = where / f"{h}-{cfg.replay}.grasps.safetensors"
             if not f.is_file():
                 save_grasps(f, g.select(idx))
             _encode(f, plan, folder)
@@ -528,7 +531,7 @@ def run_adapt(cfg: AdaptConfig, progress=None) -> dict:
     t = time.perf_counter()
     replay = _replay(cfg, plan, progress)
     report["setup_seconds"] = round(report["setup_seconds"] + time.perf_counter() - t, 1)
-    report["replay"] = {h: str(f.relative_to(plan.out)) for h, f in replay.items()}
+    report["replay"] = {h: str(f) for h, f in replay.items()}
     report["rounds"] = [
         json.loads(p.read_text()) for p in sorted((plan.out / "rounds").glob("r*/round.json"))
     ]
