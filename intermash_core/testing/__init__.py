@@ -1,17 +1,14 @@
-"""Shared contract tests: plugins subclass these in their own test suites (needs pytest)."""
+"""Shared contract tests: plugins subclass these in their own test suites (needs pytest).
 
-from .contracts import (
-    EmbodimentContract,
-    EvaluatorContract,
-    GeneratorContract,
-    ObjectSetContract,
-    RepresentationContract,
-)
+The contracts live in :mod:`intermash_core.testing.contracts`, one module per interface; this package
+re-exports them (``from intermash_core.testing import EmbodimentContract``).
+"""
 
-__all__ = [
-    "EmbodimentContract",
-    "RepresentationContract",
-    "GeneratorContract",
-    "EvaluatorContract",
-    "ObjectSetContract",
-]
+from . import contracts
+from .contracts import EmbodimentContract as EmbodimentContract
+from .contracts import EvaluatorContract as EvaluatorContract
+from .contracts import GeneratorContract as GeneratorContract
+from .contracts import ObjectSetContract as ObjectSetContract
+from .contracts import RepresentationContract as RepresentationContract
+
+__all__ = list(contracts.__all__)
