@@ -149,7 +149,7 @@ def _builder(args):
 
 def build_scenes(args) -> tuple[list, str]:
     """The scenes an export holds (``--object`` / ``--success`` / ``--grasp`` / ``--max-grasps``) and a title."""
-    from .scene import hand_scene
+    from .hand_view import hand_scene
 
     if args.hand is not None:
         hand = open_hand(args.hand)

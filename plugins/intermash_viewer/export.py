@@ -14,7 +14,7 @@ import html
 import re
 from pathlib import Path
 
-from .scene import Layer, Scene
+from .layers import Layer, Scene
 
 __all__ = ["export_html", "scene_html"]
 

@@ -1,6 +1,6 @@
-"""The live viewer (viser): a local web server showing :mod:`.scene` scenes with controls.
+"""The live viewer (viser): a local web server showing :mod:`.layers` scenes with controls.
 
-:func:`draw_scene` puts a :class:`~intermash_viewer.scene.Scene` into a viser scene (also used by the export);
+:func:`draw_scene` puts a :class:`~intermash_viewer.layers.Scene` into a viser scene (also used by the export);
 :class:`GraspViewer` steps through the grasps of a source (filters by object and success);
 :class:`HandViewer` shows a hand with one slider per DoF. Both bind to ``127.0.0.1`` unless another host is
 given.
@@ -15,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from .scene import GROUPS, Scene, hand_scene
+from .hand_view import hand_scene
+from .layers import GROUPS, Scene
 
 __all__ = [
     "draw_scene",

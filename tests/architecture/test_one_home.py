@@ -119,7 +119,7 @@ def allegro():
 
 def test_the_posed_hand_mesh_of_the_viewer_and_the_pictures_is_the_core_one(allegro):
     from intermash_pipeline.render import posed_hand_mesh as picture_mesh
-    from intermash_viewer.scene import posed_hand_mesh as viewer_mesh
+    from intermash_viewer.hand_view import posed_hand_mesh as viewer_mesh
 
     from intermash_core.geometry.hand_mesh import posed_hand_mesh
 
@@ -161,7 +161,7 @@ def test_a_hand_without_link_meshes_has_no_posed_mesh(allegro):
 
 def test_anchor_colours_have_one_rule():
     from intermash_mash.cli import anchor_colours as patch_picture_colours
-    from intermash_viewer.scene import anchor_colours as viewer_colours
+    from intermash_viewer.colours import anchor_colours as viewer_colours
 
     from intermash_core.interfaces.patches import anchor_colours
 

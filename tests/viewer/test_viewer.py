@@ -115,7 +115,8 @@ def test_filters_select_the_right_grasps(eval_folder, grasps):
 
 
 def test_eval_caption_shows_the_result(eval_folder, hand):
-    from intermash_viewer.scene import SceneBuilder, grasp_caption
+    from intermash_viewer.caption import grasp_caption
+    from intermash_viewer.scene import SceneBuilder
     from intermash_viewer.sources import open_source
 
     s = open_source(eval_folder)
@@ -219,7 +220,8 @@ def test_posed_hand_mesh_is_fk_of_the_link_meshes(builder, grasps, hand):
 
 
 def test_grasp_scene_layers_and_colours(builder):
-    from intermash_viewer.scene import CONTACT_MIN, anchor_colours, contact_kernel
+    from intermash_viewer.colours import anchor_colours
+    from intermash_viewer.contact import CONTACT_MIN, contact_kernel
 
     scene = builder.grasp_scene(0)
     assert {"object", "hand", "contact", "anchors"} <= set(scene.names())
@@ -235,7 +237,7 @@ def test_grasp_scene_layers_and_colours(builder):
 
 
 def test_anchor_colour_rule():
-    from intermash_viewer.scene import anchor_colours
+    from intermash_viewer.colours import anchor_colours
 
     a = np.array([[0.2, 0, 0], [0, -0.1, 0], [0, 0, 3.0]])
     np.testing.assert_array_equal(
@@ -247,7 +249,8 @@ def test_anchor_colour_rule():
 def test_token_scene_shows_patches_coloured_by_anchor(token_folder, hand):
     from scipy.spatial import cKDTree
 
-    from intermash_viewer.scene import SceneBuilder, anchor_colours
+    from intermash_viewer.colours import anchor_colours
+    from intermash_viewer.scene import SceneBuilder
     from intermash_viewer.sources import open_source
 
     b = SceneBuilder(open_source(token_folder), hands={hand.name: hand}, resolution=8)
@@ -286,7 +289,7 @@ def test_sampled_tokens_show_their_decoded_hand(token_folder, hand, tmp_path):
 def test_hand_scene(hand):
     import torch
 
-    from intermash_viewer.scene import hand_scene
+    from intermash_viewer.hand_view import hand_scene
 
     q = (0.3 * hand.lower + 0.7 * hand.upper).numpy()
     scene = hand_scene(hand, q)
@@ -355,7 +358,7 @@ def chromium():
 def test_live_viewer_in_headless_chromium(chromium, builder, tmp_path):
     import time
 
-    from intermash_viewer.scene import HAND_COLOUR, OBJECT_COLOUR
+    from intermash_viewer.colours import HAND_COLOUR, OBJECT_COLOUR
     from intermash_viewer.server import GraspViewer
     from intermash_viewer.snapshot import is_blank, screenshot
 
@@ -392,7 +395,7 @@ def test_live_viewer_in_headless_chromium(chromium, builder, tmp_path):
 
 
 def test_exported_page_opens_offline_in_headless_chromium(chromium, cli, grasp_file, tmp_path):
-    from intermash_viewer.scene import HAND_COLOUR, OBJECT_COLOUR
+    from intermash_viewer.colours import HAND_COLOUR, OBJECT_COLOUR
     from intermash_viewer.snapshot import screenshot
 
     page = tmp_path / "page.html"
