@@ -245,6 +245,16 @@ def save_resolved(cfg: Any, out_dir: str | Path, name: str = "config.yaml") -> P
 
 def create(kind: str, name: str, config: Any = None) -> Any:
     """Build a component by name with its default config, or with ``config`` (a dataclass or mapping)."""
+    from .plugins import component_trace
+
     comp = get_registry().get(kind, name)
     cfg = component_config(comp, config)
-    return comp.factory(cfg)
+    trace = component_trace("create")  # INTERMASH_TRACE_PLUGINS=1: which factory built what
+    trace.root.indent += 1
+    try:
+        trace(SINGULAR[comp.kind], comp.name, {"plugin": comp.plugin, "config": cfg})
+        made = comp.factory(cfg)
+        trace("finish", SINGULAR[comp.kind], comp.name, "-->", type(made).__name__)
+    finally:
+        trace.root.indent -= 1
+    return made

@@ -9,8 +9,11 @@ Environment
     Comma-separated entry-point names or distribution names. When set, only those plugins load
     (an empty string loads none). Unknown names raise :class:`~intermash_core.errors.PluginError`.
 ``INTERMASH_TRACE_PLUGINS``
-    When ``1``, every hook call and its result is printed to stderr (pluggy's hook tracing): the CLI's
-    ``register_commands`` call and the registry's ``register_*`` calls, one per implementing plugin.
+    When ``1``, every hook call and its result is printed to stderr (pluggy's hook tracing, tag ``[hook]``):
+    the CLI's ``register_commands`` call and the registry's ``register_*`` calls, one per implementing plugin.
+    Inside each ``register_*`` call, every component the plugin registers (tag ``[register]``), and every
+    component :func:`intermash_core.create` builds from a registered factory, with its plugin and config, and
+    what the factory returned (tag ``[create]``, see :func:`component_trace`).
 """
 
 from __future__ import annotations
@@ -25,7 +28,14 @@ import pluggy
 from . import hookspecs
 from .errors import PluginError
 
-__all__ = ["ENTRY_POINT_GROUP", "get_plugin_manager", "reset_plugin_manager", "plugin_sources", "on_reset"]
+__all__ = [
+    "ENTRY_POINT_GROUP",
+    "get_plugin_manager",
+    "reset_plugin_manager",
+    "plugin_sources",
+    "on_reset",
+    "component_trace",
+]
 
 ENTRY_POINT_GROUP = "intermash"
 
@@ -110,3 +120,22 @@ def plugin_sources(plugin_name: str) -> tuple[str, str]:
         _, dist, version = _sources[plugin_name]
         return dist, version
     return "(in-process)", ""
+
+
+def component_trace(tag: str):
+    """The plugin manager's tracer for component events (``"register"``, ``"create"``).
+
+    It writes to the same stream, with the same indentation, as pluggy's hook trace, and only when
+    ``INTERMASH_TRACE_PLUGINS=1`` switched that on; otherwise calling it does nothing.
+
+    Parameters
+    ----------
+    tag : str
+        The tag the lines carry (``[register]``, ``[create]``).
+
+    Returns
+    -------
+    pluggy's ``TagTracerSub``
+        Call it as ``trace(word, ..., {key: value})``: one line of the words, then one line per key.
+    """
+    return get_plugin_manager().trace.root.get(tag)

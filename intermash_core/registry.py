@@ -85,6 +85,7 @@ class Registry:
     def _collect(self, kind: str) -> dict[str, Component]:
         hook = getattr(self._pm.hook, KINDS[kind])
         found: dict[str, Component] = {}
+        trace = plugins.component_trace("register")
         # Call each implementation with a register callback bound to that plugin, so every component
         # is attributed to the plugin that registered it.
         for impl in reversed(hook.get_hookimpls()):
@@ -109,6 +110,9 @@ class Registry:
                         f"plugin {_p!r} ({_d})",
                     )
                 found[name] = Component(kind, name, factory, config, _p, _d, description)
+                trace.root.indent += 1  # under the plugin's register_* hook call
+                trace(SINGULAR[kind], name, {"plugin": _p, "config": getattr(config, "__name__", None)})
+                trace.root.indent -= 1
 
             _call_impl(self._pm, KINDS[kind], impl, register=register)
         return found

@@ -112,6 +112,45 @@ def test_trace_switch_prints_hook_calls(fresh_registry, monkeypatch, capsys):
         assert f"finish {hook_name} -->" in err, err
 
 
+
+def test_trace_switch_shows_every_component_registered_and_created(fresh_registry, monkeypatch, capsys):
+    """With ``INTERMASH_TRACE_PLUGINS=1`` each component a ``register_*`` hook registers is traced once, with the
+    plugin that registered it, and each :func:`create` is traced with its plugin, its config and what the
+    factory returned."""
+    monkeypatch.setenv("INTERMASH_TRACE_PLUGINS", "1")
+    from intermash_core import create
+    from intermash_core.cli import main
+    from intermash_core.plugins import reset_plugin_manager
+    from intermash_core.registry import KINDS, SINGULAR
+
+    reset_plugin_manager()
+    assert main(["plugins", "--json"]) == 0
+    lines = capsys.readouterr().err.splitlines()
+    seen = 0
+    for kind in KINDS:
+        for name, comp in get_registry().components(kind).items():
+            head = f"{SINGULAR[kind]} {name} [register]"
+            at = [i for i, line in enumerate(lines) if line.strip() == head]
+            assert len(at) == 1, f"{head!r} traced {len(at)} times"
+            assert lines[at[0] + 1].strip() == f"plugin: {comp.plugin}", lines[at[0] : at[0] + 2]
+            seen += 1
+    assert seen >= 10
+    made = {
+        ("hands", "allegro"): create("hands", "allegro", {"dtype": "float64"}),
+        ("ik_solvers", "patch"): create("ik_solvers", "patch", {"iterations": 7}),
+    }
+    lines = capsys.readouterr().err.splitlines()
+    for (kind, name), obj in made.items():
+        head = f"{SINGULAR[kind]} {name} [create]"
+        at = [i for i, line in enumerate(lines) if line.strip() == head]
+        assert len(at) == 1, f"{head!r} traced {len(at)} times:\n" + "\n".join(lines)
+        comp = get_registry().get(kind, name)
+        assert lines[at[0] + 1].strip() == f"plugin: {comp.plugin}"
+        assert lines[at[0] + 2].strip().startswith(f"config: {comp.config.__name__}(")
+        finish = f"finish {SINGULAR[kind]} {name} --> {type(obj).__name__} [create]"
+        assert finish in [line.strip() for line in lines[at[0] :]], lines[at[0] :]
+    assert "iterations=7" in "\n".join(lines)
+
 def test_core_import_is_light():
     import subprocess
     import sys
