@@ -10,9 +10,12 @@ Errors name the key and where it came from (file or command line) and list what 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import sys
+import types
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Literal, TypeVar, Union, get_args, get_origin, get_type_hints
 
 from .errors import ConfigError
 from .registry import SINGULAR, get_registry
@@ -26,6 +29,7 @@ __all__ = [
     "to_yaml",
     "save_resolved",
     "ConfigSources",
+    "check_choices",
 ]
 
 T = TypeVar("T")
@@ -82,6 +86,77 @@ def _omega_error(
 
 def _fields(schema: type) -> list[str]:
     return [f.name for f in dataclasses.fields(schema)]
+
+
+def _choices(hint: Any) -> tuple | None:
+    """The allowed values of a ``Literal[...]`` hint (also inside ``Optional``), else ``None``."""
+    if get_origin(hint) is Literal:
+        return get_args(hint)
+    if get_origin(hint) in (Union, types.UnionType):
+        inner = [a for a in get_args(hint) if a is not type(None)]
+        if len(inner) == 1 and get_origin(inner[0]) is Literal:
+            return (*get_args(inner[0]), None)
+    return None
+
+
+def check_choices(cfg: T, where: str = "config") -> T:
+    """Check every ``Literal[...]``-typed field of a config dataclass, and of the dataclasses inside it.
+
+    The one check of string options with a fixed set of values: :func:`load_config` and
+    :func:`component_config` run it on every config they build, including a dataclass instance passed in
+    directly, which omegaconf never sees.
+
+    Parameters
+    ----------
+    cfg : dataclass instance
+    where : str
+        Where the config came from, for the message (a file, ``command line``, a component).
+
+    Returns
+    -------
+    The same ``cfg``.
+
+    Raises
+    ------
+    ConfigError
+        Naming the field (``Type.field``, dotted below nested configs), the bad value and the allowed values.
+    """
+    _check_choices(cfg, where, f"{type(cfg).__name__}.")
+    return cfg
+
+
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    """The field types of a dataclass; where one annotation cannot be resolved (a name imported only for type
+    checking), the ``Literal`` ones alone, each on its own."""
+    try:
+        return get_type_hints(cls)
+    except Exception:
+        scope = dict(vars(sys.modules[cls.__module__])) if cls.__module__ in sys.modules else {}
+        scope.setdefault("Literal", Literal)
+        out = {}
+        for f in dataclasses.fields(cls):
+            if isinstance(f.type, str) and "Literal" in f.type:
+                try:
+                    out[f.name] = eval(f.type, scope)  # noqa: S307 - the class's own annotation
+                except Exception:
+                    continue
+        return out
+
+
+def _check_choices(cfg: Any, where: str, path: str) -> None:
+    """Check ``cfg``'s fields; ``path`` is its dotted place under the root config (``Root.field.``)."""
+    if not dataclasses.is_dataclass(cfg) or isinstance(cfg, type):
+        return
+    hints = _hints(type(cfg))
+    for f in dataclasses.fields(cfg):
+        value = getattr(cfg, f.name)
+        allowed = _choices(hints.get(f.name))
+        if allowed is not None and value not in allowed:
+            raise ConfigError(
+                f"{where}: {path}{f.name} = {value!r} is not one of {', '.join(repr(a) for a in allowed)}"
+            )
+        _check_choices(value, where, f"{path}{f.name}.")
 
 
 def load_config(
@@ -147,6 +222,7 @@ def load_config(
     except OmegaConfBaseException as exc:
         key = getattr(exc, "full_key", "?")
         raise ConfigError(f"{srcs.origin(str(key))}: {exc}") from exc
+    check_choices(obj, ", ".join([*map(str, files), *(["command line"] if overrides else [])]) or "defaults")
     for field, kind in (sections or {}).items():
         section = getattr(obj, field)
         resolved = resolve_section(kind, section, where=lambda k, f=field: srcs.origin(f"{f}.{k}"))
@@ -201,10 +277,11 @@ def component_config(comp, options: Any = None, where=lambda key: "config") -> A
                 f"{where(keys[0])}: {SINGULAR[comp.kind]} {comp.name!r} takes no options (got {keys})"
             )
         return None
+    who = f"{SINGULAR[comp.kind]} {comp.name!r}"
     if options is None:
-        return comp.config()
+        return check_choices(comp.config(), who)
     if isinstance(options, comp.config):
-        return options
+        return check_choices(options, who)  # built in code: omegaconf has not seen it
     base = OmegaConf.structured(comp.config)
     OmegaConf.set_struct(base, True)
     if not isinstance(options, Mapping) and not OmegaConf.is_dict(options):
@@ -218,11 +295,11 @@ def component_config(comp, options: Any = None, where=lambda key: "config") -> A
                 f"{where(k)}: unknown key {k!r} for {SINGULAR[comp.kind]} {comp.name!r}; valid keys: {', '.join(valid)}"
             )
     try:
-        merged = OmegaConf.merge(base, options)
-        return OmegaConf.to_object(merged)
+        merged = OmegaConf.to_object(OmegaConf.merge(base, options))
     except OmegaConfBaseException as exc:
         key = str(getattr(exc, "full_key", "?"))
-        raise _omega_error(exc, where(key), f"{SINGULAR[comp.kind]} {comp.name!r}", valid) from exc
+        raise _omega_error(exc, where(key), who, valid) from exc
+    return check_choices(merged, who)
 
 
 def to_yaml(cfg: Any) -> str:

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import Literal
 
 import torch
 
@@ -62,38 +63,42 @@ FORMAT, VERSION = "intermash.dit", 1
 class SamplingConfig:
     """How the generator samples (stored in the checkpoint; every field can be overridden at sampling time)."""
 
-    sampler: str = "ddim"  # ddim | ddpm
+    sampler: Literal["ddim", "ddpm"] = "ddim"
     steps: int = 50  # reverse steps (ddim); ddpm uses every training step when steps <= 0
     eta: float = 0.0  # ddim stochasticity
     guidance: bool = False  # physics-guided sampling
     guidance_scale: float = 1.0  # posterior: s; normalized: the step length factor k
     guidance_t_min: int = 0
     guidance_t_max: int = 400  # guidance acts at low-noise steps only
-    guidance_mode: str = (
-        "posterior"  # posterior (mean - s Sigma_t grad) | normalized (DGA's fixed-length step)
-    )
-    guidance_grad: str = "x0"  # normalized: the gradient w.r.t. x0_hat (cheap) or x_t (through the network)
+    # posterior: mean - s Sigma_t grad; normalized: DGA's fixed-length step
+    guidance_mode: Literal["posterior", "normalized"] = "posterior"
+    # normalized: the gradient w.r.t. x0_hat (cheap) or x_t (through the network)
+    guidance_grad: Literal["x0", "x_t"] = "x0"
     cfg_scale: float = (
         1.0  # classifier-free guidance weight on the object (1: conditional only; 0: no object)
     )
     guidance_weights: dict = dataclasses.field(default_factory=dict)  # PhysicsConfig overrides for guidance
-    init: str = "noise"  # noise | retrieval: start from the nearest training objects' grasps (SDEdit)
+    # retrieval: start from the nearest training objects' grasps (SDEdit)
+    init: Literal["noise", "retrieval"] = "noise"
     init_t: int = 300  # retrieval: the timestep the retrieved grasps are noised to
     init_neighbours: int = 3  # retrieval: how many nearest training objects the grasps are drawn from
 
     def validate(self, where: str = "sampling") -> SamplingConfig:
-        """Raise a :class:`ConfigError` naming the first bad field (``where.field``); returns ``self``."""
+        """Raise a :class:`ConfigError` naming the first bad field (``where.field``); returns ``self``.
+
+        The ``Literal`` fields (``sampler``, ``guidance_mode``, ``guidance_grad``, ``init``) are checked by the
+        core's :func:`~intermash_core.config.check_choices`; the ranges here.
+        """
+        from intermash_core.config import check_choices
+
+        check_choices(self, where)
         checks = [
-            ("sampler", self.sampler in ("ddim", "ddpm"), "must be ddim or ddpm"),
             ("steps", self.steps >= 1 or self.sampler == "ddpm" and self.steps == 0,
              "must be >= 1 (ddpm: 0 runs every training step)"),
             ("eta", self.eta >= 0, "must be >= 0"),
-            ("guidance_mode", self.guidance_mode in ("posterior", "normalized"), "must be posterior or normalized"),
-            ("guidance_grad", self.guidance_grad in ("x0", "x_t"), "must be x0 or x_t"),
             ("guidance_t_min", 0 <= self.guidance_t_min <= self.guidance_t_max,
              "must satisfy 0 <= guidance_t_min <= guidance_t_max"),
             ("cfg_scale", self.cfg_scale >= 0, "must be >= 0 (1: conditional only)"),
-            ("init", self.init in ("noise", "retrieval"), "must be noise or retrieval"),
             ("init_t", self.init_t >= 0, "must be >= 0 (a training timestep)"),
             ("init_neighbours", self.init_neighbours >= 1, "must be >= 1"),
         ]  # fmt: skip

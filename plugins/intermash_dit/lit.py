@@ -32,6 +32,7 @@ import dataclasses
 import datetime
 import math
 from pathlib import Path
+from typing import Literal
 
 import torch
 
@@ -60,7 +61,7 @@ class TrainConfig:
     ratios: list[float] = dataclasses.field(default_factory=list)  # per folder; empty: equal
     out: str = "runs/train"
     seed: int = 0
-    preset: str = "cpu"  # tiny | cpu | base (model sizes, plugins/intermash_dit/model.py PRESETS)
+    preset: Literal["tiny", "cpu", "base"] = "cpu"  # model sizes (plugins/intermash_dit/model.py PRESETS)
     model: dict = dataclasses.field(default_factory=dict)  # DiTConfig overrides, e.g. {nea: false}
     diffusion: DiffusionConfig = dataclasses.field(default_factory=DiffusionConfig)
     sampling: SamplingConfig = dataclasses.field(default_factory=SamplingConfig)
@@ -82,7 +83,7 @@ class TrainConfig:
     # generated group -> loss weight (default 1)
     group_weights: dict = dataclasses.field(default_factory=dict)
     # token statistics pooled per channel ("channel"), or per anchor and channel ("anchor")
-    normalization: str = "channel"
+    normalization: Literal["channel", "anchor"] = "channel"
     geometry_weight: float = 0.0  # decoded hand points of x0_hat against the truth's
     geometry_t_max: int = 1000  # ... for t <= this
     geometry_points: int = 8  # decoded points per anchor for the geometry loss
@@ -111,6 +112,9 @@ class TrainConfig:
     progress: bool = True
 
     def validate(self) -> None:
+        from intermash_core.config import check_choices
+
+        check_choices(self, "train")  # preset, normalization, the sampling and diffusion choices
         checks = [
             ("data", bool(self.data), "lists no token folders (data: [tokens/allegro, ...])"),
             (
@@ -123,11 +127,8 @@ class TrainConfig:
             ("max_minutes", self.max_minutes >= 0, "must be >= 0 (0: no time limit)"),
             ("stop_at_step", self.stop_at_step >= 0, "must be >= 0 (0: off)"),
             ("keep_steps", all(int(k) >= 1 for k in self.keep_steps), "must list steps >= 1"),
-            ("preset", self.preset in ("tiny", "cpu", "base"), "must be tiny, cpu or base"),
             ("ema_decay", 0 <= self.ema_decay < 1, "must be in [0, 1)"),
-            ("sampling.sampler", self.sampling.sampler in ("ddim", "ddpm"), "must be ddim or ddpm"),
             ("cond_dropout", 0 <= self.cond_dropout < 1, "must be in [0, 1)"),
-            ("normalization", self.normalization in ("channel", "anchor"), "must be channel or anchor"),
             ("geometry_weight", self.geometry_weight >= 0, "must be >= 0"),
             ("geometry_points", self.geometry_points >= 1, "must be >= 1"),
             ("val_sample_steps", self.val_sample_steps >= 0, "must be >= 0 (0: no validation samples)"),

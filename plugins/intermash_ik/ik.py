@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from typing import Literal
 
 import numpy as np
 import torch
@@ -34,7 +35,7 @@ __all__ = ["IKConfig", "PatchIK", "PatchIKSolver", "IKResult"]
 class IKConfig:
     """Options of the IK solver."""
 
-    method: str = "patch"  # "patch" (per-patch Chamfer) or "global" (one Chamfer, no correspondence)
+    method: Literal["patch", "global"] = "patch"  # per-patch Chamfer, or one Chamfer (no correspondence)
     iterations: int = 90
     lr: float = 0.04
     lr_decay: float = 0.98  # per 10 iterations

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Literal
 
 import torch
 
@@ -27,7 +28,7 @@ __all__ = ["FitConfig", "fit_patches"]
 class FitConfig:
     """Options of patch fitting."""
 
-    schedule: str = "coarse_to_fine"  # or "direct": all SH degrees from the start
+    schedule: Literal["coarse_to_fine", "direct"] = "coarse_to_fine"  # direct: all SH degrees from the start
     iterations: int = 40  # refinement steps of the last degree stage (at most)
     coarse_iterations: int = 15  # refinement steps of each earlier (coarse) stage (at most)
     lr: float = 0.003

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Literal
 
 import torch
 
@@ -45,7 +46,7 @@ class PatchSpec:
 
     sh_degree: int = 2
     mask_degree: int = 3
-    rotation: str = "6d"  # "6d" (continuous, first two matrix columns) or "axis_angle"
+    rotation: Literal["6d", "axis_angle"] = "6d"  # 6d: continuous, the first two matrix columns
     inversion: bool = False
     stretch: bool = True
 

@@ -20,6 +20,7 @@ import io
 import math
 import time
 from collections.abc import Mapping
+from typing import Literal
 
 import numpy as np
 import torch
@@ -65,11 +66,11 @@ class InterMASHConfig:
     sh_degree: int = 2
     mask_degree: int = 3
     contact_degree: int = 1
-    rotation: str = "6d"  # "6d" or "axis_angle"
+    rotation: Literal["6d", "axis_angle"] = "6d"
     inversion: bool = False  # MASH's inversion (measured: off is better at these anchor distances)
     stretch: bool = True  # SH at the normalised polar angle
-    object_patches: str = "lap"  # "lap" or "visible"
-    schedule: str = "coarse_to_fine"  # or "direct"
+    object_patches: Literal["lap", "visible"] = "lap"
+    schedule: Literal["coarse_to_fine", "direct"] = "coarse_to_fine"
     iterations: int = 30  # refinement steps of the last SH degree stage (at most; a plateau ends a stage)
     refine: bool = True  # False: closed-form fit only
     points_per_patch: int = 192  # patch points for the closed-form fit

@@ -26,6 +26,7 @@ import hashlib
 import json
 import time
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import torch
@@ -48,7 +49,7 @@ class SynthJobConfig:
 
     hand: str = "allegro"
     objects: str = "primitives"  # object set name or a mesh file / folder
-    split: str = "train"  # train | test | all
+    split: Literal["train", "test", "all"] = "train"
     per_object: int = 12  # candidates optimised per object
     max_objects: int | None = (
         None  # None (null, or left out): every object of the split; N: N spread evenly over it
@@ -69,6 +70,9 @@ class SynthJobConfig:
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first invalid field."""
+        from intermash_core.config import check_choices
+
+        check_choices(self, "data synth")  # split, and the synthesis choices
         checks = [
             ("per_object", self.per_object >= 1, "must be >= 1"),
             (
@@ -79,7 +83,6 @@ class SynthJobConfig:
             ("workers", self.workers >= 0, "must be >= 0 (0: in this process)"),
             ("batch_objects", self.batch_objects >= 1, "must be >= 1"),
             ("threads", self.threads >= 0, "must be >= 0 (0: automatic)"),
-            ("split", self.split in ("train", "test", "all"), "must be train, test or all"),
             ("synthesis.iterations", self.synthesis.iterations >= 0, "must be >= 0"),
             ("synthesis.n_contact", self.synthesis.n_contact >= 1, "must be >= 1"),
             ("synthesis.hand_points", self.synthesis.hand_points >= 1, "must be >= 1"),

@@ -91,7 +91,7 @@ def test_job_config_is_validated():
         ("per_object", 0, "per_object must be >= 1"),
         ("max_objects", 0, "max_objects must be >= 1 \\(leave it out for every object\\), got 0"),
         ("workers", -3, "workers must be >= 0"),
-        ("split", "validation", "split must be train, test or all"),
+        ("split", "validation", "SynthJobConfig.split = 'validation' is not one of 'train', 'test', 'all'"),
     ]:
         with pytest.raises(ConfigError, match=match):
             SynthJobConfig(**{field: value}).validate()
