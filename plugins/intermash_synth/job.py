@@ -165,6 +165,10 @@ def run_synthesis(cfg: SynthJobConfig, out: Path, progress=None, rank: int = 0, 
     """Run (or resume) this rank's part of a synthesis job in ``out``; rank 0 of a single-process run also
     merges and writes ``summary.json`` (a distributed run merges with :func:`merge_results` after a barrier).
 
+    The steps: pick and check the objects (:func:`_pick_objects`), optimise each chunk of this rank not yet in
+    ``raw/`` (:func:`_optimise_chunk`), simulate each chunk not yet in ``accepted/`` (:func:`_filter_chunks`),
+    then merge.
+
     ``progress(kind, done, total, label)`` is called with kinds ``"objects"``, ``"iterations"`` and ``"filter"``.
 
     Returns
@@ -172,9 +176,8 @@ def run_synthesis(cfg: SynthJobConfig, out: Path, progress=None, rank: int = 0, 
     dict
         The summary (also ``out/summary.json``), or this rank's counts when ``world_size > 1``.
     """
-    from intermash_core import create, save_grasps
+    from intermash_core import create
     from intermash_core.config import save_resolved
-    from intermash_core.geometry.sdf_grid import SdfStack, build_sdf_grid
     from intermash_core.interfaces import resolve_object_set
 
     cfg.validate()
@@ -182,26 +185,7 @@ def run_synthesis(cfg: SynthJobConfig, out: Path, progress=None, rank: int = 0, 
     t_job = time.perf_counter()
     objects = resolve_object_set(cfg.objects)
     objects_ref = objects.reference()
-    all_ids = objects.ids(None if cfg.split == "all" else cfg.split)
-    if not all_ids:
-        raise UsageError(f"data synth: the object set {cfg.objects!r} has no {cfg.split!r} objects")
-    ids = all_ids
-    if cfg.max_objects and cfg.max_objects < len(all_ids):
-        ids = [all_ids[i] for i in np.linspace(0, len(all_ids) - 1, cfg.max_objects).round().astype(int)]
-    seed_index = {oid: i for i, oid in enumerate(all_ids)}  # an object's seed does not depend on the subset
-    # every mesh is checked before any work; all bad ones are reported at once
-    bad = {}
-    for oid in ids:
-        try:
-            objects[oid]
-        except ObjectAssetError as exc:
-            bad[oid] = str(exc)
-    if bad and not cfg.skip_bad:
-        lines = "\n  ".join(f"{k}: {v}" for k, v in bad.items())
-        raise ObjectAssetError(
-            f"{len(bad)} of {len(ids)} objects cannot be used (rerun with skip_bad=true to leave them out):\n  {lines}"
-        )
-    ids = [o for o in ids if o not in bad]
+    ids, seed_index, bad = _pick_objects(cfg, objects)
     hand = create("hands", cfg.hand, {"dtype": "float32", "device": cfg.device})
     if rank == 0:
         out.mkdir(parents=True, exist_ok=True)
@@ -225,46 +209,113 @@ def run_synthesis(cfg: SynthJobConfig, out: Path, progress=None, rank: int = 0, 
                 progress("objects", n_done * cfg.batch_objects, len(mine) * cfg.batch_objects, _chunk_name(k))
             if raw_path.is_file():
                 continue  # finished before: resume
-            t0 = time.perf_counter()
-            objs = [objects[oid] for oid in chunks[k]]
-            grids = [
-                build_sdf_grid(o.vertices, o.faces, resolution=cfg.synthesis.sdf_resolution) for o in objs
-            ]
-            hulls = [_hull_samples(o, cfg.seed, seed_index[o.id]) for o in objs]
-            t1 = time.perf_counter()
-            res = synth.optimize(
-                SdfStack.stack(grids),
-                [h[0] for h in hulls],
-                [h[1] for h in hulls],
-                cfg.per_object,
-                [_object_generator(cfg.seed, seed_index[oid]) for oid in chunks[k]],
-                progress=(lambda d, n, _c=k: progress("iterations", d, n, _chunk_name(_c)))
-                if progress
-                else None,
+            sdf_s, optimize_s = _optimise_chunk(
+                cfg, synth, objects, objects_ref, chunks[k], k, seed_index, raw_path, progress
             )
-            t2 = time.perf_counter()
-            B = len(res.joints)
-            b = GraspBatch(
-                hand.name,
-                hand.joint_names,
-                [oid for oid in chunks[k] for _ in range(cfg.per_object)],
-                np.ones(B),
-                res.root_pose,
-                res.joints,
-                extras={
-                    **res.energy,
-                    "synthesis_seconds": np.full(B, (t2 - t1) / B),
-                    "candidate": np.tile(np.arange(cfg.per_object), len(chunks[k])),
-                },
-                meta={"source": "intermash data synth", "objects": objects_ref, "seed": cfg.seed, "chunk": k},
-            )
-            save_grasps(raw_path, b)
-            timing["sdf_s"] += t1 - t0
-            timing["optimize_s"] += t2 - t1
+            timing["sdf_s"] += sdf_s
+            timing["optimize_s"] += optimize_s
     finally:
         torch.set_num_threads(prev_threads)
-    # simulate every candidate of this rank's chunks with one evaluator (its workers start once)
-    from intermash_core import load_grasps
+    timing["filter_s"] = _filter_chunks(cfg, out, objects, mine, progress)
+    timing["wall_s"] = time.perf_counter() - t_job
+    atomic_write_json(out / "eval" / f"timing_rank{rank}_of_{world_size}.json", timing)
+    if world_size > 1:
+        return {"rank": rank, "chunks": len(mine), **timing}
+    return merge_results(cfg, out, recheck=cfg.recheck, skipped=bad)
+
+
+def _pick_objects(cfg: SynthJobConfig, objects) -> tuple[list[str], dict[str, int], dict[str, str]]:
+    """The job's objects: the split's, ``max_objects`` of them spread evenly, those whose mesh cannot be used
+    left out with ``skip_bad`` (else every bad one is reported at once, before any work).
+
+    Returns
+    -------
+    ids : list of str
+        The objects to synthesise for, in the split's order.
+    seed_index : dict
+        Object id -> its position in the whole split (an object's seed does not depend on the subset).
+    bad : dict
+        Object id -> why its mesh cannot be used (left out).
+    """
+    all_ids = objects.ids(None if cfg.split == "all" else cfg.split)
+    if not all_ids:
+        raise UsageError(f"data synth: the object set {cfg.objects!r} has no {cfg.split!r} objects")
+    ids = all_ids
+    if cfg.max_objects and cfg.max_objects < len(all_ids):
+        ids = [all_ids[i] for i in np.linspace(0, len(all_ids) - 1, cfg.max_objects).round().astype(int)]
+    seed_index = {oid: i for i, oid in enumerate(all_ids)}
+    bad = {}
+    for oid in ids:
+        try:
+            objects[oid]
+        except ObjectAssetError as exc:
+            bad[oid] = str(exc)
+    if bad and not cfg.skip_bad:
+        lines = "\n  ".join(f"{k}: {v}" for k, v in bad.items())
+        raise ObjectAssetError(
+            f"{len(bad)} of {len(ids)} objects cannot be used (rerun with skip_bad=true to leave them out):\n  {lines}"
+        )
+    return [o for o in ids if o not in bad], seed_index, bad
+
+
+def _optimise_chunk(
+    cfg: SynthJobConfig,
+    synth,
+    objects,
+    objects_ref: dict,
+    chunk: list[str],
+    k: int,
+    seed_index: dict,
+    raw_path: Path,
+    progress,
+) -> tuple[float, float]:
+    """Optimise ``cfg.per_object`` candidates on each object of chunk ``k`` and save them to ``raw_path``.
+
+    Returns
+    -------
+    (sdf_s, optimize_s) : (float, float)
+        Seconds building the objects' SDF grids and hull samples, and seconds optimising.
+    """
+    from intermash_core import save_grasps
+    from intermash_core.geometry.sdf_grid import SdfStack, build_sdf_grid
+
+    t0 = time.perf_counter()
+    objs = [objects[oid] for oid in chunk]
+    grids = [build_sdf_grid(o.vertices, o.faces, resolution=cfg.synthesis.sdf_resolution) for o in objs]
+    hulls = [_hull_samples(o, cfg.seed, seed_index[o.id]) for o in objs]
+    t1 = time.perf_counter()
+    res = synth.optimize(
+        SdfStack.stack(grids),
+        [h[0] for h in hulls],
+        [h[1] for h in hulls],
+        cfg.per_object,
+        [_object_generator(cfg.seed, seed_index[oid]) for oid in chunk],
+        progress=(lambda d, n: progress("iterations", d, n, _chunk_name(k))) if progress else None,
+    )
+    t2 = time.perf_counter()
+    B = len(res.joints)
+    b = GraspBatch(
+        synth.hand.name,
+        synth.hand.joint_names,
+        [oid for oid in chunk for _ in range(cfg.per_object)],
+        np.ones(B),
+        res.root_pose,
+        res.joints,
+        extras={
+            **res.energy,
+            "synthesis_seconds": np.full(B, (t2 - t1) / B),
+            "candidate": np.tile(np.arange(cfg.per_object), len(chunk)),
+        },
+        meta={"source": "intermash data synth", "objects": objects_ref, "seed": cfg.seed, "chunk": k},
+    )
+    save_grasps(raw_path, b)
+    return t1 - t0, t2 - t1
+
+
+def _filter_chunks(cfg: SynthJobConfig, out: Path, objects, mine: list[int], progress) -> float:
+    """Simulate every candidate of this rank's chunks not filtered yet with one evaluator (its workers start
+    once) and save the successes to ``accepted/``; returns the seconds it took."""
+    from intermash_core import create, load_grasps, save_grasps
 
     t_f = time.perf_counter()
     h64 = create("hands", cfg.hand, {"dtype": "float64"})
@@ -283,12 +334,7 @@ def run_synthesis(cfg: SynthJobConfig, out: Path, progress=None, rank: int = 0, 
             acc = raw.select(np.where(ok)[0])
             acc.extras["penetration_mm"] = np.array([r.penetration_mm for r in rep.results if r.success])
             save_grasps(acc_path, acc)
-    timing["filter_s"] = time.perf_counter() - t_f
-    timing["wall_s"] = time.perf_counter() - t_job
-    atomic_write_json(out / "eval" / f"timing_rank{rank}_of_{world_size}.json", timing)
-    if world_size > 1:
-        return {"rank": rank, "chunks": len(mine), **timing}
-    return merge_results(cfg, out, recheck=cfg.recheck, skipped=bad)
+    return time.perf_counter() - t_f
 
 
 def merge_results(cfg: SynthJobConfig, out: Path, recheck: bool = True, skipped: dict | None = None) -> dict:

@@ -72,9 +72,11 @@ def pack_dataset(
     The manifest's ``code_version`` is the packing code's; ``synthesis_code`` is the commit the runs were made
     with (each run's ``job.json``, or ``synthesis_commit`` for runs that do not record it).
 
+    The steps: copy each run into a partial folder beside ``out`` (:func:`_pack_run`), write and verify its
+    manifest, then put it in place of ``out`` (:func:`_replace`).
+
     Returns the manifest's ``hands`` entry.
     """
-    from intermash_core import load_grasps, save_grasps
     from intermash_core.dataset import open_dataset, write_manifest
 
     out = Path(out)
@@ -84,50 +86,11 @@ def pack_dataset(
     (tmp / "configs").mkdir(parents=True)
     hands, objects_ref, protocol, synth_code = {}, None, None, set()
     for run in map(Path, runs):
-        s_path = run / "summary.json"
-        if not s_path.is_file():
-            raise UsageError(
-                f"{run}: no summary.json; the synthesis run is not finished (rerun it to finish)"
-            )
-        summary = json.loads(s_path.read_text())
-        hand = summary["hand"]
-        if hand in hands:
-            raise UsageError(f"two runs for hand {hand!r}: {hands[hand]['run']} and {run}")
-        accepted = load_grasps(run / "grasps.grasps.safetensors")
-        cands = _candidates(run)
-        (tmp / hand).mkdir()
-        save_grasps(tmp / hand / "grasps.grasps.safetensors", accepted)
-        save_grasps(tmp / hand / "candidates.grasps.safetensors", cands)
-        shutil.copyfile(run / "config.yaml", tmp / "configs" / f"{hand}.yaml")
-        shutil.copyfile(s_path, tmp / hand / "summary.json")
-        job = json.loads((run / "job.json").read_text()) if (run / "job.json").is_file() else {}
-        synth_code.add(str(job.get("code_version", {}).get("commit") or synthesis_commit))
-        ref = accepted.meta.get("objects")
+        hand, entry, ref, protocol, commit = _pack_run(run, tmp, synthesis_commit, hands)
         if objects_ref is not None and ref != objects_ref:
             raise UsageError(f"{run}: made on another object set ({ref}) than the other runs ({objects_ref})")
-        objects_ref, protocol = ref, summary["protocol"]
-        per_object = {}
-        for o in accepted.object_ids:
-            per_object[o] = per_object.get(o, 0) + 1
-        hands[hand] = {
-            "accepted": len(accepted),
-            "candidates": len(cands),
-            "objects": len(set(cands.object_ids)),
-            "objects_with_grasps": len(per_object),
-            "success_before": summary["success_before"],
-            "diversity": summary["diversity"],
-            "penetration_mm_mean": summary["penetration_mm_mean"],
-            "seconds_per_accepted_grasp": summary["seconds_per_accepted_grasp"],
-            "iterations": summary["iterations"],
-            "per_object": dict(sorted(per_object.items())),
-            "config": f"configs/{hand}.yaml",
-            "files": {
-                "grasps": f"{hand}/grasps.grasps.safetensors",
-                "candidates": f"{hand}/candidates.grasps.safetensors",
-                "summary": f"{hand}/summary.json",
-            },
-            "run": str(run),
-        }
+        hands[hand], objects_ref = entry, ref
+        synth_code.add(commit)
     for h in hands.values():
         h.pop("run")
     write_manifest(
@@ -146,6 +109,73 @@ def pack_dataset(
         },
     )
     open_dataset(tmp)  # verify before replacing anything
+    _replace(out, tmp)
+    return hands
+
+
+def _pack_run(
+    run: Path, tmp: Path, synthesis_commit: str | None, packed: dict
+) -> tuple[str, dict, dict, str, str]:
+    """Copy one finished run into the partial dataset folder ``tmp``; ``packed`` holds the entries of the hands
+    packed before (a second run of one of them is an error naming both runs).
+
+    Returns
+    -------
+    hand : str
+    entry : dict
+        The manifest's entry of the hand (with ``run``, which the manifest leaves out).
+    objects_ref : dict
+        The object set the grasps were made on.
+    protocol : str
+        The simulation protocol of the filter.
+    commit : str
+        The commit the run was made with (its ``job.json``, else ``synthesis_commit``).
+    """
+    from intermash_core import load_grasps, save_grasps
+
+    s_path = run / "summary.json"
+    if not s_path.is_file():
+        raise UsageError(f"{run}: no summary.json; the synthesis run is not finished (rerun it to finish)")
+    summary = json.loads(s_path.read_text())
+    hand = summary["hand"]
+    if hand in packed:
+        raise UsageError(f"two runs for hand {hand!r}: {packed[hand]['run']} and {run}")
+    accepted = load_grasps(run / "grasps.grasps.safetensors")
+    cands = _candidates(run)
+    (tmp / hand).mkdir()
+    save_grasps(tmp / hand / "grasps.grasps.safetensors", accepted)
+    save_grasps(tmp / hand / "candidates.grasps.safetensors", cands)
+    shutil.copyfile(run / "config.yaml", tmp / "configs" / f"{hand}.yaml")
+    shutil.copyfile(s_path, tmp / hand / "summary.json")
+    job = json.loads((run / "job.json").read_text()) if (run / "job.json").is_file() else {}
+    commit = str(job.get("code_version", {}).get("commit") or synthesis_commit)
+    per_object = {}
+    for o in accepted.object_ids:
+        per_object[o] = per_object.get(o, 0) + 1
+    entry = {
+        "accepted": len(accepted),
+        "candidates": len(cands),
+        "objects": len(set(cands.object_ids)),
+        "objects_with_grasps": len(per_object),
+        "success_before": summary["success_before"],
+        "diversity": summary["diversity"],
+        "penetration_mm_mean": summary["penetration_mm_mean"],
+        "seconds_per_accepted_grasp": summary["seconds_per_accepted_grasp"],
+        "iterations": summary["iterations"],
+        "per_object": dict(sorted(per_object.items())),
+        "config": f"configs/{hand}.yaml",
+        "files": {
+            "grasps": f"{hand}/grasps.grasps.safetensors",
+            "candidates": f"{hand}/candidates.grasps.safetensors",
+            "summary": f"{hand}/summary.json",
+        },
+        "run": str(run),
+    }
+    return hand, entry, accepted.meta.get("objects"), summary["protocol"], commit
+
+
+def _replace(out: Path, tmp: Path) -> None:
+    """Put the verified folder ``tmp`` in place of ``out`` (the old one, if any, is removed only after)."""
     if out.exists():
         old = out.with_name(f".{out.name}.old")
         if old.exists():
@@ -155,4 +185,3 @@ def pack_dataset(
         shutil.rmtree(old)
     else:
         tmp.rename(out)
-    return hands
