@@ -36,15 +36,13 @@ def add_commands(subparsers) -> None:
 
 
 def _cmd_eval(args) -> int:
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
-
     from intermash_core import create, load_grasps
     from intermash_core.cli import console
     from intermash_core.errors import UsageError
-    from intermash_core.files import atomic_write_json, check_output_folder, folder_lock
+    from intermash_core.files import check_output_folder
     from intermash_core.interfaces import resolve_object_set
 
-    from .run_folder import check_joints, check_run, write_run
+    from .run_folder import check_joints
 
     for opt, v in (("--workers", args.workers), ("--devices", args.devices), ("--num-nodes", args.num_nodes)):
         if v < (0 if opt == "--workers" else 1):
@@ -54,36 +52,56 @@ def _cmd_eval(args) -> int:
     hand = create("hands", args.hand or grasps.hand, {"dtype": "float64"})
     check_joints(hand, grasps)
     objects = resolve_object_set(args.objects, grasps.meta)
-    if args.protocol == "geometric":
-        ev = create("evaluators", "geometric", {"seed": args.seed})
-    else:
-        ev = create(
-            "evaluators", "sapien", {"protocol": args.protocol, "workers": args.workers, "seed": args.seed}
-        )
+    name, options = _evaluator_choice(args)
+    ev = create("evaluators", name, options)
     if args.devices * args.num_nodes > 1:
-        import lightning as L
-
-        from .eval_job import _fabric_main
-
-        name = "geometric" if args.protocol == "geometric" else "sapien"
-        opts = (
-            {"seed": args.seed}
-            if name == "geometric"
-            else {"protocol": args.protocol, "workers": args.workers, "seed": args.seed}
-        )
-        fabric = L.Fabric(accelerator="cpu", devices=args.devices, num_nodes=args.num_nodes, strategy="ddp")
-        fabric.launch(
-            _fabric_main,
-            {"name": name, "options": opts},
-            hand.name,
-            str(args.grasps),
-            args.objects,
-            str(args.out),
-        )
+        _launch_processes(args, name, options, hand.name)
         return 0
+    con = console()
+    s = _evaluate_into_the_folder(args, ev, hand, grasps, objects, con).summary.to_json()
+    if args.json:
+        print(json.dumps(s, indent=2))
+        return 0
+    _print_summary(args, hand.name, s, con)
+    return 0
+
+
+def _evaluator_choice(args) -> tuple[str, dict]:
+    """The evaluator ``--protocol`` names and its options: ``geometric``, else ``sapien`` with the protocol."""
+    if args.protocol == "geometric":
+        return "geometric", {"seed": args.seed}
+    return "sapien", {"protocol": args.protocol, "workers": args.workers, "seed": args.seed}
+
+
+def _launch_processes(args, name: str, options: dict, hand_name: str) -> None:
+    """``--devices`` / ``--num-nodes``: one :func:`~intermash_sapien.eval_job._fabric_main` per process (rank 0
+    prints the merged result)."""
+    import lightning as L
+
+    from .eval_job import _fabric_main
+
+    fabric = L.Fabric(accelerator="cpu", devices=args.devices, num_nodes=args.num_nodes, strategy="ddp")
+    fabric.launch(
+        _fabric_main,
+        {"name": name, "options": options},
+        hand_name,
+        str(args.grasps),
+        args.objects,
+        str(args.out),
+    )
+
+
+def _evaluate_into_the_folder(args, ev, hand, grasps, objects, con):
+    """Check that ``--out`` is this run's (or new), hold its lock, record the run and evaluate with a progress
+    bar; returns the evaluator's report."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    from intermash_core.files import atomic_write_json, folder_lock
+
+    from .run_folder import check_run, write_run
+
     ident = ev.run_identity(hand, grasps, objects)
     check_run(args.out, ident)  # a folder of another run is refused before anything is written
-    con = console()
     with folder_lock(args.out, "intermash eval"):
         write_run(args.out, ident)
         atomic_write_json(  # only after the identity check passed
@@ -107,20 +125,20 @@ def _cmd_eval(args) -> int:
         ) as prog:
             task = prog.add_task(f"eval {args.protocol}", total=len(grasps))
             with ev:
-                rep = ev.evaluate(
+                return ev.evaluate(
                     hand,
                     grasps,
                     objects,
                     out_dir=str(args.out),
                     progress=lambda d, n: prog.update(task, completed=d, total=n),
                 )
-    s = rep.summary.to_json()
-    if args.json:
-        print(json.dumps(s, indent=2))
-        return 0
+
+
+def _print_summary(args, hand_name: str, s: dict, con) -> None:
+    """The summary as a table, and where the results are."""
     from rich.table import Table
 
-    t = Table(title=f"{args.grasps.name}: {args.protocol} ({hand.name})", title_justify="left")
+    t = Table(title=f"{args.grasps.name}: {args.protocol} ({hand_name})", title_justify="left")
     t.add_column("metric")
     t.add_column("value")
     for k in (
@@ -140,4 +158,3 @@ def _cmd_eval(args) -> int:
         t.add_row(k, f"{v:.4g}" if isinstance(v, float) else str(v))
     con.print(t)
     con.print(f"results: {args.out / 'results.jsonl'}  summary: {args.out / 'summary.json'}")
-    return 0

@@ -347,57 +347,69 @@ def run_grasp(
     t0 = time.perf_counter()
     pen = penetration_mm(hand, q, root_pose, query, spec["penetration"]["surface_points"], seed)
     timing = {"geometry": time.perf_counter() - t0, "build": 0.0, "simulate": 0.0}
-    sep = float(spec["contacts"]["max_separation"])
     if spec["protocol"] == "dro":
-        outer, inner, _ = closing_targets(hand, q, root_pose, spec)
-        t = time.perf_counter()
-        hs = build_scene(hp, _root_world(hand, outer, root_pose), parts, spec)
-        _set_hand(hs, hp, outer, inner, spec["drive"])
-        timing["build"] = time.perf_counter() - t
-        t = time.perf_counter()
-        dt = float(spec["physics"]["timestep"])
-        for _ in range(int(round(spec["grasp"]["duration"] / dt))):
-            hs.scene.step()
-        contacts = count_contact_links(hs, sep)
-        p0 = _pos(hs.object_body)
-        prev, disp = p0, []
-        mass = hs.object_body.mass
-        f = float(spec["push"]["acceleration"]) * mass
-        n_push = int(round(spec["push"]["duration"] / dt))
-        for d in spec["push"]["directions"]:
-            force = (f * np.asarray(d, dtype=np.float64)).astype(np.float32)
-            zero = np.zeros(3, dtype=np.float32)
-            for _ in range(n_push):
-                hs.object_body.add_force_torque(force, zero)
-                hs.scene.step()
-            cur = _pos(hs.object_body)
-            disp.append(float(np.linalg.norm(cur - prev)))
-            prev = cur
-        total = float(np.linalg.norm(prev - p0))
-        timing["simulate"] = time.perf_counter() - t
-        ok_dir = [d <= float(spec["success"]["per_direction_max_displacement"]) for d in disp]
-        valid = pen <= float(spec["success"]["max_penetration_mm"])
-        success = bool(valid and np.isfinite(total) and total <= float(spec["success"]["max_displacement"]))
-        return GraspResult(
-            index,
-            success,
-            disp + [total],
-            [bool(valid and o) for o in ok_dir],
-            pen,
-            contacts,
-            None,
-            timing,
-            {"penetration_valid": float(valid)},
-        )
+        return _run_dro(hand, hp, index, q, root_pose, parts, spec, pen, timing)
     if spec["protocol"] == "dga":
         return _run_dga(hand, hp, index, q, root_pose, parts, query, spec, seed, pen, timing)
-    # dexgraspnet
+    return _run_dexgraspnet(hand, hp, index, q, root_pose, parts, query, spec, seed, pen, timing)
+
+
+def _run_dro(hand, hp, index, q, root_pose, parts, spec, pen, timing) -> GraspResult:
+    """The ``dro`` test of one grasp: close the hand on the object, then push it along each direction in turn;
+    it holds when the total displacement stays under the limit and the penetration under its own."""
+    sep = float(spec["contacts"]["max_separation"])
+    outer, inner, _ = closing_targets(hand, q, root_pose, spec)
+    t = time.perf_counter()
+    hs = build_scene(hp, _root_world(hand, outer, root_pose), parts, spec)
+    _set_hand(hs, hp, outer, inner, spec["drive"])
+    timing["build"] = time.perf_counter() - t
+    t = time.perf_counter()
+    dt = float(spec["physics"]["timestep"])
+    for _ in range(int(round(spec["grasp"]["duration"] / dt))):
+        hs.scene.step()
+    contacts = count_contact_links(hs, sep)
+    p0 = _pos(hs.object_body)
+    prev, disp = p0, []
+    mass = hs.object_body.mass
+    f = float(spec["push"]["acceleration"]) * mass
+    n_push = int(round(spec["push"]["duration"] / dt))
+    for d in spec["push"]["directions"]:
+        force = (f * np.asarray(d, dtype=np.float64)).astype(np.float32)
+        zero = np.zeros(3, dtype=np.float32)
+        for _ in range(n_push):
+            hs.object_body.add_force_torque(force, zero)
+            hs.scene.step()
+        cur = _pos(hs.object_body)
+        disp.append(float(np.linalg.norm(cur - prev)))
+        prev = cur
+    total = float(np.linalg.norm(prev - p0))
+    timing["simulate"] = time.perf_counter() - t
+    ok_dir = [d <= float(spec["success"]["per_direction_max_displacement"]) for d in disp]
+    valid = pen <= float(spec["success"]["max_penetration_mm"])
+    success = bool(valid and np.isfinite(total) and total <= float(spec["success"]["max_displacement"]))
+    return GraspResult(
+        index,
+        success,
+        disp + [total],
+        [bool(valid and o) for o in ok_dir],
+        pen,
+        contacts,
+        None,
+        timing,
+        {"penetration_valid": float(valid)},
+    )
+
+
+def _run_dexgraspnet(hand, hp, index, q, root_pose, parts, query, spec, seed, pen, timing) -> GraspResult:
+    """The ``dexgraspnet`` test of one grasp: pre-squeeze, then one fresh scene per gravity direction; it holds
+    when every direction keeps enough contact links and the penetration (and, where set, ``E_pen``) is under
+    its limit."""
+    sep = float(spec["contacts"]["max_separation"])
     t = time.perf_counter()
     q_sq, n_contact = presqueeze(hand, q, root_pose, query, spec, seed)
     timing["geometry"] += time.perf_counter() - t
     g = spec["gravity"]
     mag = float(spec["physics"]["gravity_magnitude"])
-    dt = float(spec["physics"]["timestep"])
     ok_env, disp, contacts0 = [], [], None
     for d in g["directions"]:
         t = time.perf_counter()
