@@ -103,7 +103,15 @@ class _CmapBase(GraspFormat):
         return q_np, obj, robot, cmap
 
     def read(self, path: Path, **options) -> list[GraspBatch]:
-        path = Path(path)
+        """One :class:`GraspBatch` per robot of the ``.pt`` file (or of every ``.pt`` file of a folder)."""
+        rows = self._read_rows(Path(path))
+        return [
+            self._robot_batch(robot, [r for r in rows if r[2] == robot], options.get("hand"))
+            for robot in sorted({r[2] for r in rows})
+        ]
+
+    def _read_rows(self, path: Path) -> list[tuple]:
+        """Every row of the file(s): ``(q, object id, robot, cmap, file, index)``, each checked."""
         files = sorted(path.glob("*.pt")) if path.is_dir() else [path]
         rows = []
         for f in files:
@@ -123,71 +131,69 @@ class _CmapBase(GraspFormat):
                 rows.append((q, obj, str(robot), cmap, f, i))
         if not rows:
             raise DataFormatError(f"{path}: no grasps in 'metadata'")
-        out = []
-        for robot in sorted({r[2] for r in rows}):
-            sel = [r for r in rows if r[2] == robot]
-            hand, base_link = self._hand(robot, options.get("hand"))
-            J = len(hand.joint_names)
-            head = 6 if self.rot == "euler" else 9
-            for q, _, _, _, f, i in sel:
-                if len(q) != head + J:
-                    raise DataFormatError(
-                        f"{f}: metadata[{i}]: q of robot {robot!r} has {len(q)} entries, expected {head} + {J} "
-                        f"(hand {hand.name!r})"
-                    )
-            Q = np.stack([r[0] for r in sel])
-            base = np.tile(np.eye(4), (len(sel), 1, 1))
-            base[:, :3, 3] = Q[:, :3]
-            if self.rot == "euler":
-                base[:, :3, :3] = Rotation.from_euler("XYZ", Q[:, 3:6]).as_matrix()
-            else:
-                # rot6d = the first two columns of R, column after column (the datasets' convention); a zero or
-                # degenerate pair has no rotation (Gram-Schmidt would make it all zeros): refuse the row
-                a, b = Q[:, 3:6], Q[:, 6:9]
-                na, nb = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
-                cross = np.linalg.norm(np.cross(a, b), axis=1)
-                bad = np.where((na < 1e-6) | (nb < 1e-6) | (cross < 1e-6 * np.maximum(na * nb, 1e-12)))[0]
-                if len(bad):
-                    k = int(bad[0])
-                    off = 1 if self.with_cmap else 0
-                    raise DataFormatError(
-                        f"{sel[k][4]}: field 'metadata[{sel[k][5]}][{off}] (q)': its 6-D rotation (entries 3:9) "
-                        f"{np.round(Q[k, 3:9], 6).tolist()} is zero or has parallel columns, so it is no rotation "
-                        f"({len(bad)} such rows); fix or drop those rows"
-                    )
-                base[:, :3, :3] = rot6d_to_matrix(torch.as_tensor(Q[:, 3:9])).numpy()
-            joints = Q[:, head:]
-            lo, hi = hand.lower.numpy(), hand.upper.numpy()
-            clamped = int(((joints < lo - 1e-6) | (joints > hi + 1e-6)).any(1).sum())
-            joints = np.clip(joints, lo, hi)
-            root = base_to_root(hand, joints, base, base_link)
-            extras = {}
-            if self.with_cmap:
-                extras["cmap"] = np.stack([np.asarray(r[3], dtype=np.float64).reshape(-1) for r in sel])
-            meta = {
-                "source_format": self.name,
-                "source_robot": robot,
-                "source_base_link": base_link,
-                "clamped_to_limits": clamped,
-            }
-            if self.cfg.meshes:
-                meta["objects"] = {
-                    "set": "mesh_folder",
-                    "options": {"path": str(Path(self.cfg.meshes).resolve()), "centre": False},
-                }
-            out.append(
-                GraspBatch(
-                    hand.name,
-                    hand.joint_names,
-                    [r[1] for r in sel],
-                    np.ones(len(sel)),
-                    root,
-                    joints,
-                    extras=extras,
-                    meta=meta,
+        return rows
+
+    def _robot_batch(self, robot: str, sel: list[tuple], hand_option) -> GraspBatch:
+        """The grasps of one robot's rows ``sel`` on the hand it maps to: joints clamped to the limits, the base
+        link's pose turned into the root pose."""
+        hand, base_link = self._hand(robot, hand_option)
+        J = len(hand.joint_names)
+        head = 6 if self.rot == "euler" else 9
+        for q, _, _, _, f, i in sel:
+            if len(q) != head + J:
+                raise DataFormatError(
+                    f"{f}: metadata[{i}]: q of robot {robot!r} has {len(q)} entries, expected {head} + {J} "
+                    f"(hand {hand.name!r})"
                 )
+        Q = np.stack([r[0] for r in sel])  # (N, head + J)
+        base = self._base_poses(Q, sel)  # (N, 4, 4)
+        joints = Q[:, head:]
+        lo, hi = hand.lower.numpy(), hand.upper.numpy()
+        clamped = int(((joints < lo - 1e-6) | (joints > hi + 1e-6)).any(1).sum())
+        joints = np.clip(joints, lo, hi)
+        root = base_to_root(hand, joints, base, base_link)
+        extras = {}
+        if self.with_cmap:
+            extras["cmap"] = np.stack([np.asarray(r[3], dtype=np.float64).reshape(-1) for r in sel])
+        meta = {
+            "source_format": self.name,
+            "source_robot": robot,
+            "source_base_link": base_link,
+            "clamped_to_limits": clamped,
+        }
+        if self.cfg.meshes:
+            meta["objects"] = {
+                "set": "mesh_folder",
+                "options": {"path": str(Path(self.cfg.meshes).resolve()), "centre": False},
+            }
+        return GraspBatch(
+            hand.name, hand.joint_names, [r[1] for r in sel], np.ones(len(sel)), root, joints, extras, meta
+        )
+
+    def _base_poses(self, Q: np.ndarray, sel: list[tuple]) -> np.ndarray:
+        """(N, 4, 4) base-link poses from the rows' ``q`` (N, head + J): translation ``q[:3]``, then Euler XYZ
+        angles or a 6-D rotation."""
+        base = np.tile(np.eye(4), (len(sel), 1, 1))
+        base[:, :3, 3] = Q[:, :3]
+        if self.rot == "euler":
+            base[:, :3, :3] = Rotation.from_euler("XYZ", Q[:, 3:6]).as_matrix()
+            return base
+        # rot6d = the first two columns of R, column after column (the datasets' convention); a zero or
+        # degenerate pair has no rotation (Gram-Schmidt would make it all zeros): refuse the row
+        a, b = Q[:, 3:6], Q[:, 6:9]
+        na, nb = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
+        cross = np.linalg.norm(np.cross(a, b), axis=1)
+        bad = np.where((na < 1e-6) | (nb < 1e-6) | (cross < 1e-6 * np.maximum(na * nb, 1e-12)))[0]
+        if len(bad):
+            k = int(bad[0])
+            off = 1 if self.with_cmap else 0
+            raise DataFormatError(
+                f"{sel[k][4]}: field 'metadata[{sel[k][5]}][{off}] (q)': its 6-D rotation (entries 3:9) "
+                f"{np.round(Q[k, 3:9], 6).tolist()} is zero or has parallel columns, so it is no rotation "
+                f"({len(bad)} such rows); fix or drop those rows"
             )
-        return out
+        base[:, :3, :3] = rot6d_to_matrix(torch.as_tensor(Q[:, 3:9])).numpy()
+        return base
 
     def _robot(self, b: GraspBatch) -> str:
         """The format's robot name for the grasps of ``b``: the one they were imported as, when the mapping
