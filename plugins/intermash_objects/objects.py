@@ -65,7 +65,6 @@ def prepare_mesh(
     edge length in metres (0: the largest extent / 64).
     """
     notes = []
-    repair = original = None
     if mesh is None or len(mesh.faces) == 0:
         raise ObjectAssetError(f"{where}: the mesh has no triangles")
     m = trimesh.Trimesh(
@@ -74,54 +73,9 @@ def prepare_mesh(
     if not np.isfinite(m.vertices).all():
         raise ObjectAssetError(f"{where}: the mesh has non-finite vertex coordinates")
     m.remove_unreferenced_vertices()
-    if not m.is_watertight:
-        parts = m.split(only_watertight=False)
-        if not (len(parts) > 1 and all(p.is_watertight for p in parts)):
-            trimesh.repair.fill_holes(m)
-            trimesh.repair.fix_normals(m)
-            if m.is_watertight:
-                notes.append("holes filled to make the mesh watertight")
-            elif allow_open:
-                notes.append("not watertight (allow_open)")
-            elif remesh:
-                from intermash_core.geometry.remesh import cached_remesh_watertight
-
-                original = (np.asarray(m.vertices).copy(), np.asarray(m.faces).copy())
-                try:
-                    r = cached_remesh_watertight(*original, edge_length=remesh_edge or None)
-                except ValueError as exc:
-                    raise ObjectAssetError(
-                        f"{where}: the mesh is not watertight and remeshing failed: {exc}"
-                    ) from None
-                m = trimesh.Trimesh(r.vertices, r.faces, process=False)
-                if not m.is_watertight:  # pragma: no cover - manifold3d returns closed 2-manifolds
-                    raise ObjectAssetError(f"{where}: remeshing did not give a watertight mesh")
-                notes.append(r.describe())
-                repair = {
-                    "method": r.method,
-                    "edge_length": r.edge_length,
-                    "max_distance_m": r.max_distance_m,
-                    "mean_distance_m": r.mean_distance_m,
-                }
-            else:
-                raise ObjectAssetError(
-                    f"{where}: the mesh is not watertight and could not be repaired (inside tests and physics need a "
-                    f"closed surface); fix it in a mesh tool, load with remesh: true or allow_open: true"
-                )
-        else:
-            notes.append(f"union of {len(parts)} watertight parts")
-    elif m.volume < 0:
-        m.invert()
-        notes.append("faces were inward; flipped")
-    ext = m.extents.max()
-    if ext > 2.0:
-        raise ObjectAssetError(
-            f"{where}: the object is {ext:.2f} m across; the file is probably in millimetres "
-            f"(set scale: 0.001 for the folder)"
-        )
-    if ext < 1e-3:
-        raise ObjectAssetError(f"{where}: the object is {ext * 1000:.3f} mm across; check the file's units")
-    v = np.asarray(m.vertices)
+    m, repair, original = _closed(m, where, allow_open, remesh, remesh_edge, notes)
+    _check_size(m, where)
+    v = np.asarray(m.vertices)  # (V, 3)
     if centre:
         c = (v.min(0) + v.max(0)) / 2
         v = v - c
@@ -130,6 +84,74 @@ def prepare_mesh(
         if np.linalg.norm(c) > 1e-9:
             notes.append(f"centred (moved by {np.round(-c, 5).tolist()} m)")
     return PreparedMesh(v, np.asarray(m.faces, dtype=np.int64), notes, repair, original)
+
+
+def _closed(
+    m: trimesh.Trimesh, where: str, allow_open: bool, remesh: bool, remesh_edge: float, notes: list[str]
+) -> tuple[trimesh.Trimesh, dict | None, tuple[np.ndarray, np.ndarray] | None]:
+    """The mesh made a closed surface with outward faces: as it is, a union of watertight parts, holes filled,
+    left open (``allow_open``) or remeshed (``remesh``); what was done is appended to ``notes``.
+
+    Returns
+    -------
+    mesh : trimesh.Trimesh
+    repair : dict or None
+        The remeshing's method, edge length and distances from the original (remeshed meshes only).
+    original : (ndarray, ndarray) or None
+        (V, 3) vertices and (F, 3) faces of the surface before remeshing (remeshed meshes only).
+    """
+    if m.is_watertight:
+        if m.volume < 0:
+            m.invert()
+            notes.append("faces were inward; flipped")
+        return m, None, None
+    parts = m.split(only_watertight=False)
+    if len(parts) > 1 and all(p.is_watertight for p in parts):
+        notes.append(f"union of {len(parts)} watertight parts")
+        return m, None, None
+    trimesh.repair.fill_holes(m)
+    trimesh.repair.fix_normals(m)
+    if m.is_watertight:
+        notes.append("holes filled to make the mesh watertight")
+        return m, None, None
+    if allow_open:
+        notes.append("not watertight (allow_open)")
+        return m, None, None
+    if not remesh:
+        raise ObjectAssetError(
+            f"{where}: the mesh is not watertight and could not be repaired (inside tests and physics need a "
+            f"closed surface); fix it in a mesh tool, load with remesh: true or allow_open: true"
+        )
+    from intermash_core.geometry.remesh import cached_remesh_watertight
+
+    original = (np.asarray(m.vertices).copy(), np.asarray(m.faces).copy())
+    try:
+        r = cached_remesh_watertight(*original, edge_length=remesh_edge or None)
+    except ValueError as exc:
+        raise ObjectAssetError(f"{where}: the mesh is not watertight and remeshing failed: {exc}") from None
+    m = trimesh.Trimesh(r.vertices, r.faces, process=False)
+    if not m.is_watertight:  # pragma: no cover - manifold3d returns closed 2-manifolds
+        raise ObjectAssetError(f"{where}: remeshing did not give a watertight mesh")
+    notes.append(r.describe())
+    repair = {
+        "method": r.method,
+        "edge_length": r.edge_length,
+        "max_distance_m": r.max_distance_m,
+        "mean_distance_m": r.mean_distance_m,
+    }
+    return m, repair, original
+
+
+def _check_size(m: trimesh.Trimesh, where: str) -> None:
+    """Refuse an object over 2 m across (probably millimetres) or under 1 mm."""
+    ext = m.extents.max()
+    if ext > 2.0:
+        raise ObjectAssetError(
+            f"{where}: the object is {ext:.2f} m across; the file is probably in millimetres "
+            f"(set scale: 0.001 for the folder)"
+        )
+    if ext < 1e-3:
+        raise ObjectAssetError(f"{where}: the object is {ext * 1000:.3f} mm across; check the file's units")
 
 
 # ---------------------------------------------------------------------------------------------------
