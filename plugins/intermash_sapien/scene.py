@@ -152,6 +152,20 @@ def build_scene(
     from sapien import physx
 
     ph = spec["physics"]
+    _configure_physx(physx, ph)
+    scene = sapien.Scene([physx.PhysxCpuSystem()])
+    scene.set_timestep(float(ph["timestep"]))
+    mu = float(ph["friction"])
+    mat = physx.PhysxMaterial(mu, mu, 0.0)
+    comps = _add_hand(sapien, physx, scene, hp, root_pose, mat, float(ph["hand_density"]))
+    art = comps[0].articulation
+    joints = {j.name: j for j in art.get_active_joints()}
+    ob = _add_object(sapien, physx, scene, object_parts, object_pose, mat, ph)
+    return SceneHandles(scene, art, ob, comps, joints)
+
+
+def _configure_physx(physx, ph: dict) -> None:
+    """PhysX's global shape, body and scene settings from the spec's ``physics`` (deterministic TGS)."""
     physx.set_shape_config(contact_offset=float(ph["contact_offset"]), rest_offset=float(ph["rest_offset"]))
     physx.set_body_config(
         solver_position_iterations=int(ph["solver_position_iterations"]),
@@ -162,10 +176,11 @@ def build_scene(
         enable_tgs=True,
         enable_enhanced_determinism=True,
     )
-    scene = sapien.Scene([physx.PhysxCpuSystem()])
-    scene.set_timestep(float(ph["timestep"]))
-    mu = float(ph["friction"])
-    mat = physx.PhysxMaterial(mu, mu, 0.0)
+
+
+def _add_hand(sapien, physx, scene, hp: HandPhysics, root_pose: np.ndarray, mat, density: float) -> list:
+    """Add the hand's articulation, its root link fixed at ``root_pose`` (4, 4); returns its link components in
+    ``hp.links`` order."""
     ones = np.ones(3, dtype=np.float32)
     comps, entities = [], []
     for i, ln in enumerate(hp.links):
@@ -174,7 +189,7 @@ def build_scene(
         hulls = hp.hulls.get(ln, [])
         for v in hulls:
             s = physx.PhysxCollisionShapeConvexMesh(vertices=v, scale=ones, material=mat)
-            s.set_density(float(ph["hand_density"]))
+            s.set_density(density)
             s.set_collision_groups(HAND_GROUPS)  # the hand collides with the object, not with itself
             c.attach(s)
         if not hulls:
@@ -198,8 +213,13 @@ def build_scene(
     entities[0].pose = sapien.Pose(np.asarray(root_pose, dtype=np.float64))
     for e in entities:
         scene.add_entity(e)
-    art = comps[0].articulation
-    joints = {j.name: j for j in art.get_active_joints()}
+    return comps
+
+
+def _add_object(sapien, physx, scene, object_parts: list[np.ndarray], object_pose, mat, ph: dict):
+    """Add the object, one convex shape per part (vertices (V, 3), object frame), at ``object_pose`` (4, 4;
+    ``None``: identity); returns its rigid body."""
+    ones = np.ones(3, dtype=np.float32)
     ob = physx.PhysxRigidDynamicComponent()
     ob.name = "object"
     for v in object_parts:
@@ -218,4 +238,4 @@ def build_scene(
     oe.add_component(ob)
     oe.pose = sapien.Pose(np.eye(4) if object_pose is None else np.asarray(object_pose, dtype=np.float64))
     scene.add_entity(oe)
-    return SceneHandles(scene, art, ob, comps, joints)
+    return ob

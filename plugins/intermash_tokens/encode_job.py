@@ -94,17 +94,58 @@ def run_encode(
 
 
 def _run_encode(job: EncodeJob, data: Path, out: Path, rank: int, world_size: int, progress) -> dict:
+    """This rank's shards of the plan not yet written (:func:`_encode_shard`), after the folder's identity is
+    checked (:func:`_check_identity`); rank 0 finalises a complete folder."""
     from intermash_core import create, load_grasps
-    from intermash_core.errors import UsageError
-    from intermash_core.files import sha256_file
     from intermash_core.grasp_file import grasp_files
-    from intermash_core.interfaces import object_set_reference, resolve_object_set
+    from intermash_core.interfaces import resolve_object_set
 
     files = grasp_files(data)
     plan = shard_plan(files, job.shard_size)
     rep = create("representations", job.representation, job.representation_options or None)
     rep_cfg = dataclasses.asdict(rep.cfg) if dataclasses.is_dataclass(getattr(rep, "cfg", None)) else {}
-    # the folder's identity: everything that changes the shards; a rerun with other settings is refused
+    _check_identity(job, files, rep_cfg, out, rank)
+    done = skipped = 0
+    failed_total = []
+    loaded = (None, None, None, None)  # (file, grasps, hand, objects): the plan is ordered by file
+    for k, (f, s, e) in enumerate(plan):
+        if k % world_size != rank:
+            continue
+        path = _shard_path(out, f, s)
+        if path.is_file():
+            skipped += 1
+            continue
+        if loaded[0] != f:
+            g = load_grasps(f)
+            loaded = (
+                f,
+                g,
+                create("hands", g.hand, {"dtype": "float32"}),
+                resolve_object_set(job.objects or None, g.meta),
+            )
+        _, g, hand, objects = loaded
+        failed_total += _encode_shard(job, rep, rep_cfg, g, hand, objects, f, s, e, path)
+        done += 1
+        if progress is not None:
+            progress(k + 1, len(plan), f"{f.name}[{s}:{e}]")
+    summary = {"shards": len(plan), "encoded_now": done, "already_done": skipped, "failed": failed_total}
+    if rank == 0 and all(_shard_path(out, f, s).is_file() for f, s, _ in plan):
+        index = out / "index.json"  # written last by _finalise: a folder with it and nothing new is complete
+        ix = json.loads(index.read_text()) if done == 0 and index.is_file() else {}
+        if ix.get("schema_version") == INDEX_VERSION:
+            # a rerun of a finished folder (experiments share token folders) leaves its files as they are
+            summary.update(_index_summary(ix))
+        else:
+            summary.update(_finalise(out, plan, rep))
+    return summary
+
+
+def _check_identity(job: EncodeJob, files: list[Path], rep_cfg: dict, out: Path, rank: int) -> None:
+    """The folder's identity: everything that changes the shards (``job.json``); a rerun with other settings is
+    refused, naming what differs. Rank 0 writes it (and the resolved config) into a new folder."""
+    from intermash_core.errors import UsageError
+    from intermash_core.files import sha256_file
+
     ident = {
         "representation": job.representation,
         "representation_config": rep_cfg,
@@ -128,61 +169,36 @@ def _run_encode(job: EncodeJob, data: Path, out: Path, rank: int, world_size: in
         from intermash_core.config import save_resolved
 
         save_resolved(job, out, "encode_config.yaml")  # only after the identity check passed
-    done = skipped = 0
-    failed_total = []
-    loaded = (None, None, None, None)  # (file, grasps, hand, objects): the plan is ordered by file
-    for k, (f, s, e) in enumerate(plan):
-        if k % world_size != rank:
-            continue
-        path = _shard_path(out, f, s)
-        if path.is_file():
-            skipped += 1
-            continue
-        if loaded[0] != f:
-            g = load_grasps(f)
-            loaded = (
-                f,
-                g,
-                create("hands", g.hand, {"dtype": "float32"}),
-                resolve_object_set(job.objects or None, g.meta),
-            )
-        _, g, hand, objects = loaded
-        part = g.select(np.arange(s, e))
-        enc = rep.encode(hand, part, objects)
-        bad = {i for i, _ in enc.failed}
-        keep = np.array([i for i in range(len(part)) if i not in bad], dtype=np.int64)
-        failed_total += [(str(f), s + i, loss) for i, loss in enc.failed]
-        shard = TokenShard(
-            enc.tokens[keep],
-            enc.loss[keep],
-            part.root_pose[keep],
-            part.joints[keep],
-            part.object_scales[keep],
-            s + keep,
-            job.representation,
-            rep_cfg,
-            rep.layout.to_json(),
-            g.hand,
-            list(g.joint_names),
-            [part.object_ids[i] for i in keep],
-            str(f),
-            [[s + i, loss] for i, loss in enc.failed],
-            object_set_reference(job.objects or None, g.meta),
-        )
-        save_tokens(path, shard)
-        done += 1
-        if progress is not None:
-            progress(k + 1, len(plan), f"{f.name}[{s}:{e}]")
-    summary = {"shards": len(plan), "encoded_now": done, "already_done": skipped, "failed": failed_total}
-    if rank == 0 and all(_shard_path(out, f, s).is_file() for f, s, _ in plan):
-        index = out / "index.json"  # written last by _finalise: a folder with it and nothing new is complete
-        ix = json.loads(index.read_text()) if done == 0 and index.is_file() else {}
-        if ix.get("schema_version") == INDEX_VERSION:
-            # a rerun of a finished folder (experiments share token folders) leaves its files as they are
-            summary.update(_index_summary(ix))
-        else:
-            summary.update(_finalise(out, plan, rep))
-    return summary
+
+
+def _encode_shard(job: EncodeJob, rep, rep_cfg: dict, g, hand, objects, f: Path, s: int, e: int, path: Path):
+    """Encode grasps ``s:e`` of file ``f`` (loaded as ``g``) into the shard ``path``, leaving out the grasps the
+    representation reports failed; returns those as ``[(file, index, loss)]``."""
+    from intermash_core.interfaces import object_set_reference
+
+    part = g.select(np.arange(s, e))
+    enc = rep.encode(hand, part, objects)
+    bad = {i for i, _ in enc.failed}
+    keep = np.array([i for i in range(len(part)) if i not in bad], dtype=np.int64)
+    shard = TokenShard(
+        enc.tokens[keep],
+        enc.loss[keep],
+        part.root_pose[keep],
+        part.joints[keep],
+        part.object_scales[keep],
+        s + keep,
+        job.representation,
+        rep_cfg,
+        rep.layout.to_json(),
+        g.hand,
+        list(g.joint_names),
+        [part.object_ids[i] for i in keep],
+        str(f),
+        [[s + i, loss] for i, loss in enc.failed],
+        object_set_reference(job.objects or None, g.meta),
+    )
+    save_tokens(path, shard)
+    return [(str(f), s + i, loss) for i, loss in enc.failed]
 
 
 def _finalise(out: Path, plan, rep) -> dict:
