@@ -78,21 +78,61 @@ def remesh_watertight(
         When the mesh bounds no volume (the winding number is below 1/2 everywhere).
     """
     import manifold3d
-    import torch
-    from scipy import ndimage
-    from scipy.spatial import cKDTree
 
-    from .mesh_query import MeshQuery, point_triangle_distance, winding_number
-    from .sampling import sample_mesh_points, triangle_areas
+    from .mesh_query import MeshQuery
+    from .sampling import sample_mesh_points
 
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     lo, hi = v.min(0), v.max(0)
     e = float(edge_length or (hi - lo).max() / 64.0)
-    # the signed distance on a regular grid as fine as the mesher's (interpolated trilinearly for it)
-    h = e
-    lo_g = lo - 3 * e
-    n = np.ceil((hi - lo + 6 * e) / h).astype(int) + 1  # (3,) grid points per axis
+    grid, origin = _signed_distance_grid(v, f, e)
+    bounds = [*(lo - 2 * e).tolist(), *(hi + 2 * e).tolist()]
+    # marching tetrahedra puts vertices on a grid finer than needed on flat parts: merge them back within a
+    # tenth of the edge length
+    mesh = manifold3d.Manifold.level_set(_trilinear(grid, origin, e), bounds, e).simplify(0.1 * e).to_mesh()
+    rv = np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3]
+    rf = np.asarray(mesh.tri_verts, dtype=np.int64)
+    if len(rf) == 0:  # pragma: no cover - excluded by the volume check above
+        raise ValueError("the level set is empty")
+    p, _, _ = sample_mesh_points(rv, rf, samples, 0)
+    d = MeshQuery(v, f).distance(p)
+    return RemeshResult(rv, rf, e, float(d.max()), float(d.mean()))
+
+
+def _signed_distance_grid(v: np.ndarray, f: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """The signed distance of the solid ``(v, f)`` bounds (positive inside, manifold3d's convention) on a
+    regular grid of spacing ``h`` reaching 3 cells beyond the mesh, clamped to 3 cells.
+
+    Parameters
+    ----------
+    v, f : ndarray
+        (V, 3) vertices (metres) and (F, 3) faces.
+    h : float
+        The grid spacing (the mesher's edge length).
+
+    Returns
+    -------
+    grid : ndarray
+        (nx, ny, nz) signed distances.
+    origin : ndarray
+        (3,) the position of ``grid[0, 0, 0]``.
+
+    Raises
+    ------
+    ValueError
+        When the mesh bounds no volume.
+    """
+    import torch
+    from scipy import ndimage
+    from scipy.spatial import cKDTree
+
+    from .mesh_query import point_triangle_distance, winding_number
+    from .sampling import sample_mesh_points, triangle_areas
+
+    lo, hi = v.min(0), v.max(0)
+    lo_g = lo - 3 * h
+    n = np.ceil((hi - lo + 6 * h) / h).astype(int) + 1  # (3,) grid points per axis
     axes = [lo_g[k] + h * np.arange(n[k]) for k in range(3)]
     pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)  # (N, 3)
     tris = torch.as_tensor(v[f])  # (F, 3, 3)
@@ -113,12 +153,18 @@ def remesh_watertight(
         raise ValueError("the mesh bounds no volume (its winding number is below 1/2 everywhere)")
     mag = np.full(len(pts), 3.0 * h)
     mag[near] = np.minimum(d, 3.0 * h)
-    sdf = np.where(inside, 1.0, -1.0) * mag  # (N,) positive inside (manifold3d's convention)
-    grid = sdf.reshape(tuple(n))
+    sdf = np.where(inside, 1.0, -1.0) * mag  # (N,) positive inside
+    return sdf.reshape(tuple(n)), lo_g
+
+
+def _trilinear(grid: np.ndarray, origin: np.ndarray, h: float):
+    """``field(x, y, z) -> float``: ``grid`` (nx, ny, nz, spacing ``h``, first point at ``origin``) interpolated
+    trilinearly, clamped at its border (plain floats: manifold3d calls it once per point)."""
+    n = grid.shape
     flat = grid.ravel().tolist()
     sx, sy = int(n[1] * n[2]), int(n[2])
     nx, ny, nz = (int(k) - 2 for k in n)
-    ox, oy, oz = (float(c) for c in lo_g)
+    ox, oy, oz = (float(c) for c in origin)
 
     def field(x: float, y: float, z: float) -> float:
         u, w, t = (x - ox) / h, (y - oy) / h, (z - oz) / h
@@ -131,17 +177,7 @@ def remesh_watertight(
         c11 = flat[b + sx + sy] * (1 - ft) + flat[b + sx + sy + 1] * ft
         return (c00 * (1 - fw) + c01 * fw) * (1 - fu) + (c10 * (1 - fw) + c11 * fw) * fu
 
-    bounds = [*(lo - 2 * e).tolist(), *(hi + 2 * e).tolist()]
-    # marching tetrahedra puts vertices on a grid finer than needed on flat parts: merge them back within a
-    # tenth of the edge length
-    mesh = manifold3d.Manifold.level_set(field, bounds, e).simplify(0.1 * e).to_mesh()
-    rv = np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3]
-    rf = np.asarray(mesh.tri_verts, dtype=np.int64)
-    if len(rf) == 0:  # pragma: no cover - excluded by the volume check above
-        raise ValueError("the level set is empty")
-    p, _, _ = sample_mesh_points(rv, rf, samples, 0)
-    d = MeshQuery(v, f).distance(p)
-    return RemeshResult(rv, rf, e, float(d.max()), float(d.mean()))
+    return field
 
 
 def cached_remesh_watertight(

@@ -260,28 +260,7 @@ class GraspViewer(_Viewer):
         gui = self.server.gui
         gui.add_markdown(f"**intermash view** {src.kind}: `{src.path.name}`  \n{len(src)} grasps")
         with gui.add_folder("Grasps"):
-            objs = ["all"] + sorted(set(src.object_ids))
-            self.object_dd = gui.add_dropdown("object", objs, initial_value=object_id or "all")
-            self.success_dd = None
-            if src.kind == "eval":
-                from .sources import SUCCESS_FILTERS
-
-                self.success_dd = gui.add_dropdown("success", SUCCESS_FILTERS, initial_value=success or "all")
-            n = len(self.selection)
-            self.slider = gui.add_slider(
-                "grasp", min=0, max=max(n - 1, 1), step=1, initial_value=min(start, n - 1)
-            )
-            self.count = gui.add_markdown(f"{n} grasps selected")
-            prev_b = gui.add_button("previous")
-            next_b = gui.add_button("next")
-            if src.kind != "tokens" and builder.representation is not None:
-                self.patch_cb = gui.add_checkbox("fit patches (slow)", initial_value=builder.patches)
-
-                @self.patch_cb.on_update
-                def _(event):
-                    builder.patches = bool(self.patch_cb.value)
-                    self.show()
-
+            prev_b, next_b = self._grasp_controls(object_id, success, start)
         self.caption = gui.add_markdown("")
         groups = [
             g
@@ -289,6 +268,46 @@ class GraspViewer(_Viewer):
             if g in {"object", "hand", "contact", "anchors", "hand patches", "object patches"}
         ]
         self._layer_toggles(groups)
+        self._wire_controls(prev_b, next_b)
+        try:
+            first = self.show(raise_errors=True)  # a source that cannot be shown fails the command
+        except BaseException:
+            self.stop()
+            raise
+        if first is not None:
+            set_camera(self.server, first)
+
+    def _grasp_controls(self, object_id, success, start):
+        """The object and success filters, the grasp slider, the count and (grasp files and evaluation folders
+        with a representation) the patch-fit checkbox; returns the previous and next buttons."""
+        gui, src, builder = self.server.gui, self.builder.source, self.builder
+        objs = ["all"] + sorted(set(src.object_ids))
+        self.object_dd = gui.add_dropdown("object", objs, initial_value=object_id or "all")
+        self.success_dd = None
+        if src.kind == "eval":
+            from .sources import SUCCESS_FILTERS
+
+            self.success_dd = gui.add_dropdown("success", SUCCESS_FILTERS, initial_value=success or "all")
+        n = len(self.selection)
+        self.slider = gui.add_slider(
+            "grasp", min=0, max=max(n - 1, 1), step=1, initial_value=min(start, n - 1)
+        )
+        self.count = gui.add_markdown(f"{n} grasps selected")
+        prev_b = gui.add_button("previous")
+        next_b = gui.add_button("next")
+        if src.kind != "tokens" and builder.representation is not None:
+            self.patch_cb = gui.add_checkbox("fit patches (slow)", initial_value=builder.patches)
+
+            @self.patch_cb.on_update
+            def _(event):
+                builder.patches = bool(self.patch_cb.value)
+                self.show()
+
+        return prev_b, next_b
+
+    def _wire_controls(self, prev_b, next_b) -> None:
+        """The slider shows its grasp, the buttons step it, and a filter change selects again from the first."""
+        src = self.builder.source
 
         @self.slider.on_update
         def _(event):
@@ -315,13 +334,6 @@ class GraspViewer(_Viewer):
         self.object_dd.on_update(refilter)
         if self.success_dd is not None:
             self.success_dd.on_update(refilter)
-        try:
-            first = self.show(raise_errors=True)  # a source that cannot be shown fails the command
-        except BaseException:
-            self.stop()
-            raise
-        if first is not None:
-            set_camera(self.server, first)
 
     def current(self) -> int | None:
         if not self.selection:

@@ -107,6 +107,49 @@ class _Cdp:
             pass
 
 
+def _devtools_port(proc, udd: str, log, exe: str) -> str:
+    """The DevTools port Chromium writes into its profile folder once it listens (30 s at most)."""
+    from intermash_core.errors import IntermashError
+
+    port_file = Path(udd) / "DevToolsActivePort"
+    t0 = time.monotonic()
+    while True:
+        if port_file.is_file():
+            lines = port_file.read_text().split()
+            if len(lines) >= 2:
+                return lines[0]
+        if proc.poll() is not None or time.monotonic() - t0 > 30:
+            log.flush()
+            tail = Path(log.name).read_text()[-800:]
+            raise IntermashError(f"chromium did not start ({exe}); its log ends: {tail}")
+        time.sleep(0.05)
+
+
+def _capture_when_ready(cdp, ready, min_wait: float, timeout: float) -> np.ndarray:
+    """Capture about once a second until ``ready(image)`` (default: not blank and as the previous capture)
+    after ``min_wait`` seconds, or ``timeout``; returns the last capture (H, W, 3) uint8."""
+    start = time.monotonic()
+    prev = img = None
+    while True:
+        time.sleep(0.8)
+        try:
+            cdp.call("Runtime.evaluate", expression=_HIDE_NOTICES, timeout=30)
+        except RuntimeError:
+            pass  # the document is still loading
+        data = cdp.call("Page.captureScreenshot", format="png", timeout=60)["data"]
+        img = _decode_png(base64.b64decode(data))
+        waited = time.monotonic() - start
+        if waited >= min_wait:
+            ok = (
+                ready(img)
+                if ready is not None
+                else (not is_blank(img) and prev is not None and np.array_equal(prev, img))
+            )
+            if ok or waited > timeout:
+                return img
+        prev = img
+
+
 def screenshot(
     url: str,
     out: str | Path | None = None,
@@ -127,7 +170,7 @@ def screenshot(
     MissingDependencyError
         No Chromium was found (``$INTERMASH_CHROMIUM`` or ``chromium`` on ``PATH``).
     """
-    from intermash_core.errors import IntermashError, MissingDependencyError
+    from intermash_core.errors import MissingDependencyError
 
     exe = chromium or find_chromium()
     if exe is None:
@@ -145,19 +188,7 @@ def screenshot(
     )
     cdp = None
     try:
-        port_file = Path(udd) / "DevToolsActivePort"
-        t0 = time.monotonic()
-        while True:
-            if port_file.is_file():
-                lines = port_file.read_text().split()
-                if len(lines) >= 2:
-                    break
-            if proc.poll() is not None or time.monotonic() - t0 > 30:
-                log.flush()
-                tail = Path(log.name).read_text()[-800:]
-                raise IntermashError(f"chromium did not start ({exe}); its log ends: {tail}")
-            time.sleep(0.05)
-        port = lines[0]
+        port = _devtools_port(proc, udd, log, exe)
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10) as r:
             pages = [t for t in json.load(r) if t.get("type") == "page"]
         cdp = _Cdp(pages[0]["webSocketDebuggerUrl"])
@@ -168,26 +199,7 @@ def screenshot(
             deviceScaleFactor=1,
             mobile=False,
         )
-        start = time.monotonic()
-        prev = img = None
-        while True:
-            time.sleep(0.8)
-            try:
-                cdp.call("Runtime.evaluate", expression=_HIDE_NOTICES, timeout=30)
-            except RuntimeError:
-                pass  # the document is still loading
-            data = cdp.call("Page.captureScreenshot", format="png", timeout=60)["data"]
-            img = _decode_png(base64.b64decode(data))
-            waited = time.monotonic() - start
-            if waited >= min_wait:
-                ok = (
-                    ready(img)
-                    if ready is not None
-                    else (not is_blank(img) and prev is not None and np.array_equal(prev, img))
-                )
-                if ok or waited > timeout:
-                    break
-            prev = img
+        img = _capture_when_ready(cdp, ready, min_wait, timeout)
         if out is not None:
             from PIL import Image
 
