@@ -61,7 +61,6 @@ def refine_grasps(grasps: GraspBatch, objects, cfg: RefineConfig | None = None, 
         its terms (``E_fc``, ``E_dis``, ``E_pen``, ...) after refinement; ``meta["refine"]`` records the options.
     """
     from intermash_core import create
-    from intermash_core.geometry.sdf_grid import SdfStack, build_sdf_grid
 
     cfg = cfg or RefineConfig()
     cfg.validate()
@@ -75,44 +74,11 @@ def refine_grasps(grasps: GraspBatch, objects, cfg: RefineConfig | None = None, 
     if not np.allclose(np.asarray(grasps.object_scales), 1.0):
         raise ConfigError("data refine: grasps on scaled objects (object_scales != 1) are not supported yet")
     synth = GraspSynthesizer(hand, cfg.synthesis, device=cfg.device)
-    order = list(dict.fromkeys(grasps.object_ids))  # objects in order of first appearance
-    position = {o: i for i, o in enumerate(order)}
-    rows = {o: np.flatnonzero(np.asarray(grasps.object_ids) == o) for o in order}
-    by_size: dict[int, list[str]] = {}
-    for o in order:
-        by_size.setdefault(len(rows[o]), []).append(o)
-    root = np.array(grasps.root_pose, dtype=np.float64)  # (N, 4, 4)
-    joints = np.array(grasps.joints, dtype=np.float64)  # (N, J)
-    energy: dict[str, np.ndarray] = {}
     prev = torch.get_num_threads()
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     try:
-        done = 0
-        for M, objs in by_size.items():
-            for a in range(0, len(objs), cfg.batch_objects):
-                chunk = objs[a : a + cfg.batch_objects]
-                idx = np.concatenate([rows[o] for o in chunk])  # (K M,) object-major
-                grids = [
-                    build_sdf_grid(
-                        objects[o].vertices, objects[o].faces, resolution=cfg.synthesis.sdf_resolution
-                    )
-                    for o in chunk
-                ]
-                res = synth.refine(
-                    SdfStack.stack(grids),
-                    root[idx],
-                    joints[idx],
-                    M,
-                    [_object_generator(cfg.seed, position[o]) for o in chunk],
-                    iterations=cfg.iterations,
-                )
-                root[idx], joints[idx] = res.root_pose, res.joints
-                for k, v in res.energy.items():
-                    energy.setdefault(k, np.full(len(grasps), np.nan))[idx] = v
-                done += len(idx)
-                if progress is not None:
-                    progress(done, len(grasps))
+        root, joints, energy = _refine_by_object(synth, grasps, objects, cfg, progress)
     finally:
         torch.set_num_threads(prev)
     meta = dict(grasps.meta)
@@ -132,3 +98,55 @@ def refine_grasps(grasps: GraspBatch, objects, cfg: RefineConfig | None = None, 
         extras=energy,
         meta=meta,
     )
+
+
+def _refine_by_object(
+    synth: GraspSynthesizer, grasps: GraspBatch, objects, cfg: RefineConfig, progress
+) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """Refine the grasps in batches of ``cfg.batch_objects`` objects with the same number of grasps each
+    (objects in order of first appearance; each object's generator is seeded by that position).
+
+    Returns
+    -------
+    root : ndarray
+        (N, 4, 4) refined root poses, in the grasps' order.
+    joints : ndarray
+        (N, J) refined joints.
+    energy : dict of str -> ndarray
+        (N,) each energy term after refinement.
+    """
+    from intermash_core.geometry.sdf_grid import SdfStack, build_sdf_grid
+
+    order = list(dict.fromkeys(grasps.object_ids))
+    position = {o: i for i, o in enumerate(order)}
+    rows = {o: np.flatnonzero(np.asarray(grasps.object_ids) == o) for o in order}
+    by_size: dict[int, list[str]] = {}
+    for o in order:
+        by_size.setdefault(len(rows[o]), []).append(o)
+    root = np.array(grasps.root_pose, dtype=np.float64)  # (N, 4, 4)
+    joints = np.array(grasps.joints, dtype=np.float64)  # (N, J)
+    energy: dict[str, np.ndarray] = {}
+    done = 0
+    for M, objs in by_size.items():
+        for a in range(0, len(objs), cfg.batch_objects):
+            chunk = objs[a : a + cfg.batch_objects]
+            idx = np.concatenate([rows[o] for o in chunk])  # (K M,) object-major
+            grids = [
+                build_sdf_grid(objects[o].vertices, objects[o].faces, resolution=cfg.synthesis.sdf_resolution)
+                for o in chunk
+            ]
+            res = synth.refine(
+                SdfStack.stack(grids),
+                root[idx],
+                joints[idx],
+                M,
+                [_object_generator(cfg.seed, position[o]) for o in chunk],
+                iterations=cfg.iterations,
+            )
+            root[idx], joints[idx] = res.root_pose, res.joints
+            for k, v in res.energy.items():
+                energy.setdefault(k, np.full(len(grasps), np.nan))[idx] = v
+            done += len(idx)
+            if progress is not None:
+                progress(done, len(grasps))
+    return root, joints, energy
