@@ -213,30 +213,17 @@ def _cmd_train(args) -> int:
 
 
 def _cmd_sample(args) -> int:
-
     import numpy as np
-    import torch
 
     from intermash_core import create, save_grasps
     from intermash_core.cli import key_values
     from intermash_core.errors import UsageError
-    from intermash_core.files import check_output_file, check_output_folder
     from intermash_core.interfaces import resolve_object_set
 
     from .generator import DiTGenerator
     from .pipeline import DEFAULT_IK, sample_grasps
 
-    if args.out.is_dir():
-        raise UsageError(f"--out {args.out} is a folder; give a .grasps.safetensors file path")
-    check_output_file(args.out, "--out", "grasp file")
-    if args.tokens is not None:
-        check_output_file(args.tokens, "--tokens", "token shard")
-    eval_name = eval_dir = None
-    if args.eval:
-        eval_name = Path(args.eval).stem if Path(args.eval).suffix in (".yaml", ".yml") else args.eval
-        eval_dir = check_output_folder(_eval_dir(args.out, eval_name), "--eval (its results folder)")
-    if args.split not in (None, "train", "test", "all"):
-        raise UsageError(f"--split must be train, test or all, got {args.split!r}")
+    eval_dir = _check_sample_outputs(args)
     gen = DiTGenerator.from_checkpoint(args.ckpt)
     create("hands", args.hand)  # an unknown hand fails here, listing the known ones, before any work
     objects = resolve_object_set(args.objects)
@@ -245,14 +232,7 @@ def _cmd_sample(args) -> int:
         raise UsageError(f"--max-objects must be >= 0, got {args.max_objects}")
     if args.max_objects and args.max_objects < len(ids):
         ids = [ids[i] for i in np.linspace(0, len(ids) - 1, args.max_objects).round().astype(int)]
-    over = key_values(args.sampling, "--sampling")
-    if args.sampler:
-        over["sampler"] = args.sampler
-    if args.steps is not None:
-        over["steps"] = args.steps
-    if args.guidance:
-        over["guidance"] = args.guidance == "on"
-    s = gen.sampling.replace(over, "sample --sampling")
+    s = _sampling_options(args, gen)
     ik_opts = key_values(args.ik, "--ik")
     create("ik_solvers", "patch", {**DEFAULT_IK, **ik_opts})  # a bad key or value fails here, before sampling
     request = _sample_request(args, gen, objects, ids, s, ik_opts)
@@ -265,17 +245,7 @@ def _cmd_sample(args) -> int:
         _check_eval_folder(eval_dir, args.out, request, res.grasps)
     save_grasps(args.out, res.grasps)
     if args.tokens is not None:
-        from intermash_core.token_file import TokenShard, save_tokens
-
-        n = len(res.grasps)
-        save_tokens(
-            args.tokens,
-            TokenShard(
-                res.tokens.float(), torch.zeros(n, dtype=torch.float64), None, None, np.ones(n), np.arange(n),
-                gen.representation_name, gen.representation_config, gen.layout.to_json(), args.hand,
-                list(res.grasps.joint_names), list(res.grasps.object_ids), str(args.ckpt), [], objects.reference(),
-            ),
-        )  # fmt: skip
+        _save_sampled_tokens(args, gen, res, objects)
     out = {
         "grasps": len(res.grasps),
         "objects": len(ids),
@@ -289,19 +259,7 @@ def _cmd_sample(args) -> int:
         "out": str(args.out),
     }
     if args.eval:
-        hand = create("hands", args.hand, {"dtype": "float64"})
-        with create("evaluators", "sapien", {"protocol": args.eval, "workers": args.workers}) as ev:
-            rep = ev.evaluate(hand, res.grasps, objects, out_dir=eval_dir)
-        s = rep.summary
-        out["eval"] = {
-            "protocol": args.eval,
-            "success_rate": s.success_rate,
-            "suc6": s.suc6,
-            "suc1": s.suc1,
-            "penetration_mm_mean": s.penetration_mm_mean,
-            "diversity": s.diversity,
-            "results": str(eval_dir),
-        }
+        out["eval"] = _evaluate_samples(args, res.grasps, objects, eval_dir)
     if res.zero_shot:
         print(
             f"note: {args.hand!r} was not in training ({', '.join(gen.hands)}); sampled zero-shot from its template"
@@ -312,3 +270,75 @@ def _cmd_sample(args) -> int:
         )
     print(json.dumps(out, indent=2))
     return 0
+
+
+def _check_sample_outputs(args) -> Path | None:
+    """``--out``, ``--tokens`` and the ``--eval`` results folder must be writable (and ``--split`` valid) before
+    any work; returns the results folder (``None`` without ``--eval``)."""
+    from intermash_core.errors import UsageError
+    from intermash_core.files import check_output_file, check_output_folder
+
+    if args.out.is_dir():
+        raise UsageError(f"--out {args.out} is a folder; give a .grasps.safetensors file path")
+    check_output_file(args.out, "--out", "grasp file")
+    if args.tokens is not None:
+        check_output_file(args.tokens, "--tokens", "token shard")
+    eval_dir = None
+    if args.eval:
+        eval_name = Path(args.eval).stem if Path(args.eval).suffix in (".yaml", ".yml") else args.eval
+        eval_dir = check_output_folder(_eval_dir(args.out, eval_name), "--eval (its results folder)")
+    if args.split not in (None, "train", "test", "all"):
+        raise UsageError(f"--split must be train, test or all, got {args.split!r}")
+    return eval_dir
+
+
+def _sampling_options(args, gen):
+    """The checkpoint's sampling options with ``--sampling KEY=VALUE``, ``--sampler``, ``--steps`` and
+    ``--guidance`` applied (checked)."""
+    from intermash_core.cli import key_values
+
+    over = key_values(args.sampling, "--sampling")
+    if args.sampler:
+        over["sampler"] = args.sampler
+    if args.steps is not None:
+        over["steps"] = args.steps
+    if args.guidance:
+        over["guidance"] = args.guidance == "on"
+    return gen.sampling.replace(over, "sample --sampling")
+
+
+def _save_sampled_tokens(args, gen, res, objects) -> None:
+    """``--tokens``: the sampled raw tokens as a token shard of kind sampled (no ground-truth pose)."""
+    import numpy as np
+    import torch
+
+    from intermash_core.token_file import TokenShard, save_tokens
+
+    n = len(res.grasps)
+    save_tokens(
+        args.tokens,
+        TokenShard(
+            res.tokens.float(), torch.zeros(n, dtype=torch.float64), None, None, np.ones(n), np.arange(n),
+            gen.representation_name, gen.representation_config, gen.layout.to_json(), args.hand,
+            list(res.grasps.joint_names), list(res.grasps.object_ids), str(args.ckpt), [], objects.reference(),
+        ),
+    )  # fmt: skip
+
+
+def _evaluate_samples(args, grasps, objects, eval_dir: Path) -> dict:
+    """``--eval PROTOCOL``: the sampled grasps simulated into ``eval_dir``; returns the summary's headline."""
+    from intermash_core import create
+
+    hand = create("hands", args.hand, {"dtype": "float64"})
+    with create("evaluators", "sapien", {"protocol": args.eval, "workers": args.workers}) as ev:
+        rep = ev.evaluate(hand, grasps, objects, out_dir=eval_dir)
+    s = rep.summary
+    return {
+        "protocol": args.eval,
+        "success_rate": s.success_rate,
+        "suc6": s.suc6,
+        "suc1": s.suc1,
+        "penetration_mm_mean": s.penetration_mm_mean,
+        "diversity": s.diversity,
+        "results": str(eval_dir),
+    }
