@@ -647,9 +647,6 @@ def _keep_csv_history(folder: Path) -> None:
 def train(cfg: TrainConfig, resolved=None) -> dict:
     """Run (or resume) training into ``cfg.out``; returns ``{"checkpoint", "last", "steps", "val_mse"}``."""
     L = _lightning()
-    from lightning.pytorch.callbacks import ModelCheckpoint
-    from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
-
     from intermash_core.config import save_resolved
 
     cfg.validate()
@@ -665,54 +662,9 @@ def train(cfg: TrainConfig, resolved=None) -> dict:
         init = read_checkpoint(cfg.init_from)
         _check_init_fits_data(cfg, init)
     _check_run_folder(cfg, out)
-    dm = GraspDataModule(cfg, stats=_stats(init), hands=_init_hands(init, cfg))
-    dm.setup()
-    templates = dict(dm.templates)
-    if init is not None:
-        templates = {**init["templates"], **templates}
-    module = GraspDiffusionModule(
-        cfg, dm.layout, dm.stats, dm.hands, templates, dm.representation, dm.representation_config
-    )
-    if cfg.retrieval_bank:
-        from .retrieval import bank_from_dataset
-
-        module.generator_.bank = bank_from_dataset(module.codec, dm.all_raw)
-    if init is not None:
-        if init["layout"] != dm.layout.to_json():
-            raise ConfigError(f"init_from {cfg.init_from}: its token layout differs from the data's")
-        module.model.load_state_dict(init["weights"])
-        module.ema.load_state_dict(init["weights"])
+    dm, module = _data_and_module(cfg, init)
     save_resolved(resolved if resolved is not None else cfg, out, "config.yaml")
-    world = cfg.devices * cfg.num_nodes
-    strategy = cfg.strategy if cfg.strategy != "auto" or world == 1 else "ddp"
-    ckpt = ModelCheckpoint(
-        dirpath=out,
-        filename="step{step:06d}",
-        every_n_train_steps=cfg.checkpoint_every,
-        save_last=True,
-        save_top_k=1,
-        monitor=None,
-        auto_insert_metric_name=False,
-    )
-    trainer = L.Trainer(
-        max_steps=cfg.max_steps,
-        max_time=datetime.timedelta(minutes=cfg.max_minutes) if cfg.max_minutes else None,
-        accelerator=cfg.accelerator,
-        devices=cfg.devices,
-        num_nodes=cfg.num_nodes,
-        strategy=strategy,
-        logger=[CSVLogger(out, name="logs", version=""), TensorBoardLogger(out, name="tb", version="")],
-        callbacks=[ckpt, _ExportCallback(out, cfg.checkpoint_every, cfg.keep_steps, cfg.stop_at_step)],
-        enable_progress_bar=cfg.progress,
-        enable_model_summary=False,
-        # check_val_every_n_epoch=None counts val_every in training batches across epochs (it may exceed one epoch)
-        val_check_interval=max(1, cfg.val_every) if len(dm.val_set) else None,
-        check_val_every_n_epoch=None if len(dm.val_set) else 1,
-        limit_val_batches=1.0 if len(dm.val_set) else 0,
-        log_every_n_steps=10,
-        num_sanity_val_steps=0,
-        deterministic=False,
-    )
+    trainer = _trainer(L, cfg, out, has_val=len(dm.val_set) > 0)
     last = out / "last.ckpt"
     if last.is_file():
         _keep_csv_history(out / "logs")
@@ -735,6 +687,67 @@ def train(cfg: TrainConfig, resolved=None) -> dict:
         "val_mse": float(val) if val is not None else None,
         "hands": dm.hands,
     }
+
+
+def _data_and_module(cfg: TrainConfig, init: dict | None):
+    """The data module (set up) and the Lightning module over its layout, statistics, hands and templates; with
+    ``init`` (a checkpoint to fine-tune) its weights, and with ``cfg.retrieval_bank`` the bank of every grasp."""
+    dm = GraspDataModule(cfg, stats=_stats(init), hands=_init_hands(init, cfg))
+    dm.setup()
+    templates = dict(dm.templates)
+    if init is not None:
+        templates = {**init["templates"], **templates}
+    module = GraspDiffusionModule(
+        cfg, dm.layout, dm.stats, dm.hands, templates, dm.representation, dm.representation_config
+    )
+    if cfg.retrieval_bank:
+        from .retrieval import bank_from_dataset
+
+        module.generator_.bank = bank_from_dataset(module.codec, dm.all_raw)
+    if init is not None:
+        if init["layout"] != dm.layout.to_json():
+            raise ConfigError(f"init_from {cfg.init_from}: its token layout differs from the data's")
+        module.model.load_state_dict(init["weights"])
+        module.ema.load_state_dict(init["weights"])
+    return dm, module
+
+
+def _trainer(L, cfg: TrainConfig, out: Path, has_val: bool):
+    """The Lightning ``Trainer``: checkpoints every ``checkpoint_every`` steps (and ``last.ckpt``), the export
+    callback, CSV and TensorBoard logs, validation every ``val_every`` batches when there is validation data."""
+    from lightning.pytorch.callbacks import ModelCheckpoint
+    from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
+
+    world = cfg.devices * cfg.num_nodes
+    strategy = cfg.strategy if cfg.strategy != "auto" or world == 1 else "ddp"
+    ckpt = ModelCheckpoint(
+        dirpath=out,
+        filename="step{step:06d}",
+        every_n_train_steps=cfg.checkpoint_every,
+        save_last=True,
+        save_top_k=1,
+        monitor=None,
+        auto_insert_metric_name=False,
+    )
+    return L.Trainer(
+        max_steps=cfg.max_steps,
+        max_time=datetime.timedelta(minutes=cfg.max_minutes) if cfg.max_minutes else None,
+        accelerator=cfg.accelerator,
+        devices=cfg.devices,
+        num_nodes=cfg.num_nodes,
+        strategy=strategy,
+        logger=[CSVLogger(out, name="logs", version=""), TensorBoardLogger(out, name="tb", version="")],
+        callbacks=[ckpt, _ExportCallback(out, cfg.checkpoint_every, cfg.keep_steps, cfg.stop_at_step)],
+        enable_progress_bar=cfg.progress,
+        enable_model_summary=False,
+        # check_val_every_n_epoch=None counts val_every in training batches across epochs (it may exceed one epoch)
+        val_check_interval=max(1, cfg.val_every) if has_val else None,
+        check_val_every_n_epoch=None if has_val else 1,
+        limit_val_batches=1.0 if has_val else 0,
+        log_every_n_steps=10,
+        num_sanity_val_steps=0,
+        deterministic=False,
+    )
 
 
 #: settings a resumed run may change (schedule length, stopping, validation, logging, resources, sampling)

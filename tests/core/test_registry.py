@@ -112,7 +112,6 @@ def test_trace_switch_prints_hook_calls(fresh_registry, monkeypatch, capsys):
         assert f"finish {hook_name} -->" in err, err
 
 
-
 def test_trace_switch_shows_every_component_registered_and_created(fresh_registry, monkeypatch, capsys):
     """With ``INTERMASH_TRACE_PLUGINS=1`` each component a ``register_*`` hook registers is traced once, with the
     plugin that registered it, and each :func:`create` is traced with its plugin, its config and what the
@@ -150,6 +149,7 @@ def test_trace_switch_shows_every_component_registered_and_created(fresh_registr
         finish = f"finish {SINGULAR[kind]} {name} --> {type(obj).__name__} [create]"
         assert finish in [line.strip() for line in lines[at[0] :]], lines[at[0] :]
     assert "iterations=7" in "\n".join(lines)
+
 
 def test_core_import_is_light():
     import subprocess
