@@ -32,6 +32,7 @@ import dataclasses
 import datetime
 import math
 from pathlib import Path
+from typing import Literal
 
 import torch
 
@@ -60,7 +61,7 @@ class TrainConfig:
     ratios: list[float] = dataclasses.field(default_factory=list)  # per folder; empty: equal
     out: str = "runs/train"
     seed: int = 0
-    preset: str = "cpu"  # tiny | cpu | base (model sizes, plugins/intermash_dit/model.py PRESETS)
+    preset: Literal["tiny", "cpu", "base"] = "cpu"  # model sizes (plugins/intermash_dit/model.py PRESETS)
     model: dict = dataclasses.field(default_factory=dict)  # DiTConfig overrides, e.g. {nea: false}
     diffusion: DiffusionConfig = dataclasses.field(default_factory=DiffusionConfig)
     sampling: SamplingConfig = dataclasses.field(default_factory=SamplingConfig)
@@ -82,7 +83,7 @@ class TrainConfig:
     # generated group -> loss weight (default 1)
     group_weights: dict = dataclasses.field(default_factory=dict)
     # token statistics pooled per channel ("channel"), or per anchor and channel ("anchor")
-    normalization: str = "channel"
+    normalization: Literal["channel", "anchor"] = "channel"
     geometry_weight: float = 0.0  # decoded hand points of x0_hat against the truth's
     geometry_t_max: int = 1000  # ... for t <= this
     geometry_points: int = 8  # decoded points per anchor for the geometry loss
@@ -114,6 +115,9 @@ class TrainConfig:
     progress: bool = True
 
     def validate(self) -> None:
+        from intermash_core.config import check_choices
+
+        check_choices(self, "train")  # preset, normalization, the sampling and diffusion choices
         checks = [
             ("data", bool(self.data), "lists no token folders (data: [tokens/allegro, ...])"),
             (
@@ -126,11 +130,8 @@ class TrainConfig:
             ("max_minutes", self.max_minutes >= 0, "must be >= 0 (0: no time limit)"),
             ("stop_at_step", self.stop_at_step >= 0, "must be >= 0 (0: off)"),
             ("keep_steps", all(int(k) >= 1 for k in self.keep_steps), "must list steps >= 1"),
-            ("preset", self.preset in ("tiny", "cpu", "base"), "must be tiny, cpu or base"),
             ("ema_decay", 0 <= self.ema_decay < 1, "must be in [0, 1)"),
-            ("sampling.sampler", self.sampling.sampler in ("ddim", "ddpm"), "must be ddim or ddpm"),
             ("cond_dropout", 0 <= self.cond_dropout < 1, "must be in [0, 1)"),
-            ("normalization", self.normalization in ("channel", "anchor"), "must be channel or anchor"),
             ("geometry_weight", self.geometry_weight >= 0, "must be >= 0"),
             ("geometry_points", self.geometry_points >= 1, "must be >= 1"),
             ("val_sample_steps", self.val_sample_steps >= 0, "must be >= 0 (0: no validation samples)"),
@@ -649,9 +650,6 @@ def _keep_csv_history(folder: Path) -> None:
 def train(cfg: TrainConfig, resolved=None) -> dict:
     """Run (or resume) training into ``cfg.out``; returns ``{"checkpoint", "last", "steps", "val_mse"}``."""
     L = _lightning()
-    from lightning.pytorch.callbacks import ModelCheckpoint
-    from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
-
     from intermash_core.config import save_resolved
 
     cfg.validate()
@@ -667,56 +665,9 @@ def train(cfg: TrainConfig, resolved=None) -> dict:
         init = read_checkpoint(cfg.init_from)
         _check_init_fits_data(cfg, init)
     _check_run_folder(cfg, out)
-    dm = GraspDataModule(cfg, stats=_stats(init), hands=_init_hands(init, cfg))
-    dm.setup()
-    templates = dict(dm.templates)
-    if init is not None:
-        templates = {**init["templates"], **templates}
-    module = GraspDiffusionModule(
-        cfg, dm.layout, dm.stats, dm.hands, templates, dm.representation, dm.representation_config
-    )
-    if cfg.retrieval_bank:
-        from .retrieval import bank_from_dataset
-
-        module.generator_.bank = bank_from_dataset(module.codec, dm.all_raw)
-        if cfg.bank_keep:
-            module.generator_.bank = _keep_init_bank(cfg, init, module.generator_.bank)
-    if init is not None:
-        if init["layout"] != dm.layout.to_json():
-            raise ConfigError(f"init_from {cfg.init_from}: its token layout differs from the data's")
-        module.model.load_state_dict(init["weights"])
-        module.ema.load_state_dict(init["weights"])
+    dm, module = _data_and_module(cfg, init)
     save_resolved(resolved if resolved is not None else cfg, out, "config.yaml")
-    world = cfg.devices * cfg.num_nodes
-    strategy = cfg.strategy if cfg.strategy != "auto" or world == 1 else "ddp"
-    ckpt = ModelCheckpoint(
-        dirpath=out,
-        filename="step{step:06d}",
-        every_n_train_steps=cfg.checkpoint_every,
-        save_last=True,
-        save_top_k=1,
-        monitor=None,
-        auto_insert_metric_name=False,
-    )
-    trainer = L.Trainer(
-        max_steps=cfg.max_steps,
-        max_time=datetime.timedelta(minutes=cfg.max_minutes) if cfg.max_minutes else None,
-        accelerator=cfg.accelerator,
-        devices=cfg.devices,
-        num_nodes=cfg.num_nodes,
-        strategy=strategy,
-        logger=[CSVLogger(out, name="logs", version=""), TensorBoardLogger(out, name="tb", version="")],
-        callbacks=[ckpt, _ExportCallback(out, cfg.checkpoint_every, cfg.keep_steps, cfg.stop_at_step)],
-        enable_progress_bar=cfg.progress,
-        enable_model_summary=False,
-        # check_val_every_n_epoch=None counts val_every in training batches across epochs (it may exceed one epoch)
-        val_check_interval=max(1, cfg.val_every) if len(dm.val_set) else None,
-        check_val_every_n_epoch=None if len(dm.val_set) else 1,
-        limit_val_batches=1.0 if len(dm.val_set) else 0,
-        log_every_n_steps=10,
-        num_sanity_val_steps=0,
-        deterministic=False,
-    )
+    trainer = _trainer(L, cfg, out, has_val=len(dm.val_set) > 0)
     last = out / "last.ckpt"
     if last.is_file():
         _keep_csv_history(out / "logs")
@@ -739,6 +690,69 @@ def train(cfg: TrainConfig, resolved=None) -> dict:
         "val_mse": float(val) if val is not None else None,
         "hands": dm.hands,
     }
+
+
+def _data_and_module(cfg: TrainConfig, init: dict | None):
+    """The data module (set up) and the Lightning module over its layout, statistics, hands and templates; with
+    ``init`` (a checkpoint to fine-tune) its weights, and with ``cfg.retrieval_bank`` the bank of every grasp."""
+    dm = GraspDataModule(cfg, stats=_stats(init), hands=_init_hands(init, cfg))
+    dm.setup()
+    templates = dict(dm.templates)
+    if init is not None:
+        templates = {**init["templates"], **templates}
+    module = GraspDiffusionModule(
+        cfg, dm.layout, dm.stats, dm.hands, templates, dm.representation, dm.representation_config
+    )
+    if cfg.retrieval_bank:
+        from .retrieval import bank_from_dataset
+
+        module.generator_.bank = bank_from_dataset(module.codec, dm.all_raw)
+        if cfg.bank_keep:
+            module.generator_.bank = _keep_init_bank(cfg, init, module.generator_.bank)
+    if init is not None:
+        if init["layout"] != dm.layout.to_json():
+            raise ConfigError(f"init_from {cfg.init_from}: its token layout differs from the data's")
+        module.model.load_state_dict(init["weights"])
+        module.ema.load_state_dict(init["weights"])
+    return dm, module
+
+
+def _trainer(L, cfg: TrainConfig, out: Path, has_val: bool):
+    """The Lightning ``Trainer``: checkpoints every ``checkpoint_every`` steps (and ``last.ckpt``), the export
+    callback, CSV and TensorBoard logs, validation every ``val_every`` batches when there is validation data."""
+    from lightning.pytorch.callbacks import ModelCheckpoint
+    from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
+
+    world = cfg.devices * cfg.num_nodes
+    strategy = cfg.strategy if cfg.strategy != "auto" or world == 1 else "ddp"
+    ckpt = ModelCheckpoint(
+        dirpath=out,
+        filename="step{step:06d}",
+        every_n_train_steps=cfg.checkpoint_every,
+        save_last=True,
+        save_top_k=1,
+        monitor=None,
+        auto_insert_metric_name=False,
+    )
+    return L.Trainer(
+        max_steps=cfg.max_steps,
+        max_time=datetime.timedelta(minutes=cfg.max_minutes) if cfg.max_minutes else None,
+        accelerator=cfg.accelerator,
+        devices=cfg.devices,
+        num_nodes=cfg.num_nodes,
+        strategy=strategy,
+        logger=[CSVLogger(out, name="logs", version=""), TensorBoardLogger(out, name="tb", version="")],
+        callbacks=[ckpt, _ExportCallback(out, cfg.checkpoint_every, cfg.keep_steps, cfg.stop_at_step)],
+        enable_progress_bar=cfg.progress,
+        enable_model_summary=False,
+        # check_val_every_n_epoch=None counts val_every in training batches across epochs (it may exceed one epoch)
+        val_check_interval=max(1, cfg.val_every) if has_val else None,
+        check_val_every_n_epoch=None if has_val else 1,
+        limit_val_batches=1.0 if has_val else 0,
+        log_every_n_steps=10,
+        num_sanity_val_steps=0,
+        deterministic=False,
+    )
 
 
 #: settings a resumed run may change (schedule length, stopping, validation, logging, resources, sampling)
