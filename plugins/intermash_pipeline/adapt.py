@@ -437,7 +437,12 @@ def _round(cfg: AdaptConfig, plan: _Plan, r: int, ckpt: Path, replay: dict, prog
         atomic_write_json(rd / "times.json", times)
 
     cand, refined = rd / "candidates.grasps.safetensors", rd / "refined.grasps.safetensors"
-    stage("sample", lambda: _sample(ckpt, plan, "train", cfg.candidates, cfg.seed + r, cand, cfg, False))
+    stage(
+        "sample",
+        lambda: atomic_write_json(
+            rd / "sample.json", _sample(ckpt, plan, "train", cfg.candidates, cfg.seed + r, cand, cfg, False)
+        ),
+    )  # the command's own report (its seconds per stage: condition, sample, ik)
     stage(
         "refine",
         lambda: run_command(

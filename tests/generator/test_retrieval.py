@@ -148,3 +148,32 @@ def test_the_bank_round_trips_and_a_changed_byte_is_refused():
 def test_quantise_of_a_constant_channel_is_exact():
     hb = HandBank.quantise(torch.full((3, 2, 1), 0.25), torch.zeros(3))
     assert torch.equal(hb.tokens(torch.arange(3)), torch.full((3, 2, 1), 0.25))
+
+
+def test_merging_keeps_the_named_hands_whole_and_remaps_the_new_hands_objects():
+    """``merge_banks`` (train ``bank_keep``, ``intermash adapt``): the kept hand's codes are the base's bit for bit,
+    and each grasp of the new hand still points at its own object (by id, through the merged object list)."""
+    from intermash_dit.retrieval import merge_banks
+
+    base, _ = _bank()  # objects a, b, c; allegro
+    g = torch.Generator().manual_seed(3)
+    tok = torch.zeros(5, 6, 5)
+    tok[..., :3] = torch.randn(5, 6, 3, generator=g)
+    ids = ["d", "b", "d", "e", "b"]  # two objects the base lacks, one it has
+    conds = {"b": 1.0, "d": 2.0, "e": 3.0}
+    for i, o in enumerate(ids):
+        tok[i, :, 3:] = conds[o]
+    new = build_bank(_Codec(), {"new_hand": [(tok, ids)], "allegro": [(tok[:1], ["d"])]},
+                     lambda o: torch.full((6, 2), conds[o]))  # fmt: skip
+    merged = merge_banks(base, new, ["allegro"])
+    assert merged.objects[:3] == base.objects and sorted(merged.objects) == ["a", "b", "c", "d", "e"]
+    assert torch.equal(merged.hands["allegro"].codes, base.hands["allegro"].codes)  # not the new data's one grasp
+    hb = merged.hands["new_hand"]
+    assert [merged.objects[i] for i in hb.object_index.tolist()] == ids
+    for i, o in enumerate(merged.objects):  # every object keeps its own condition tokens
+        want = {"a": 0.0, "b": 1.0, "c": 5.0, "d": 2.0, "e": 3.0}[o]
+        assert torch.all(merged.object_condition[i].float() == want)
+    near = merged.neighbours("new_hand", torch.full((6, 2), 2.9), 1)
+    assert merged.objects[near[0]] == "e"
+    with pytest.raises(UsageError, match="holds no grasps of \\['shadow'\\]"):
+        merge_banks(base, new, ["shadow"])

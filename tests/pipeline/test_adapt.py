@@ -63,6 +63,7 @@ def _config(overrides):
     return load_config(AdaptConfig, [], overrides)[0]
 
 
+@pytest.mark.slow  # about 2 minutes on an idle 2-core machine (`pytest -m slow`)
 @pytest.mark.sapien
 def test_a_round_on_a_hand_added_from_a_collisionless_urdf_runs_end_to_end_and_resumes(tmp_path, fresh_registry):
     from intermash_core import load_grasps
@@ -82,12 +83,12 @@ def test_a_round_on_a_hand_added_from_a_collisionless_urdf_runs_end_to_end_and_r
     assert any("[round 0] refine" in m for m in messages) and any("[round 0] finetune" in m for m in messages)
     rd = out / "rounds" / "r00"
     # the filter's verdicts are the simulator's rows; accepted = the successes among the refined candidates
-    rows = {r["index"]: r for r in read_jsonl(rd / "filter" / "results.jsonl")}
+    rows = {r["index"]: r for r in read_jsonl(rd / "filter" / "results.jsonl")}  # noqa: C416
     assert r0["candidates"] == len(rows) == 9  # 3 train objects x 3
     assert r0["accepted"] == sum(bool(r["success"]) for r in rows.values())
     assert r0["accepted"] >= 1, "the seed gives accepted grasps, so fine-tuning runs"
     # the raw figure is the measurement's own evaluation (the test objects, no refinement)
-    measure = read_jsonl(rd / "measure" / "test.eval_dro" / "results.jsonl")
+    measure = list(read_jsonl(rd / "measure" / "test.eval_dro" / "results.jsonl"))
     assert len(measure) == 2 and r0["success_rate"] == np.mean([bool(r["success"]) for r in measure])
     assert json.loads((out / "report.json").read_text())["rounds"][0] == r0
     assert "| 0 |" in (out / "report.md").read_text()
