@@ -1,6 +1,10 @@
 """Two rows of ``bench/generator_quality.py`` on the same grasps, paired: the exact McNemar test per hand.
 
     python bench/paired_rows.py --out runs/gq/sdedit --rows trained,bank [--hands allegro,shadow,barrett,human]
+    python bench/paired_rows.py --out runs/gq/sdfinal --out-b runs/adapt/own_allegro_left --rows trained,adapted
+
+(``--out-b``: the second row's folder, when the two rows were made by two runs of the bench, e.g. two checkpoints
+sampled with the same seed.)
 
 Both rows must have evaluated the same number of grasps in the same order (e.g. ``trained`` with
 ``sampling.init=retrieval`` and ``bank``, its starting grasps: the same draws). Prints, per hand, the successes
@@ -37,11 +41,13 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, required=True, help="the --out folder of bench/generator_quality.py")
     ap.add_argument("--rows", default="trained,bank", help="two row folders, A,B")
     ap.add_argument("--hands", default="allegro,shadow,barrett,human")
+    ap.add_argument("--out-b", type=Path, default=None, help="the second row's --out folder (default: --out)")
     args = ap.parse_args(argv)
     ra, rb = args.rows.split(",")
+    out_b = args.out_b or args.out
     for hand in args.hands.split(","):
         a = _successes(args.out / hand / ra / "eval" / "results.jsonl")
-        b = _successes(args.out / hand / rb / "eval" / "results.jsonl")
+        b = _successes(out_b / hand / rb / "eval" / "results.jsonl")
         print(json.dumps({"hand": hand, "rows": [ra, rb], **mcnemar(a, b)}))
     return 0
 
