@@ -1,7 +1,7 @@
 """The rounds of finished ``intermash adapt`` runs as one table (docs/adapt.md) and a JSON of the rows.
 
     python bench/adapt_table.py runs/adapt/allegro_left runs/adapt/allegro_3f runs/adapt/asset_shadow_sr \
-        --json docs/bench/adapt.json
+        --json docs/bench/adapt_rounds.json
 
 Per run: the zero-shot start and every round (raw success on the test objects with its 95 % Wilson interval,
 penetration, accepted / candidates, accepted grasps per minute of the round, the round's minutes and the minutes
@@ -61,7 +61,9 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
     allrows = [x for f in args.runs for x in rows(f)]
-    print("| hand | round | raw success [95 % CI] | pen. (mm) | accepted / candidates | accepted / min | minutes | since start |")
+    print(
+        "| hand | round | raw success [95 % CI] | pen. (mm) | accepted / candidates | accepted / min | minutes | since start |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for x in allrows:
         lo, hi = x["ci95"]

@@ -125,7 +125,9 @@ def _plan(cfg: AdaptConfig) -> _Plan:
         raise UsageError(f"adapt: --ckpt {cfg.ckpt} does not exist (a model.ckpt of `intermash train`)")
     gen = create("generators", "dit", {"checkpoint": str(cfg.ckpt)})  # a foreign file: DataFormatError
     if not gen.representation_name:
-        raise UsageError(f"adapt: {cfg.ckpt} does not record its representation; retrain it with this version")
+        raise UsageError(
+            f"adapt: {cfg.ckpt} does not record its representation; retrain it with this version"
+        )
     from intermash_core.registry import get_registry
 
     reps = get_registry().names("representations")
@@ -190,7 +192,9 @@ def _check_identity(cfg: AdaptConfig, out: Path) -> None:
         try:
             old = json.loads(path.read_text()).get("identity", {})
         except ValueError as exc:
-            raise UsageError(f"adapt: {path} is not readable ({exc}); delete {out} or choose another --out")
+            raise UsageError(
+                f"adapt: {path} is not readable ({exc}); delete {out} or choose another --out"
+            ) from None
         diff = sorted(k for k in set(old) | set(ident) if old.get(k) != ident.get(k))
         if diff:
             shown = "; ".join(f"{k}: {old.get(k)!r} -> {ident.get(k)!r}" for k in diff[:4])
@@ -407,7 +411,9 @@ def _finetune(cfg: AdaptConfig, plan: _Plan, init: Path, r: int, hand_folders: l
             f"bank_keep=[{','.join(plan.bank_hands)}]", *plan.sampling,
         ]
     )  # fmt: skip
-    atomic_write_json(run / "done.json", {"steps": steps, "data": [str(f) for f in folders], "ratios": ratios})
+    atomic_write_json(
+        run / "done.json", {"steps": steps, "data": [str(f) for f in folders], "ratios": ratios}
+    )
     return run / "model.ckpt"
 
 
@@ -546,7 +552,9 @@ def run_adapt(cfg: AdaptConfig, progress=None) -> dict:
         used = report["setup_seconds"] + sum(x["seconds"] for x in report["rounds"])
         last = report["rounds"][-1]["seconds"] if report["rounds"] else 0.0
         if report["rounds"] and used + last > budget:
-            progress(f"[stop] {used / 60:.1f} of {cfg.minutes:g} minutes used; another round would pass the budget")
+            progress(
+                f"[stop] {used / 60:.1f} of {cfg.minutes:g} minutes used; another round would pass the budget"
+            )
             report["stopped"] = "minutes"
             break
         r = len(report["rounds"])
@@ -561,9 +569,7 @@ def run_adapt(cfg: AdaptConfig, progress=None) -> dict:
         save()
     else:
         report["stopped"] = "rounds"
-    report["minutes"] = round(
-        (report["setup_seconds"] + sum(x["seconds"] for x in report["rounds"])) / 60, 2
-    )
+    report["minutes"] = round((report["setup_seconds"] + sum(x["seconds"] for x in report["rounds"])) / 60, 2)
     _pictures(plan, report)
     save()
     return report

@@ -98,13 +98,17 @@ def add_commands(subparsers) -> None:
     )
     p.add_argument("hand", help="a registered hand (e.g. added with `intermash hand add`)")
     p.add_argument("--ckpt", default=None, help="the DiT checkpoint to adapt (default: the shipped one)")
-    p.add_argument("--objects", default=None, help="object set with train and test objects (default primitives)")
+    p.add_argument(
+        "--objects", default=None, help="object set with train and test objects (default primitives)"
+    )
     p.add_argument("--minutes", type=float, default=None, help="time budget (default 60)")
     p.add_argument("--rounds", type=int, default=None, help="at most this many rounds (default 10)")
     p.add_argument("--out", default=None, help="output folder (default runs/adapt/HAND); a rerun resumes")
     p.add_argument("--workers", type=int, default=None, help="simulation workers (default 2)")
     p.add_argument("--config", action="append", help="YAML config file(s) (AdaptConfig)")
-    p.add_argument("overrides", nargs="*", help="key=value settings (AdaptConfig: plugins/intermash_pipeline/adapt.py)")
+    p.add_argument(
+        "overrides", nargs="*", help="key=value settings (AdaptConfig: plugins/intermash_pipeline/adapt.py)"
+    )
     p.set_defaults(func=_cmd_adapt)
 
     p = subparsers.add_parser("quickstart", help="run the main job on the built-in defaults (small, CPU)")

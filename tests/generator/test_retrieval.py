@@ -167,7 +167,9 @@ def test_merging_keeps_the_named_hands_whole_and_remaps_the_new_hands_objects():
                      lambda o: torch.full((6, 2), conds[o]))  # fmt: skip
     merged = merge_banks(base, new, ["allegro"])
     assert merged.objects[:3] == base.objects and sorted(merged.objects) == ["a", "b", "c", "d", "e"]
-    assert torch.equal(merged.hands["allegro"].codes, base.hands["allegro"].codes)  # not the new data's one grasp
+    assert torch.equal(
+        merged.hands["allegro"].codes, base.hands["allegro"].codes
+    )  # not the new data's one grasp
     hb = merged.hands["new_hand"]
     assert [merged.objects[i] for i in hb.object_index.tolist()] == ids
     for i, o in enumerate(merged.objects):  # every object keeps its own condition tokens

@@ -65,7 +65,9 @@ def _config(overrides):
 
 @pytest.mark.slow  # about 2 minutes on an idle 2-core machine (`pytest -m slow`)
 @pytest.mark.sapien
-def test_a_round_on_a_hand_added_from_a_collisionless_urdf_runs_end_to_end_and_resumes(tmp_path, fresh_registry):
+def test_a_round_on_a_hand_added_from_a_collisionless_urdf_runs_end_to_end_and_resumes(
+    tmp_path, fresh_registry
+):
     from intermash_core import load_grasps
     from intermash_core.dataset import open_dataset
     from intermash_core.files import read_jsonl
@@ -156,7 +158,9 @@ def test_a_folder_of_another_run_is_refused_naming_the_settings(tmp_path):
     before = (out / "adapt.json").read_text()
     _check_identity(_config(["hand=allegro_left", f"ckpt={ck}", f"out={out}", *TINY, "minutes=5"]), out)
     with pytest.raises(UsageError, match="candidates"):
-        _check_identity(_config(["hand=allegro_left", f"ckpt={ck}", f"out={out}", *TINY, "candidates=4"]), out)
+        _check_identity(
+            _config(["hand=allegro_left", f"ckpt={ck}", f"out={out}", *TINY, "candidates=4"]), out
+        )
     assert json.loads((out / "adapt.json").read_text())["identity"] == json.loads(before)["identity"]
 
 
