@@ -110,6 +110,24 @@ def atomic_write_json(path: str | os.PathLike, obj: Any, indent: int = 2) -> Pat
     return atomic_write_text(path, json.dumps(obj, indent=indent, sort_keys=False) + "\n")
 
 
+def replace_folder(out: str | os.PathLike, tmp: str | os.PathLike) -> Path:
+    """Put the finished folder ``tmp`` in place of ``out``; a previous ``out`` is moved aside first and deleted
+    only once ``tmp`` is in place (a crash leaves the old folder or the new one, never neither)."""
+    import shutil
+
+    out, tmp = Path(out), Path(tmp)
+    if out.exists():
+        old = out.with_name(f".{out.name}.old")
+        if old.exists():
+            shutil.rmtree(old)
+        out.rename(old)
+        tmp.rename(out)
+        shutil.rmtree(old)
+    else:
+        tmp.rename(out)
+    return out
+
+
 def append_jsonl(path: str | os.PathLike, rows: Iterable[dict]) -> None:
     """Append rows as JSON lines and flush them to disk (one ``write`` per row, so rows stay whole)."""
     path = Path(path)

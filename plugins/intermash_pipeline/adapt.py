@@ -35,7 +35,7 @@ import numpy as np
 
 from intermash_core.cli import run_command
 from intermash_core.errors import ConfigError, UsageError
-from intermash_core.files import atomic_write_json, atomic_write_text
+from intermash_core.files import atomic_write_json, atomic_write_text, replace_folder
 
 __all__ = ["AdaptConfig", "run_adapt"]
 
@@ -377,15 +377,7 @@ def _accepted_dataset(cfg: AdaptConfig, plan: _Plan, rounds: list[int]) -> dict:
         },
     )
     open_dataset(tmp)  # verify before replacing the previous one
-    if out.exists():
-        old = out.with_name(".dataset.old")
-        if old.exists():
-            shutil.rmtree(old)
-        out.rename(old)
-        tmp.rename(out)
-        shutil.rmtree(old)
-    else:
-        tmp.rename(out)
+    replace_folder(out, tmp)
     return summary
 
 
@@ -580,7 +572,7 @@ def _pictures(plan: _Plan, report: dict) -> None:
     from intermash_core import create, load_grasps
     from intermash_core.interfaces import resolve_object_set
 
-    from .render import render_grasps
+    from .render import render_evaluated
 
     if not report.get("rounds"):
         return
@@ -605,19 +597,8 @@ def _pictures(plan: _Plan, report: dict) -> None:
     for kind, idx in (("best", ok[:3]), ("worst", bad[:3])):
         if not idx:
             continue
-        items = [
-            {
-                "hand": hand,
-                "q": g.joints[i],
-                "root_pose": g.root_pose[i],
-                "object": objects[g.object_ids[i]],
-                "title": f"{plan.hand} on {g.object_ids[i]}: {'success' if rows[i]['success'] else 'failed'}, "
-                f"pen. {rows[i]['penetration_mm']:.1f} mm",
-            }
-            for i in idx
-        ]
         path = plan.out / "pictures" / f"{kind}.png"
-        render_grasps(items, path)
+        render_evaluated(hand, g, rows, idx, objects, path)
         pics[kind] = str(path.relative_to(plan.out))
     report["pictures"] = pics
 

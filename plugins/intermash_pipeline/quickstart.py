@@ -117,7 +117,7 @@ def _stage_pictures(cfg: QuickstartConfig, out: Path) -> dict:
     from intermash_core.files import read_jsonl
     from intermash_core.interfaces import resolve_object_set
 
-    from .render import render_grasps
+    from .render import render_evaluated
 
     pics = {}
     for h in cfg.hands:
@@ -132,19 +132,8 @@ def _stage_pictures(cfg: QuickstartConfig, out: Path) -> dict:
         for kind, idx in (("best", ok[:3]), ("failed", bad[:3])):
             if not idx:
                 continue
-            items = [
-                {
-                    "hand": hand,
-                    "q": g.joints[i],
-                    "root_pose": g.root_pose[i],
-                    "object": objects[g.object_ids[i]],
-                    "title": f"{h} on {g.object_ids[i]}: {'success' if rows[i]['success'] else 'failed'}, "
-                    f"pen. {rows[i]['penetration_mm']:.1f} mm",
-                }
-                for i in idx
-            ]
             path = out / "pictures" / f"{h}_{kind}.png"
-            render_grasps(items, path)
+            render_evaluated(hand, g, rows, idx, objects, path)
             pics[f"{h}_{kind}"] = str(path.relative_to(out))
     return pics
 

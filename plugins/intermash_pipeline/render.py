@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["posed_hand_mesh", "render_grasps"]
+__all__ = ["posed_hand_mesh", "render_grasps", "render_evaluated"]
 
 HAND_RGB = np.array([0.30, 0.45, 0.85])
 OBJECT_RGB = np.array([0.35, 0.72, 0.40])
@@ -88,3 +88,20 @@ def render_grasps(items: list[dict], path: str | Path, size: float = 2.6) -> Pat
     fig.savefig(buf, format="png", dpi=90)
     plt.close(fig)
     return atomic_write_bytes(path, buf.getvalue())
+
+
+def render_evaluated(hand, grasps, rows: dict, idx: list[int], objects, path: str | Path) -> Path:
+    """:func:`render_grasps` of grasps ``idx`` of ``grasps`` on their objects, each titled with its evaluation
+    (``rows``: ``results.jsonl`` rows by grasp index: success and penetration)."""
+    items = [
+        {
+            "hand": hand,
+            "q": grasps.joints[i],
+            "root_pose": grasps.root_pose[i],
+            "object": objects[grasps.object_ids[i]],
+            "title": f"{grasps.hand} on {grasps.object_ids[i]}: "
+            f"{'success' if rows[i]['success'] else 'failed'}, pen. {rows[i]['penetration_mm']:.1f} mm",
+        }
+        for i in idx
+    ]
+    return render_grasps(items, path)

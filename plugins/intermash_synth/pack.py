@@ -17,6 +17,7 @@ import numpy as np
 
 from intermash_core.dataset import code_version
 from intermash_core.errors import UsageError
+from intermash_core.files import replace_folder
 
 __all__ = ["pack_dataset", "code_version"]
 
@@ -52,7 +53,7 @@ def pack_dataset(
     with (each run's ``job.json``, or ``synthesis_commit`` for runs that do not record it).
 
     The steps: copy each run into a partial folder beside ``out`` (:func:`_pack_run`), write and verify its
-    manifest, then put it in place of ``out`` (:func:`_replace`).
+    manifest, then put it in place of ``out`` (:func:`intermash_core.files.replace_folder`).
 
     Returns the manifest's ``hands`` entry.
     """
@@ -88,7 +89,7 @@ def pack_dataset(
         },
     )
     open_dataset(tmp)  # verify before replacing anything
-    _replace(out, tmp)
+    replace_folder(out, tmp)
     return hands
 
 
@@ -151,16 +152,3 @@ def _pack_run(
         "run": str(run),
     }
     return hand, entry, accepted.meta.get("objects"), summary["protocol"], commit
-
-
-def _replace(out: Path, tmp: Path) -> None:
-    """Put the verified folder ``tmp`` in place of ``out`` (the old one, if any, is removed only after)."""
-    if out.exists():
-        old = out.with_name(f".{out.name}.old")
-        if old.exists():
-            shutil.rmtree(old)
-        out.rename(old)
-        tmp.rename(out)
-        shutil.rmtree(old)
-    else:
-        tmp.rename(out)
