@@ -29,6 +29,8 @@ __all__ = [
     "open_dataset",
     "is_dataset",
     "write_manifest",
+    "HandGrasps",
+    "write_evaluated_dataset",
     "default_dataset",
     "code_version",
 ]
@@ -180,6 +182,107 @@ def write_manifest(root: str | Path, fields: dict[str, Any]) -> Path:
         files[f.relative_to(root).as_posix()] = {"sha256": sha256_file(f), "bytes": f.stat().st_size}
     manifest = {"schema": SCHEMA, "schema_version": SCHEMA_VERSION, **fields, "files": files}
     return atomic_write_json(root / MANIFEST, manifest)
+
+
+@dataclasses.dataclass
+class HandGrasps:
+    """One hand's part of a dataset written by :func:`write_evaluated_dataset`.
+
+    ``candidates`` holds every candidate with its verdict as extras ``success`` (0/1) and ``penetration_mm``;
+    ``config`` is the text of ``configs/<hand>.yaml`` (how the grasps were made); ``summary`` adds fields to
+    ``<hand>/summary.json`` and to the hand's manifest entry.
+    """
+
+    candidates: Any  # GraspBatch
+    config: str
+    summary: dict = dataclasses.field(default_factory=dict)
+
+
+def write_evaluated_dataset(
+    out: str | Path,
+    name: str,
+    version: int,
+    hands: dict[str, HandGrasps],
+    protocol: str,
+    recipe: str,
+    extra: dict | None = None,
+) -> dict:
+    """Write a dataset folder from evaluated candidates: per hand the candidates, the accepted ones
+    (``success``), a summary and its config; then the manifest. The folder is built beside ``out``, verified
+    with :func:`open_dataset` and only then put in place of ``out`` (the previous one is kept until then).
+
+    ``extra``: more top-level manifest fields. Returns the manifest's ``hands`` entry.
+    """
+    import datetime
+    import shutil
+
+    import numpy as np
+
+    from .files import replace_folder
+    from .grasp_file import save_grasps
+    from .metrics import joint_diversity
+
+    out = Path(out)
+    tmp = out.with_name(f".{out.name}.partial")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    (tmp / "configs").mkdir(parents=True)
+    entries, objects = {}, None
+    for hand, part in sorted(hands.items()):
+        c = part.candidates
+        for key in ("success", "penetration_mm"):
+            if key not in c.extras:
+                raise ValueError(f"write_evaluated_dataset: hand {hand!r}'s candidates have no extra {key!r}")
+        ok = np.asarray(c.extras["success"]) > 0
+        acc = c.select(np.flatnonzero(ok))
+        (tmp / hand).mkdir()
+        save_grasps(tmp / hand / "candidates.grasps.safetensors", c)
+        save_grasps(tmp / hand / "grasps.grasps.safetensors", acc)
+        per_object: dict[str, int] = {}
+        for o in acc.object_ids:
+            per_object[o] = per_object.get(o, 0) + 1
+        summary = {
+            "hand": hand,
+            "protocol": protocol,
+            "accepted": len(acc),
+            "candidates": len(c),
+            "objects": len(set(c.object_ids)),
+            "objects_with_grasps": len(per_object),
+            "success_before": float(ok.mean()) if len(c) else 0.0,
+            "penetration_mm_mean": float(np.mean(acc.extras["penetration_mm"])) if len(acc) else None,
+            "diversity": float(joint_diversity(acc.joints)) if len(acc) > 1 else None,
+            **part.summary,
+        }
+        atomic_write_json(tmp / hand / "summary.json", summary)
+        (tmp / "configs" / f"{hand}.yaml").write_text(part.config)
+        entries[hand] = {
+            **{k: summary[k] for k in summary if k not in ("hand", "protocol")},
+            "per_object": dict(sorted(per_object.items())),
+            "config": f"configs/{hand}.yaml",
+            "files": {
+                "grasps": f"{hand}/grasps.grasps.safetensors",
+                "candidates": f"{hand}/candidates.grasps.safetensors",
+                "summary": f"{hand}/summary.json",
+            },
+        }
+        objects = objects or c.meta.get("objects")
+    write_manifest(
+        tmp,
+        {
+            "name": name,
+            "version": int(version),
+            "created": datetime.date.today().isoformat(),
+            "code_version": code_version(),
+            "objects": objects,
+            "protocol": protocol,
+            "recipe": recipe,
+            **dict(extra or {}),
+            "hands": entries,
+        },
+    )
+    open_dataset(tmp)  # verify before replacing anything
+    replace_folder(out, tmp)
+    return entries
 
 
 def code_version() -> dict:

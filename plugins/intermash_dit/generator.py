@@ -196,6 +196,11 @@ class TokenCodec:
         m, s = self._ms(self.cond, cond_raw)
         return (cond_raw - m) / s
 
+    def decode_cond(self, cond_norm: torch.Tensor) -> torch.Tensor:
+        """(…, n, Dc) normalised condition features -> raw (the inverse of :meth:`encode_cond`)."""
+        m, s = self._ms(self.cond, cond_norm)
+        return cond_norm * s + m
+
     def condition_of(self, tokens: torch.Tensor) -> torch.Tensor:
         """(…, n, D) raw tokens -> (…, n, Dc) raw condition features."""
         return tokens[..., self.cond.to(tokens.device)]

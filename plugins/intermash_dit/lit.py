@@ -220,17 +220,15 @@ def _is_muon_param(name: str, p: torch.Tensor) -> bool:
 class GraspDiffusionModule(_lightning().LightningModule):
     """The DiT trained as an epsilon predictor (optionally with the physics loss)."""
 
-    def __init__(
-        self, cfg: TrainConfig, layout, stats, hands, templates, representation, representation_config
-    ):
+    def __init__(self, cfg: TrainConfig, generator: DiTGenerator):
+        """``generator``: the network to train with its token codec, hands and templates (built by the caller,
+        :func:`_data_and_module`); the module trains ``generator.model`` and keeps an EMA copy of it."""
         super().__init__()
         self.cfg = cfg
         self.automatic_optimization = False
-        cfg_dict = _plain(cfg)
-        self.generator_ = DiTGenerator(
-            layout, stats, cfg_dict, hands, templates, representation, representation_config
-        )
-        self.model = self.generator_.model  # the trained network
+        self.generator_ = generator
+        self.model = generator.model  # the trained network
+        hands, templates = list(generator.hands), generator.templates
         self.model.train()
         self.ema = copy.deepcopy(self.model).requires_grad_(False)
         self.codec: TokenCodec = self.generator_.codec
@@ -268,8 +266,7 @@ class GraspDiffusionModule(_lightning().LightningModule):
         tok = batch["tokens"]  # (B, n, D) normalised
         x0 = tok[..., self.codec.gen.to(tok.device)]  # (B, n, Dg)
         cond_norm = tok[..., self.codec.cond.to(tok.device)]  # (B, n, Dc)
-        m, s = self.codec._ms(self.codec.cond, cond_norm)
-        cond_raw = cond_norm * s + m
+        cond_raw = self.codec.decode_cond(cond_norm)
         h = batch["hand"]
         tpl_raw = self.templates_raw[h]  # (B, n, Dt)
         nea = None
@@ -700,9 +697,10 @@ def _data_and_module(cfg: TrainConfig, init: dict | None):
     templates = dict(dm.templates)
     if init is not None:
         templates = {**init["templates"], **templates}
-    module = GraspDiffusionModule(
-        cfg, dm.layout, dm.stats, dm.hands, templates, dm.representation, dm.representation_config
+    network = DiTGenerator(
+        dm.layout, dm.stats, _plain(cfg), dm.hands, templates, dm.representation, dm.representation_config
     )
+    module = GraspDiffusionModule(cfg, network)
     if cfg.retrieval_bank:
         from .retrieval import bank_from_dataset
 

@@ -83,63 +83,26 @@ def sample_grasps(
     ``sampling.init_neighbours`` nearest training objects (:mod:`.retrieval`); a hand the checkpoint's bank holds
     no grasps of (a zero-shot hand) starts from noise instead, which ``SampleResult.init`` and the grasps'
     metadata record.
+
+    The steps: the start (:func:`_initialisation`), the objects' condition tokens, the tokens
+    (:func:`_sample_tokens`), then the IK (:func:`_solve`).
     """
     if num < 1:
         raise UsageError(f"sample: --num must be >= 1, got {num}")
     s = sampling or gen.sampling
-    rep = gen.representation
     hand = create("hands", hand_name, {"dtype": "float32"})
     tpl, zero_shot = hand_template(gen, hand)
-    init = s.init
-    if init == "retrieval" and gen.bank is None:
-        raise UsageError(
-            "sampling.init=retrieval: this checkpoint has no retrieval bank (add one with `intermash "
-            "retrieval-bank`, or sample with --sampling init=noise)"
-        )
-    if init == "retrieval" and hand_name not in gen.bank.hands:
-        init = "noise"  # a zero-shot hand: no training grasps to start from
+    init = _initialisation(gen, hand_name, s)
     t0 = time.perf_counter()
-    conds = torch.stack([rep.condition_tokens(objects[o], 1.0).float() for o in object_ids])  # (K, n, Dc)
+    conds = torch.stack(
+        [gen.representation.condition_tokens(objects[o], 1.0).float() for o in object_ids]
+    )  # (K, n, Dc)
     t_cond = time.perf_counter() - t0
-    guidance = None
-    fields = None
-    if s.guidance:
-        pcfg = guidance_physics(gen, s)
-        fields = SdfBank(objects, object_ids, pcfg.sdf_resolution)
-        phys = PhysicsLoss(rep, pcfg)
-        tc = centres(rep, gen.codec.template_tokens(tpl[None]), "hand")  # (1, n, 3)
-    toks = []
-    neighbours = {}
     t1 = time.perf_counter()
-    for a in range(0, len(object_ids), batch_objects):
-        ids = object_ids[a : a + batch_objects]
-        part = []
-        for k, oid in enumerate(ids):
-            g = torch.Generator().manual_seed(int(np.random.SeedSequence([seed, a + k]).generate_state(1)[0]))
-            if s.guidance:
-                sdf = fields.stack([oid] * num, dtype=torch.float64)
-
-                def guidance(raw, _sdf=sdf):
-                    return phys(raw.double(), _sdf, tc.expand(raw.shape[0], -1, -1).double()).float()
-
-            start = None
-            if init == "retrieval":
-                start, neighbours[oid] = gen.bank.draw(hand_name, conds[a + k], num, s.init_neighbours, g)
-                start = start[None]  # (1, num, n, Dg)
-            part.append(
-                gen.sample(
-                    conds[a + k : a + k + 1], tpl, num, g, sampling=s, guidance_loss=guidance, init=start
-                )[0]
-            )
-        toks += part
-        if progress is not None:
-            progress(min(len(object_ids), a + batch_objects), len(object_ids))
-    tokens = torch.cat(toks)  # (K num, n, D)
+    tokens, neighbours = _sample_tokens(
+        gen, hand_name, objects, object_ids, conds, tpl, num, seed, s, init, batch_objects, progress
+    )  # (K num, n, D)
     t_sample = time.perf_counter() - t1
-    ik_opts = {**DEFAULT_IK, **dict(ik_config or {})}
-    ik = create("ik_solvers", "patch", ik_opts)
-    t2 = time.perf_counter()
-    ids_rep = [o for o in object_ids for _ in range(num)]
     meta = {
         "source": "intermash sample",
         "objects": objects.reference(),
@@ -148,14 +111,86 @@ def sample_grasps(
         "seed": seed,
         "sampling": dataclasses.asdict(s),
         "init": init,
-        "ik": ik_opts,
     }
-    grasps = ik.solve(hand, rep, tokens.double(), ids_rep, np.ones(len(ids_rep)), meta, objects=objects)
+    t2 = time.perf_counter()
+    grasps = _solve(gen, hand, objects, object_ids, num, tokens, ik_config, meta)
     t_ik = time.perf_counter() - t2
     secs = {
         "condition": t_cond,
         "sample": t_sample,
         "ik": t_ik,
-        "per_grasp": (t_sample + t_ik) / len(ids_rep),
+        "per_grasp": (t_sample + t_ik) / len(grasps),
     }
     return SampleResult(grasps, tokens, zero_shot, secs, init, neighbours)
+
+
+def _initialisation(gen: DiTGenerator, hand_name: str, s: SamplingConfig) -> str:
+    """The start the samples take: ``s.init``, except ``noise`` for a hand the retrieval bank has no grasps of;
+    a usage error for ``retrieval`` with a checkpoint that has no bank."""
+    if s.init == "retrieval" and gen.bank is None:
+        raise UsageError(
+            "sampling.init=retrieval: this checkpoint has no retrieval bank (add one with `intermash "
+            "retrieval-bank`, or sample with --sampling init=noise)"
+        )
+    if s.init == "retrieval" and hand_name not in gen.bank.hands:
+        return "noise"  # a zero-shot hand: no training grasps to start from
+    return s.init
+
+
+def _physics_guidance(gen: DiTGenerator, s: SamplingConfig, objects, object_ids, tpl: torch.Tensor):
+    """``guidance(oid, num)``: the physics-guidance loss on object ``oid`` for ``num`` samples (a callable of
+    raw tokens), or ``None`` when ``s.guidance`` is off."""
+    if not s.guidance:
+        return None
+    rep = gen.representation
+    pcfg = guidance_physics(gen, s)
+    fields = SdfBank(objects, object_ids, pcfg.sdf_resolution)
+    phys = PhysicsLoss(rep, pcfg)
+    tc = centres(rep, gen.codec.template_tokens(tpl[None]), "hand")  # (1, n, 3)
+
+    def for_object(oid: str, num: int):
+        sdf = fields.stack([oid] * num, dtype=torch.float64)
+
+        def guidance(raw):
+            return phys(raw.double(), sdf, tc.expand(raw.shape[0], -1, -1).double()).float()
+
+        return guidance
+
+    return for_object
+
+
+def _sample_tokens(
+    gen, hand_name, objects, object_ids, conds, tpl, num, seed, s, init, batch_objects, progress
+):
+    """``(tokens (K num, n, D) raw, neighbours {oid: training objects drawn from})``: ``num`` samples per object,
+    object ``k`` from its own generator seeded with ``(seed, k)``; progress after every ``batch_objects``."""
+    guidance = _physics_guidance(gen, s, objects, object_ids, tpl)
+    toks, neighbours = [], {}
+    for a in range(0, len(object_ids), batch_objects):
+        for k, oid in enumerate(object_ids[a : a + batch_objects]):
+            g = torch.Generator().manual_seed(int(np.random.SeedSequence([seed, a + k]).generate_state(1)[0]))
+            start = None
+            if init == "retrieval":
+                start, neighbours[oid] = gen.bank.draw(hand_name, conds[a + k], num, s.init_neighbours, g)
+                start = start[None]  # (1, num, n, Dg)
+            loss = None if guidance is None else guidance(oid, num)
+            toks.append(
+                gen.sample(conds[a + k : a + k + 1], tpl, num, g, sampling=s, guidance_loss=loss, init=start)[
+                    0
+                ]
+            )  # (num, n, D)
+        if progress is not None:
+            progress(min(len(object_ids), a + batch_objects), len(object_ids))
+    return torch.cat(toks), neighbours
+
+
+def _solve(gen: DiTGenerator, hand, objects, object_ids, num: int, tokens, ik_config, meta: dict):
+    """The grasps of ``tokens`` (K num, n, D) by the ``patch`` IK (``ik_config`` over :data:`DEFAULT_IK`,
+    recorded in ``meta["ik"]``). Returns a :class:`GraspBatch` of K num grasps."""
+    ik_opts = {**DEFAULT_IK, **dict(ik_config or {})}
+    ik = create("ik_solvers", "patch", ik_opts)
+    ids_rep = [o for o in object_ids for _ in range(num)]
+    meta = {**meta, "ik": ik_opts}
+    return ik.solve(
+        hand, gen.representation, tokens.double(), ids_rep, np.ones(len(ids_rep)), meta, objects=objects
+    )

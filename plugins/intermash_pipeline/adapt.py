@@ -35,7 +35,7 @@ import numpy as np
 
 from intermash_core.cli import run_command
 from intermash_core.errors import ConfigError, UsageError
-from intermash_core.files import atomic_write_json, atomic_write_text, replace_folder
+from intermash_core.files import atomic_write_json, atomic_write_text
 
 __all__ = ["AdaptConfig", "run_adapt"]
 
@@ -291,94 +291,30 @@ def _replay(cfg: AdaptConfig, plan: _Plan, progress) -> dict[str, Path]:
 
 def _accepted_dataset(cfg: AdaptConfig, plan: _Plan, rounds: list[int]) -> dict:
     """Rewrite ``OUT/dataset`` from the finished filters of ``rounds`` (the shipped dataset's format)."""
-    import datetime
+    from intermash_core import GraspBatch, load_grasps
+    from intermash_core.dataset import HandGrasps, write_evaluated_dataset
 
-    from intermash_core import GraspBatch, load_grasps, save_grasps
-    from intermash_core.dataset import code_version, open_dataset, write_manifest
-    from intermash_core.metrics import joint_diversity
-
-    cands, acc = [], []
+    cands = []
     for r in rounds:
         rd = plan.out / "rounds" / f"r{r:02d}"
         g = load_grasps(rd / "refined.grasps.safetensors")
         rows = _results(rd / "filter")
-        ok = np.array([bool(rows[i]["success"]) for i in range(len(g))])
-        g.extras["success"] = ok.astype(np.uint8)
+        g.extras["success"] = np.array([bool(rows[i]["success"]) for i in range(len(g))], dtype=np.uint8)
         g.extras["penetration_mm"] = np.array([float(rows[i]["penetration_mm"]) for i in range(len(g))])
         g.extras["round"] = np.full(len(g), r, dtype=np.int64)
         cands.append(g)
-        if ok.any():
-            acc.append(g.select(np.flatnonzero(ok)))
-    out = plan.out / "dataset"
-    tmp = out.with_name(".dataset.partial")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    (tmp / plan.hand).mkdir(parents=True)
-    (tmp / "configs").mkdir()
-    allc = GraspBatch.concatenate(cands)
-    save_grasps(tmp / plan.hand / "candidates.grasps.safetensors", allc)
-    per_object: dict[str, int] = {}
-    diversity = None
-    if acc:
-        alla = GraspBatch.concatenate(acc)
-        diversity = float(joint_diversity(alla.joints)) if len(alla) > 1 else None
-        save_grasps(tmp / plan.hand / "grasps.grasps.safetensors", alla)
-        for o in alla.object_ids:
-            per_object[o] = per_object.get(o, 0) + 1
-    else:  # an empty accepted file keeps the format: no grasps yet
-        save_grasps(tmp / plan.hand / "grasps.grasps.safetensors", allc.select(np.zeros(0, dtype=int)))
-    n_acc = sum(per_object.values())
-    summary = {
-        "hand": plan.hand,
-        "protocol": cfg.protocol,
-        "accepted": n_acc,
-        "candidates": len(allc),
-        "success_before": float(np.mean(allc.extras["success"])) if len(allc) else 0.0,
-        "penetration_mm_mean": float(np.mean(allc.extras["penetration_mm"][allc.extras["success"] > 0]))
-        if n_acc
-        else None,
-        "diversity": diversity,
-        "rounds": list(rounds),
-    }
-    atomic_write_json(tmp / plan.hand / "summary.json", summary)
-    atomic_write_text(
-        tmp / "configs" / f"{plan.hand}.yaml",
-        "# intermash adapt (the loop's settings; OUT/adapt.json)\n"
-        + "".join(f"{k}: {json.dumps(v)}\n" for k, v in dataclasses.asdict(cfg).items()),
+    config = "# intermash adapt (the loop's settings; OUT/adapt.json)\n" + "".join(
+        f"{k}: {json.dumps(v)}\n" for k, v in dataclasses.asdict(cfg).items()
     )
-    write_manifest(
-        tmp,
-        {
-            "name": f"adapt-{plan.hand}",
-            "version": 1,
-            "created": datetime.date.today().isoformat(),
-            "code_version": code_version(),
-            "objects": allc.meta.get("objects"),
-            "protocol": cfg.protocol,
-            "recipe": f"intermash adapt {plan.hand} (sample, data refine, eval {cfg.protocol}: the accepted grasps)",
-            "hands": {
-                plan.hand: {
-                    "accepted": n_acc,
-                    "candidates": len(allc),
-                    "objects": len(set(allc.object_ids)),
-                    "objects_with_grasps": len(per_object),
-                    "success_before": summary["success_before"],
-                    "penetration_mm_mean": summary["penetration_mm_mean"],
-                    "diversity": diversity,
-                    "per_object": dict(sorted(per_object.items())),
-                    "config": f"configs/{plan.hand}.yaml",
-                    "files": {
-                        "grasps": f"{plan.hand}/grasps.grasps.safetensors",
-                        "candidates": f"{plan.hand}/candidates.grasps.safetensors",
-                        "summary": f"{plan.hand}/summary.json",
-                    },
-                }
-            },
-        },
+    entries = write_evaluated_dataset(
+        plan.out / "dataset",
+        f"adapt-{plan.hand}",
+        1,
+        {plan.hand: HandGrasps(GraspBatch.concatenate(cands), config, {"rounds": list(rounds)})},
+        cfg.protocol,
+        f"intermash adapt {plan.hand} (sample, data refine, eval {cfg.protocol}: the accepted grasps)",
     )
-    open_dataset(tmp)  # verify before replacing the previous one
-    replace_folder(out, tmp)
-    return summary
+    return {"hand": plan.hand, "protocol": cfg.protocol, **entries[plan.hand]}
 
 
 def _finetune(cfg: AdaptConfig, plan: _Plan, init: Path, r: int, hand_folders: list[tuple[Path, int]],

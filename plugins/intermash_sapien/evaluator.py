@@ -13,12 +13,11 @@ from multiprocessing.connection import wait
 import numpy as np
 
 from intermash_core.errors import ConfigError, EvaluationError
-from intermash_core.files import append_jsonl, atomic_write_json
+from intermash_core.files import append_jsonl
 from intermash_core.interfaces import EvalReport, Evaluator, require
 from intermash_core.types import GraspBatch, GraspResult, ObjectMesh
 
-from .metrics import summarize
-from .run_folder import evaluate_run, grasps_hash, run_identity
+from .run_folder import evaluate_run, finish_run, grasps_hash, run_identity
 from .spec import load_spec, spec_hash
 
 __all__ = ["SapienConfig", "SapienEvaluator", "inputs_hash"]
@@ -344,17 +343,7 @@ class SapienEvaluator(Evaluator):
                 torch.set_num_threads(threads)
         elif pending:
             self._run_workers(hand, grasps, objects, parts, pending, record)
-        results = [done[i] for i in wanted]
-        sub = grasps if indices is None else grasps.select(wanted)
-        local = (
-            [dataclasses.replace(r, index=k) for k, r in enumerate(results)]
-            if indices is not None
-            else results
-        )
-        summary = summarize(local, sub, self.spec["protocol"], self.spec_hash)
-        if out is not None and indices is None:
-            atomic_write_json(out / "summary.json", summary.to_json())
-        return EvalReport(results, summary)
+        return finish_run(done, wanted, grasps, indices, self.spec["protocol"], self.spec_hash, out)
 
     def _pool_for(self, hand, n_workers: int) -> _Pool:
         key = (hand.name, id(hand), hand.source_files())

@@ -17,13 +17,13 @@ import numpy as np
 import torch
 
 from intermash_core.errors import ConfigError
-from intermash_core.files import append_jsonl, atomic_write_json
+from intermash_core.files import append_jsonl
 from intermash_core.geometry.mesh_query import closest_points_on_triangles
 from intermash_core.interfaces import EvalReport, Evaluator
 from intermash_core.interfaces.embodiment import FINGER_NAMES, KEYPOINT_NAMES
 from intermash_core.types import GraspResult
 
-from .run_folder import evaluate_run, run_identity
+from .run_folder import evaluate_run, finish_run, run_identity
 
 __all__ = ["GeometricConfig", "GeometricEvaluator"]
 
@@ -180,7 +180,6 @@ class GeometricEvaluator(Evaluator):
         return evaluate_run(self, hand, grasps, objects, out_dir, progress, indices)
 
     def _evaluate(self, hand, grasps, objects, out, progress, indices, wanted, done) -> EvalReport:
-        from .metrics import summarize
 
         cfg = self.cfg
         thr = cfg.contact_threshold_mm / 1000
@@ -237,14 +236,4 @@ class GeometricEvaluator(Evaluator):
                     append_jsonl(results_path, [r.to_json()])
                 if progress is not None:
                     progress(total - len(pending) + b0 + k + 1, total)
-        results = [done[i] for i in wanted]
-        sub = grasps if indices is None else grasps.select(wanted)
-        local = (
-            [dataclasses.replace(r, index=k) for k, r in enumerate(results)]
-            if indices is not None
-            else results
-        )
-        summary = summarize(local, sub, "geometric", self.spec_hash)
-        if out is not None and indices is None:
-            atomic_write_json(out / "summary.json", summary.to_json())
-        return EvalReport(results, summary)
+        return finish_run(done, wanted, grasps, indices, "geometric", self.spec_hash, out)

@@ -23,6 +23,7 @@ from intermash_core.grasp_file import grasps_hash  # in core: the viewer compare
 from intermash_core.types import GraspBatch, GraspResult
 
 __all__ = [
+    "finish_run",
     "RUN_FILE",
     "check_joints",
     "evaluate_run",
@@ -203,3 +204,29 @@ def evaluate_run(evaluator, hand, grasps: GraspBatch, objects, out_dir, progress
         write_run(out, ident)
         done = load_results(out / "results.jsonl", n)
         return evaluator._evaluate(hand, grasps, objects, out, progress, indices, wanted, done)
+
+
+def finish_run(
+    done: dict, wanted: list[int], grasps: GraspBatch, indices, protocol: str, spec_hash: str, out
+):
+    """The end every evaluator shares: the results of ``wanted`` (from ``done``: index -> result), their summary
+    under ``protocol``, and ``out/summary.json`` when the whole batch was evaluated into a folder.
+
+    With ``indices``, the results are renumbered 0..len(wanted)-1 for the summary (the report keeps the
+    batch's indices). Returns the :class:`EvalReport`.
+    """
+    import dataclasses
+
+    from intermash_core.interfaces import EvalReport
+
+    from .metrics import summarize
+
+    results = [done[i] for i in wanted]
+    sub = grasps if indices is None else grasps.select(wanted)
+    local = (
+        [dataclasses.replace(r, index=k) for k, r in enumerate(results)] if indices is not None else results
+    )
+    summary = summarize(local, sub, protocol, spec_hash)
+    if out is not None and indices is None:
+        atomic_write_json(out / "summary.json", summary.to_json())
+    return EvalReport(results, summary)

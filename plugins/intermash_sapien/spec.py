@@ -53,7 +53,9 @@ _VEC3_LIST = "vec3_list"
 
 
 @dataclasses.dataclass
-class DroPhysics:
+class _Physics:
+    """The physics constants every protocol names (PhysX's step, solver, contact and material settings)."""
+
     timestep: float = _f(0.0, 0.1, lo_open=True)  # s
     solver_position_iterations: int = _f(1, 255, kind=int)
     solver_velocity_iterations: int = _f(0, 255, kind=int)
@@ -62,33 +64,21 @@ class DroPhysics:
     friction: float = _f(0.0, 100.0)
     object_density: float = _f(0.0, 1e5, lo_open=True)  # kg/m^3
     hand_density: float = _f(0.0, 1e5, lo_open=True)
+
+
+@dataclasses.dataclass
+class DroPhysics(_Physics):
     gravity: list | None = _f(kind=_VEC3, optional=True)  # m/s^2, world frame
 
 
 @dataclasses.dataclass
-class DexGraspNetPhysics:
-    timestep: float = _f(0.0, 0.1, lo_open=True)
-    solver_position_iterations: int = _f(1, 255, kind=int)
-    solver_velocity_iterations: int = _f(0, 255, kind=int)
-    contact_offset: float = _f(0.0, 1.0, lo_open=True)
-    rest_offset: float = _f(0.0, 1.0)
+class DexGraspNetPhysics(_Physics):
     gravity_magnitude: float = _f(0.0, 1000.0)  # m/s^2, on the object only
-    friction: float = _f(0.0, 100.0)
-    object_density: float = _f(0.0, 1e5, lo_open=True)
-    hand_density: float = _f(0.0, 1e5, lo_open=True)
 
 
 @dataclasses.dataclass
-class DgaPhysics:
-    timestep: float = _f(0.0, 0.1, lo_open=True)
-    solver_position_iterations: int = _f(1, 255, kind=int)
-    solver_velocity_iterations: int = _f(0, 255, kind=int)
-    contact_offset: float = _f(0.0, 1.0, lo_open=True)
-    rest_offset: float = _f(0.0, 1.0)
+class DgaPhysics(_Physics):
     gravity: list = _f(kind=_VEC3)  # m/s^2, world frame (DGA: the object's gravity is disabled)
-    friction: float = _f(0.0, 100.0)
-    object_density: float = _f(0.0, 1e5, lo_open=True)
-    hand_density: float = _f(0.0, 1e5, lo_open=True)
     object_linear_damping: float = _f(0.0, 1e6)  # 1/s
     object_angular_damping: float = _f(0.0, 1e6)
 

@@ -94,6 +94,8 @@ def _cmd_synth(args) -> int:
 
 
 def _cmd_refine(args) -> int:
+    import shutil
+
     import numpy as np
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
@@ -106,6 +108,7 @@ def _cmd_refine(args) -> int:
     from .refine import RefineConfig, refine_grasps
 
     check_output_file(args.out, "--out", ".grasps.safetensors file")  # before any work
+    work = args.out.with_name(f".{args.out.name}.parts")  # finished batches: a rerun after a kill resumes
     cfg, _ = load_config(RefineConfig, args.config or [], list(args.overrides))
     cfg.validate()
     grasps = load_grasps(args.grasps)
@@ -114,8 +117,11 @@ def _cmd_refine(args) -> int:
         "refine", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console(), transient=True
     ) as prog:
         task = prog.add_task("refine", total=len(grasps))
-        out = refine_grasps(grasps, objects, cfg, progress=lambda d, n: prog.update(task, completed=d))
+        out = refine_grasps(
+            grasps, objects, cfg, progress=lambda d, n: prog.update(task, completed=d), work_dir=work
+        )
     save_grasps(args.out, out)
+    shutil.rmtree(work, ignore_errors=True)  # the result is saved: the finished batches are no longer needed
     e = out.extras.get("E")
     print(
         json.dumps(

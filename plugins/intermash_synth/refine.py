@@ -51,8 +51,15 @@ class RefineConfig:
                 raise ConfigError(f"data refine: {key} {why}, got {value!r}")
 
 
-def refine_grasps(grasps: GraspBatch, objects, cfg: RefineConfig | None = None, progress=None) -> GraspBatch:
+def refine_grasps(
+    grasps: GraspBatch, objects, cfg: RefineConfig | None = None, progress=None, work_dir=None
+) -> GraspBatch:
     """Refine every grasp of ``grasps`` on its object (``objects``: the object set the grasps refer to).
+
+    With ``work_dir``, each finished batch of objects is kept there (``batch_NNNN.npz``, written atomically,
+    beside ``request.json``: the grasps' hash and the options), and a rerun after an interruption refines only
+    the batches that are missing; a folder of another request is refused naming what differs. The caller
+    removes the folder once the result is saved.
 
     Returns
     -------
@@ -78,7 +85,9 @@ def refine_grasps(grasps: GraspBatch, objects, cfg: RefineConfig | None = None, 
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     try:
-        root, joints, energy = _refine_by_object(synth, grasps, objects, cfg, progress)
+        root, joints, energy = _refine_by_object(
+            synth, grasps, objects, cfg, progress, _work(work_dir, grasps, cfg)
+        )
     finally:
         torch.set_num_threads(prev)
     meta = dict(grasps.meta)
@@ -100,11 +109,68 @@ def refine_grasps(grasps: GraspBatch, objects, cfg: RefineConfig | None = None, 
     )
 
 
+def _work(work_dir, grasps: GraspBatch, cfg: RefineConfig):
+    """The resume folder ``work_dir`` (created, with ``request.json``), or ``None``; a folder made for other
+    grasps or options is a :class:`UsageError` naming the differing keys."""
+    import json
+    from pathlib import Path
+
+    from intermash_core.errors import UsageError
+    from intermash_core.files import atomic_write_json
+    from intermash_core.grasp_file import grasps_hash
+
+    if work_dir is None:
+        return None
+    work = Path(work_dir)
+    opts = dataclasses.asdict(cfg)
+    for k in ("threads", "device"):  # how, not what: a resume may use other threads or another device
+        opts.pop(k)
+    opts = json.loads(json.dumps(opts))  # as it reads back (tuples become lists)
+    request = {"grasps_hash": grasps_hash(grasps), "options": opts}
+    f = work / "request.json"
+    if f.is_file():
+        try:
+            old = json.loads(f.read_text())
+        except json.JSONDecodeError:
+            old = {}
+        if old != request:
+            before = old.get("options", {})
+            keys = sorted(k for k in {*before, *opts} if before.get(k) != opts.get(k))
+            keys += ["the grasps"] if old.get("grasps_hash") != request["grasps_hash"] else []
+            raise UsageError(
+                f"{work}: holds an interrupted refinement of other grasps or options (differs in {keys}); "
+                f"rerun with those, or delete the folder to start over"
+            )
+    else:
+        work.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(f, request)
+    return work
+
+
+def _save_batch(path, idx, root, joints, energy) -> None:
+    """One finished batch, written atomically (a temporary file renamed into place)."""
+    import os
+
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, idx=idx, root=root, joints=joints, **{f"E:{k}": v for k, v in energy.items()})
+    os.replace(tmp, path)
+
+
+def _load_batch(path):
+    """``(idx, root, joints, energy)`` of a batch saved by :func:`_save_batch`, or ``None`` if unreadable."""
+    try:
+        with np.load(path) as z:
+            return z["idx"], z["root"], z["joints"], {k[2:]: z[k] for k in z.files if k.startswith("E:")}
+    except (OSError, ValueError, KeyError):  # a damaged batch is refined again
+        return None
+
+
 def _refine_by_object(
-    synth: GraspSynthesizer, grasps: GraspBatch, objects, cfg: RefineConfig, progress
+    synth: GraspSynthesizer, grasps: GraspBatch, objects, cfg: RefineConfig, progress, work=None
 ) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
     """Refine the grasps in batches of ``cfg.batch_objects`` objects with the same number of grasps each
-    (objects in order of first appearance; each object's generator is seeded by that position).
+    (objects in order of first appearance; each object's generator is seeded by that position). With
+    ``work`` (a folder), finished batches are kept there and reused.
 
     Returns
     -------
@@ -127,10 +193,22 @@ def _refine_by_object(
     joints = np.array(grasps.joints, dtype=np.float64)  # (N, J)
     energy: dict[str, np.ndarray] = {}
     done = 0
+    batch = 0
     for M, objs in by_size.items():
         for a in range(0, len(objs), cfg.batch_objects):
             chunk = objs[a : a + cfg.batch_objects]
             idx = np.concatenate([rows[o] for o in chunk])  # (K M,) object-major
+            path = None if work is None else work / f"batch_{batch:04d}.npz"
+            batch += 1
+            kept = _load_batch(path) if path is not None and path.is_file() else None
+            if kept is not None and np.array_equal(kept[0], idx):
+                _, root[idx], joints[idx], e = kept
+                for k, v in e.items():
+                    energy.setdefault(k, np.full(len(grasps), np.nan))[idx] = v
+                done += len(idx)
+                if progress is not None:
+                    progress(done, len(grasps))
+                continue
             grids = [
                 build_sdf_grid(objects[o].vertices, objects[o].faces, resolution=cfg.synthesis.sdf_resolution)
                 for o in chunk
@@ -146,6 +224,8 @@ def _refine_by_object(
             root[idx], joints[idx] = res.root_pose, res.joints
             for k, v in res.energy.items():
                 energy.setdefault(k, np.full(len(grasps), np.nan))[idx] = v
+            if path is not None:
+                _save_batch(path, idx, res.root_pose, res.joints, res.energy)
             done += len(idx)
             if progress is not None:
                 progress(done, len(grasps))

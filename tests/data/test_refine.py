@@ -86,3 +86,34 @@ def test_refine_cli_writes_the_file_and_checks_its_options(pushed_in, tmp_path, 
     code = main(["data", "refine", str(f), "iterations=-1", "--out", str(tmp_path / "x.grasps.safetensors")])
     assert code in (1, 2) and "iterations must be >= 0, got -1" in capsys.readouterr().err
     assert not (tmp_path / "x.grasps.safetensors").exists()
+
+
+def test_refine_reuses_the_batches_of_its_work_folder_and_refuses_another_request(pushed_in, tmp_path):
+    """A work folder's finished batches are taken as they are (a batch changed on disk shows up in the result,
+    so it was not refined again), and a folder of other options is refused naming the option."""
+    from intermash_core.errors import UsageError
+    from intermash_core.interfaces import resolve_object_set
+    from intermash_synth.refine import RefineConfig, refine_grasps
+    from intermash_synth.synthesis import SynthesisConfig
+
+    objects = resolve_object_set(None, pushed_in.meta)
+
+    def cfg(**kw):
+        return RefineConfig(synthesis=SynthesisConfig(hand_points=512), batch_objects=1, **kw)
+
+    work = tmp_path / "work"
+    a = refine_grasps(pushed_in, objects, cfg(iterations=10), work_dir=work)
+    batches = sorted(work.glob("batch_*.npz"))
+    assert len(batches) == 3  # one per object
+    with np.load(batches[1]) as z:
+        kept = {k: z[k] for k in z.files}
+    kept["root"] = kept["root"].copy()
+    kept["root"][:, 0, 3] += 0.5  # a planted change: visible only if the batch is reused
+    np.savez(batches[1], **kept)
+    b = refine_grasps(pushed_in, objects, cfg(iterations=10), work_dir=work)
+    moved = kept["idx"]
+    np.testing.assert_allclose(b.root_pose[moved, 0, 3], a.root_pose[moved, 0, 3] + 0.5, atol=1e-12)
+    others = np.setdiff1d(np.arange(len(a)), moved)
+    np.testing.assert_array_equal(b.root_pose[others], a.root_pose[others])
+    with pytest.raises(UsageError, match=r"\['iterations'\]"):
+        refine_grasps(pushed_in, objects, cfg(iterations=11), work_dir=work)

@@ -352,6 +352,51 @@ def test_train_killed_mid_run_resumes_to_the_same_step_count_with_finite_weights
     assert len(metrics) > 1
 
 
+# --------------------------------------------------------------------------------------------------- refine
+
+
+@pytest.fixture(scope="module")
+def refine_case(tmp_path_factory):
+    """Shipped barrett grasps (6 objects x 2), refined one object per batch; an uninterrupted run."""
+    src = DATASET / "barrett" / "grasps.grasps.safetensors"
+    if not src.is_file():
+        pytest.skip(f"the shipped dataset is missing at {src}")
+    g = load_grasps(src)
+    objs = sorted(set(g.object_ids))[:6]
+    idx = np.concatenate([np.flatnonzero(np.asarray(g.object_ids) == o)[:2] for o in objs])
+    d = tmp_path_factory.mktemp("refine")
+    f = save_grasps(d / "in.grasps.safetensors", g.select(idx))
+    cmd = [INTERMASH, "data", "refine", str(f), "iterations=60", "batch_objects=1", "synthesis.hand_points=512"]
+    ref = d / "reference.grasps.safetensors"
+    span, _ = _run(cmd + ["--out", str(ref)])
+    return cmd, span, load_grasps(ref)
+
+
+def test_refine_killed_mid_run_resumes_its_finished_batches(refine_case, tmp_path):
+    """SIGKILL once two of the six batches are kept, then Ctrl-C once more are: the batches stay beside the
+    output (``.NAME.parts``) and the rerun refines only the rest, to the grasps of the uninterrupted run."""
+    cmd, span, ref = refine_case
+    out = tmp_path / "r.grasps.safetensors"
+    parts = tmp_path / f".{out.name}.parts"
+
+    def kept():
+        return len(list(parts.glob("batch_*.npz")))
+
+    log = interrupt_repeatedly(
+        cmd + ["--out", str(out)], span, 2, seed=7, progress=kept, kill_when=lambda before, now: now >= before + 2
+    )
+    _check_interrupts(log)
+    assert log[0]["rc"] == -signal.SIGKILL and log[0]["after"] >= 2, log
+    assert not out.exists() and kept() >= 2, "the kept batches survive the kills; no partial output"
+    _run(cmd + ["--out", str(out)])
+    got = load_grasps(out)
+    assert got.object_ids == ref.object_ids
+    np.testing.assert_allclose(got.joints, ref.joints, atol=1e-9)
+    np.testing.assert_allclose(got.root_pose, ref.root_pose, atol=1e-9)
+    np.testing.assert_allclose(got.extras["E"], ref.extras["E"], atol=1e-9)
+    assert not parts.exists(), "the finished run removes its batches"
+
+
 # --------------------------------------------------------------------------------------------------- sample
 
 
