@@ -1,4 +1,4 @@
-"""``intermash data synth``, ``intermash data refine`` and ``intermash data pack``."""
+"""``intermash data synth``, ``intermash data refine``, ``intermash data rebuild`` and ``intermash data pack``."""
 
 from __future__ import annotations
 
@@ -39,6 +39,20 @@ def add_commands(subparsers) -> None:
         "overrides", nargs="*", help="key=value overrides (e.g. iterations=300 synthesis.step_size=0.002)"
     )
     p.set_defaults(func=_cmd_refine)
+
+    p = g.add_parser(
+        "rebuild",
+        help="a new dataset version from a dataset's accepted grasps: refined inside the joint limits, simulated "
+        "again (resumable)",
+    )
+    p.add_argument("source", type=Path, help="the dataset folder to rebuild (e.g. data/intermash-synth-v1)")
+    p.add_argument(
+        "--out", type=Path, required=True, help="the new dataset folder (written when all is done)"
+    )
+    p.add_argument("--work", type=Path, default=None, help="work folder (default: .OUT.work beside OUT)")
+    p.add_argument("--config", action="append", help="YAML config file(s) (RebuildConfig)")
+    p.add_argument("overrides", nargs="*", help="key=value overrides (e.g. iterations=200 hands=[allegro])")
+    p.set_defaults(func=_cmd_rebuild)
 
     p = g.add_parser(
         "pack", help="pack finished synthesis runs (one per hand) into a versioned dataset folder"
@@ -135,6 +149,40 @@ def _cmd_refine(args) -> int:
             indent=2,
         )
     )
+    return 0
+
+
+def _cmd_rebuild(args) -> int:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from intermash_core.cli import console
+    from intermash_core.config import load_config
+    from intermash_core.files import check_output_folder
+
+    from .rebuild import RebuildConfig, rebuild_dataset
+
+    check_output_folder(args.out, "--out")  # before any work
+    cfg, _ = load_config(RebuildConfig, args.config or [], list(args.overrides))
+    cfg.validate()
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=console(),
+    ) as prog:
+        tasks = {}
+
+        def progress(hand, stage, done, total):
+            key = (hand, stage)
+            if key not in tasks:
+                tasks[key] = prog.add_task(f"{hand}: {stage}", total=total)
+            prog.update(tasks[key], completed=done, total=total)
+
+        hands = rebuild_dataset(args.source, args.out, cfg, args.work, progress)
+    for h, e in hands.items():
+        print(f"{h}: {e['accepted']} of {e['candidates']} pass again ({e['success_before']:.1%})")
+    print(f"dataset: {args.out}")
     return 0
 
 

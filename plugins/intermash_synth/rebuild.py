@@ -1,0 +1,218 @@
+"""``intermash data rebuild``: a new version of a dataset from an old one's accepted grasps.
+
+Each hand's accepted grasps are refined with the synthesis energy (:func:`.refine.refine_grasps`: every step,
+the first included, is projected into the hand's joint limits) and simulated again under the filter's
+protocol; the grasps that pass are the new version's. This is how ``intermash-synth-v2`` was made from v1, whose
+grasps lay outside their hands' joint limits (issue 28): the simulator clamped those joints, so what it accepted
+was not the stored grasp.
+
+Work folder (``--work``, default ``.OUT.work`` beside ``OUT``)::
+
+    rebuild.json                        the request: source manifest hash and options (a rerun must match)
+    <hand>/refined.grasps.safetensors   the refined grasps (written atomically; kept batches in .parts)
+    <hand>/eval/                        the evaluation folder (resumes)
+
+A rerun skips what is finished; the dataset is written last (:func:`intermash_core.dataset.
+write_evaluated_dataset`), so ``OUT`` is either the previous folder or the finished new one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from intermash_core.errors import ConfigError, UsageError
+
+from .refine import RefineConfig, refine_grasps
+
+__all__ = ["RebuildConfig", "rebuild_dataset"]
+
+
+@dataclasses.dataclass
+class RebuildConfig:
+    """Options of ``intermash data rebuild`` (every field can be given as ``key=value``)."""
+
+    hands: list[str] = dataclasses.field(default_factory=list)  # the hands to rebuild (empty: all)
+    iterations: int = 200  # refinement steps from each accepted grasp (0: projection into the limits only)
+    seed: int = 0  # refinement draws and evaluation seed
+    protocol: str = ""  # the filter's protocol (empty: the source dataset's)
+    workers: int = 2  # simulation worker processes
+    name: str = ""  # the new dataset's name (empty: the source's, with its version suffix replaced)
+    version: int = 0  # the new dataset's version (0: the source's + 1)
+    refine: RefineConfig = dataclasses.field(default_factory=RefineConfig)  # energy and batching
+
+    def validate(self) -> None:
+        """Raise :class:`ConfigError` naming the first invalid field."""
+        for key, ok, why in [
+            ("iterations", self.iterations >= 0, "must be >= 0"),
+            ("workers", self.workers >= 0, "must be >= 0 (0: in this process)"),
+            ("version", self.version >= 0, "must be >= 0 (0: the source's + 1)"),
+        ]:
+            if not ok:
+                raise ConfigError(f"data rebuild: {key} {why}, got {getattr(self, key)!r}")
+        self.refine.validate()
+
+
+def _new_name(src: dict, version: int) -> str:
+    """``intermash-synth-v1`` -> ``intermash-synth-v2``: the source's name with its ``-vN`` suffix replaced."""
+    import re
+
+    base = re.sub(r"-v\d+$", "", str(src["name"]))
+    return f"{base}-v{version}"
+
+
+def _request(src_manifest: Path, cfg: RebuildConfig, protocol: str) -> dict:
+    from intermash_core.files import sha256_file
+
+    opts = dataclasses.asdict(cfg)
+    for k in ("hands", "workers", "name", "version"):  # what to write and how fast, not what the grasps are
+        opts.pop(k)
+    opts["protocol"] = protocol
+    opts["refine"].pop("threads")
+    opts["refine"].pop("device")
+    return json.loads(json.dumps({"source_manifest_sha256": sha256_file(src_manifest), "options": opts}))
+
+
+def _check_work(work: Path, request: dict) -> None:
+    """Refuse a work folder of another request (naming the differing keys); record the request in a new one."""
+    from intermash_core.files import atomic_write_json
+
+    f = work / "rebuild.json"
+    if f.is_file():
+        try:
+            old = json.loads(f.read_text())
+        except json.JSONDecodeError:
+            old = {}
+        if old != request:
+            a, b = old.get("options", {}), request["options"]
+            keys = sorted(k for k in {*a, *b} if a.get(k) != b.get(k))
+            if old.get("source_manifest_sha256") != request["source_manifest_sha256"]:
+                keys.append("the source dataset")
+            raise UsageError(
+                f"{work}: a work folder of another rebuild (differs in {keys}); rerun with those options, "
+                f"give another --work, or delete it to start over"
+            )
+    else:
+        work.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(f, request)
+
+
+def _refined(ds, hand: str, cfg: RebuildConfig, work: Path, progress):
+    """The hand's accepted grasps refined (``work/<hand>/refined.grasps.safetensors``, made once)."""
+    import shutil
+
+    from intermash_core import load_grasps, save_grasps
+    from intermash_core.interfaces import resolve_object_set
+
+    f = work / hand / "refined.grasps.safetensors"
+    n = len(ds.load(hand))
+    if f.is_file():
+        g = load_grasps(f)
+        made = g.meta.get("refine", {})
+        if len(g) != n or made.get("iterations") != cfg.iterations or made.get("seed") != cfg.seed:
+            raise UsageError(
+                f"{f}: {len(g)} grasps refined with iterations={made.get('iterations')} seed={made.get('seed')}, "
+                f"not the {n} of {ds.root}/{hand} with iterations={cfg.iterations} seed={cfg.seed}; "
+                f"delete it or give another --work"
+            )
+        g.extras.setdefault("source_index", np.arange(n, dtype=np.int64))  # refinement keeps the order
+        return g
+    src = ds.load(hand)
+    rcfg = dataclasses.replace(cfg.refine, iterations=cfg.iterations, seed=cfg.seed)
+    parts = work / hand / ".refine.parts"
+    out = refine_grasps(
+        src,
+        resolve_object_set(None, src.meta),
+        rcfg,
+        progress=None if progress is None else (lambda d, n: progress(hand, "refine", d, n)),
+        work_dir=parts,
+    )
+    out.extras["source_index"] = np.arange(len(src), dtype=np.int64)  # the row of the source's accepted file
+    save_grasps(f, out)
+    shutil.rmtree(parts, ignore_errors=True)
+    return out
+
+
+def _evaluated(grasps, hand: str, protocol: str, cfg: RebuildConfig, work: Path, progress):
+    """``grasps`` with their verdict as extras ``success`` and ``penetration_mm`` (``work/<hand>/eval``)."""
+    from intermash_core import create
+    from intermash_core.interfaces import resolve_object_set
+
+    ev = create("evaluators", "sapien", {"protocol": protocol, "workers": cfg.workers, "seed": cfg.seed})
+    try:
+        rep = ev.evaluate(
+            create("hands", hand, {"dtype": "float64"}),
+            grasps,
+            resolve_object_set(None, grasps.meta),
+            out_dir=work / hand / "eval",
+            progress=None if progress is None else (lambda d, n: progress(hand, "simulate", d, n)),
+        )
+    finally:
+        ev.close()
+    grasps.extras["success"] = np.array([bool(r.success) for r in rep.results], dtype=np.uint8)
+    grasps.extras["penetration_mm"] = np.array([float(r.penetration_mm) for r in rep.results])
+    return grasps
+
+
+def rebuild_dataset(source, out, cfg: RebuildConfig | None = None, work=None, progress=None) -> dict:
+    """Rebuild the dataset ``source`` (a folder) into ``out``: per hand, refine its accepted grasps, simulate them
+    again and keep those that pass.
+
+    ``progress(hand, stage, done, total)`` is called as the work advances. Returns the new manifest's ``hands``
+    entry (per hand: ``accepted``, ``candidates``, ...).
+    """
+    from intermash_core.dataset import HandGrasps, open_dataset, write_evaluated_dataset
+
+    cfg = cfg or RebuildConfig()
+    cfg.validate()
+    ds = open_dataset(source)
+    out = Path(out)
+    if out.resolve() == ds.root.resolve():
+        raise UsageError(f"data rebuild: --out {out} is the source dataset; give a new folder")
+    hands = list(cfg.hands) or list(ds.hands)
+    unknown = sorted(set(hands) - set(ds.hands))
+    if unknown:
+        raise ConfigError(f"data rebuild: hands {unknown} are not in {ds.root} (it has {ds.hands})")
+    protocol = cfg.protocol or str(ds.manifest.get("protocol") or "dro")
+    work = Path(work) if work is not None else out.with_name(f".{out.name}.work")
+    _check_work(work, _request(ds.root / "manifest.json", cfg, protocol))
+    version = cfg.version or int(ds.manifest.get("version", 1)) + 1
+    parts = {}
+    for hand in hands:
+        g = _evaluated(_refined(ds, hand, cfg, work, progress), hand, protocol, cfg, work, progress)
+        src_cfg = (ds.root / "configs" / f"{hand}.yaml").read_text() if (ds.root / "configs").is_dir() else ""
+        config = (
+            f"# data rebuild of {ds.manifest['name']} v{ds.manifest.get('version')}: its accepted grasps, refined "
+            f"and simulated again\n"
+            + "".join(
+                f"{k}: {json.dumps(v)}\n"
+                for k, v in dataclasses.asdict(cfg).items()
+                if k not in ("hands", "name", "version", "workers")
+            )
+            + f"# the source's config (configs/{hand}.yaml there):\n"
+            + "".join(f"#   {line}\n" for line in src_cfg.splitlines())
+        )
+        summary = {"source_accepted": len(g), "iterations": cfg.iterations}
+        parts[hand] = HandGrasps(g, config, summary)
+    name = cfg.name or _new_name(ds.manifest, version)
+    return write_evaluated_dataset(
+        out,
+        name,
+        version,
+        parts,
+        protocol,
+        f"intermash data rebuild {ds.manifest['name']} iterations={cfg.iterations} seed={cfg.seed} "
+        f"(the source's accepted grasps, refined inside the joint limits, then simulated again under {protocol})",
+        extra={
+            "source": {
+                "name": ds.manifest["name"],
+                "version": ds.manifest.get("version"),
+                "manifest_sha256": _request(ds.root / "manifest.json", cfg, protocol)[
+                    "source_manifest_sha256"
+                ],
+            }
+        },
+    )
