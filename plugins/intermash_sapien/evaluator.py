@@ -103,6 +103,7 @@ def _worker_main(conn, spec, seed):
             if msg[0] == "object":
                 ev.add_object(*msg[1:])
             elif msg[0] == "grasp":
+                conn.send(("started", msg[1]))  # the parent now knows a crash from here on is this grasp's
                 conn.send(("result", ev.run(*msg[1:])))
     except (EOFError, BrokenPipeError, ConnectionResetError):
         return  # the parent is gone (killed, SIGTERM): nothing to report to, and no traceback to print
@@ -156,7 +157,8 @@ class _Worker:
         start_with_sigint_blocked(self.proc)
         child.close()
         self.objects: set[str] = set()
-        self.inflight: int | None = None
+        self.inflight: int | None = None  # the grasp sent to it and not yet answered
+        self.started = False  # whether it said it started running ``inflight``
         self._hand = hand
         if wait:
             self.wait_ready()
@@ -354,77 +356,94 @@ class SapienEvaluator(Evaluator):
 
     def _run_workers(self, hand, grasps, objects, parts, pending, record):
         pool = self._pool_for(hand, max(1, self.cfg.workers))
-        workers = pool.workers[: max(1, min(len(pool.workers), len(pending)))]
-        queue = list(pending)
         try:
-
-            def dispatch(w: _Worker, retried: bool = False):
-                if not queue:
-                    return
-                i = queue.pop(0)
-                oid = grasps.object_ids[i]
-                key = (oid, _mesh_key(objects[oid]))
-                try:
-                    if key not in w.objects:
-                        w.conn.send(("object", oid, parts[oid], objects[oid].vertices, objects[oid].faces))
-                        w.objects.add(key)
-                    w.conn.send(
-                        (
-                            "grasp",
-                            i,
-                            grasps.joints[i],
-                            grasps.root_pose[i],
-                            oid,
-                            float(grasps.object_scales[i]),
-                        )
-                    )
-                except (BrokenPipeError, ConnectionResetError, OSError):
-                    # the worker died between grasps (nothing of this grasp ran): a fresh worker takes it, once
-                    queue.insert(0, i)
-                    w.proc.join(timeout=5)
-                    if retried:
-                        raise EvaluationError(
-                            f"evaluation workers die before they take a grasp (exit code {w.proc.exitcode}); "
-                            "rerun with workers=0 to see the error in this process"
-                        ) from None
-                    k = workers.index(w)
-                    workers[k] = pool.replace(w)
-                    dispatch(workers[k], retried=True)
-                    return
-                w.inflight = i
-
-            for w in workers:
-                dispatch(w)
-            while any(w.inflight is not None for w in workers):
-                ready = wait([w.conn for w in workers if w.inflight is not None])
-                for conn in ready:
-                    w = next(x for x in workers if x.conn is conn)
-                    try:
-                        msg = conn.recv()
-                    except (EOFError, ConnectionResetError, OSError):
-                        w.proc.join(timeout=5)
-                        idx = w.inflight
-                        record(
-                            GraspResult(
-                                idx,
-                                None,
-                                error=f"worker process died (exit code {w.proc.exitcode}) "
-                                f"while evaluating this grasp",
-                            ).to_json()
-                        )
-                        k = workers.index(w)
-                        workers[k] = pool.replace(w)
-                        dispatch(workers[k])
-                        continue
-                    w.inflight = None
-                    record(msg[1])
-                    dispatch(w)
+            _Dispatch(pool, grasps, objects, parts, list(pending), record).run()
         except BaseException:
             # workers may hold unanswered requests: never reuse them (an interrupt stops them at once)
             if self._pool is not None:
                 self._pool.kill()
             self.close()
             raise
+
+
+class _Dispatch:
+    """Hands a pool's workers one grasp at a time and records their results.
+
+    A worker says ``started`` before it runs a grasp, so a dead worker (seen as a broken pipe or an end of
+    file, at once) is told apart: one that died before it started the grasp (between grasps, or while it took
+    in the grasp's object) is replaced and the grasp goes to the fresh worker, once per grasp; one that died
+    while running it costs that grasp, which is recorded with the error (the crash was the grasp's own).
+    """
+
+    def __init__(self, pool: _Pool, grasps, objects, parts, queue: list[int], record):
+        self.pool, self.grasps, self.objects, self.parts = pool, grasps, objects, parts
+        self.queue, self.record = queue, record
+        self.workers = pool.workers[: max(1, min(len(pool.workers), len(queue)))]
+        self.retried: set[int] = set()
+
+    def run(self) -> None:
+        for w in self.workers:
+            self._send(w)
+        while any(w.inflight is not None for w in self.workers):
+            for conn in wait([w.conn for w in self.workers if w.inflight is not None]):
+                w = next(x for x in self.workers if x.conn is conn)
+                try:
+                    msg = conn.recv()
+                except (EOFError, ConnectionResetError, OSError):
+                    self._died(w)
+                    continue
+                if msg[0] == "started":
+                    w.started = True
+                    continue
+                w.inflight = None
+                self.record(msg[1])
+                self._send(w)
+
+    def _send(self, w: _Worker) -> None:
+        """Give ``w`` the next grasp of the queue (and its object, the first time it needs it)."""
+        if not self.queue:
+            return
+        i = self.queue.pop(0)
+        g, oid = self.grasps, self.grasps.object_ids[i]
+        key = (oid, _mesh_key(self.objects[oid]))
+        try:
+            if key not in w.objects:
+                o = self.objects[oid]
+                w.conn.send(("object", oid, self.parts[oid], o.vertices, o.faces))
+                w.objects.add(key)
+            w.conn.send(("grasp", i, g.joints[i], g.root_pose[i], oid, float(g.object_scales[i])))
+        except (BrokenPipeError, ConnectionResetError, OSError):
+            self._retry(w, i)  # the worker died between grasps: nothing of this grasp ran
+            return
+        w.inflight, w.started = i, False
+
+    def _retry(self, w: _Worker, i: int) -> None:
+        """Grasp ``i`` was not started by the dead worker ``w``: a fresh worker takes it (once per grasp)."""
+        w.proc.join(timeout=5)
+        if i in self.retried:
+            raise EvaluationError(
+                f"evaluation workers die before they take a grasp (exit code {w.proc.exitcode}); "
+                "rerun with workers=0 to see the error in this process"
+            )
+        self.retried.add(i)
+        self.queue.insert(0, i)
+        self._send(self._replace(w))
+
+    def _died(self, w: _Worker) -> None:
+        i, started = w.inflight, w.started
+        w.inflight = None
+        if not started:
+            self._retry(w, i)
+            return
+        w.proc.join(timeout=5)
+        err = f"worker process died (exit code {w.proc.exitcode}) while evaluating this grasp"
+        self.record(GraspResult(i, None, error=err).to_json())
+        self._send(self._replace(w))
+
+    def _replace(self, w: _Worker) -> _Worker:
+        k = self.workers.index(w)
+        self.workers[k] = self.pool.replace(w)
+        return self.workers[k]
 
 
 def _mesh_key(obj) -> str:

@@ -92,6 +92,53 @@ def test_a_crashing_worker_loses_only_that_grasp(dgn_subset, monkeypatch, tmp_pa
     assert all(r.success is not None for r in rep.results if r.index != 2)
 
 
+_WORKER_DYING_BEFORE_A_GRASP = """
+import os
+
+if os.environ.get("TEST_EVAL_DIE_ON_OBJECT"):  # a spawned evaluator worker: die as it takes in an object
+    from intermash_sapien import evaluator as _ev
+
+    _add = _ev._Evaluation.add_object
+
+    def _dying_add(self, *args, **kwargs):
+        marker = os.environ["TEST_EVAL_DIE_ON_OBJECT"]
+        if marker == "always" or not os.path.exists(marker):
+            if marker != "always":
+                open(marker, "w").close()  # only the first worker dies
+            os._exit(4)
+        return _add(self, *args, **kwargs)
+
+    _ev._Evaluation.add_object = _dying_add
+"""
+
+
+def test_a_worker_dying_between_grasps_costs_no_grasp_and_one_that_always_dies_is_an_error(
+    dgn_subset, monkeypatch, tmp_path
+):
+    """A worker that dies before it starts a grasp (here: as it takes in the grasp's object) is replaced and the
+    grasp evaluated by the fresh worker, so every grasp gets a result; workers that die every time are an
+    ``EvaluationError`` naming workers=0, not a hang. Injected by a ``sitecustomize`` on the workers' path."""
+    import os
+
+    from intermash_core.errors import EvaluationError
+
+    hand, grasps, objects = dgn_subset
+    sub = grasps.select(np.arange(0, 6))
+    (tmp_path / "sitecustomize.py").write_text(_WORKER_DYING_BEFORE_A_GRASP)
+    monkeypatch.setenv(
+        "PYTHONPATH", os.pathsep.join(filter(None, [str(tmp_path), os.environ.get("PYTHONPATH")]))
+    )
+    monkeypatch.setenv("TEST_EVAL_DIE_ON_OBJECT", str(tmp_path / "died"))
+    ref = create("evaluators", "sapien", {"protocol": "dro", "workers": 0}).evaluate(hand, sub, objects)
+    rep = create("evaluators", "sapien", {"protocol": "dro", "workers": 2}).evaluate(hand, sub, objects)
+    assert (tmp_path / "died").exists(), "the planted death happened"
+    assert [r.error for r in rep.results] == [None] * 6 and rep.summary.errors == 0
+    assert [r.success for r in rep.results] == [r.success for r in ref.results]
+    monkeypatch.setenv("TEST_EVAL_DIE_ON_OBJECT", "always")
+    with pytest.raises(EvaluationError, match="die before they take a grasp.*workers=0"):
+        create("evaluators", "sapien", {"protocol": "dro", "workers": 2}).evaluate(hand, sub, objects)
+
+
 def test_spec_hash_changes_with_constants():
     from intermash_sapien.spec import load_spec, spec_hash
 

@@ -429,3 +429,58 @@ def test_sample_killed_then_rerun_equals_an_uninterrupted_run(sample_case, tmp_p
     assert got.object_ids == ref.object_ids
     np.testing.assert_allclose(got.joints, ref.joints, atol=1e-9)
     np.testing.assert_allclose(got.root_pose, ref.root_pose, atol=1e-9)
+
+
+# ---------------------------------------------------------------------------------------------------- adapt
+
+
+@pytest.mark.slow  # 2-4 minutes: a tiny adapt round killed twice mid-stage, then finished
+@pytest.mark.sapien
+def test_adapt_killed_mid_stage_resumes_at_that_stage(tmp_path):
+    """SIGKILL of `intermash adapt` once the refine stage has finished (so in the filter, or later), then Ctrl-C
+    in a later stage: the stages that finished are not redone (their outputs keep their bytes and times), the
+    rerun completes the round, and its model, dataset and report are whole."""
+    from intermash_core.dataset import open_dataset
+    from intermash_pipeline.quickstart import default_checkpoint
+
+    ck = default_checkpoint()
+    if not ck.is_file():
+        pytest.skip(f"the shipped checkpoint {ck} is not built")
+    out = tmp_path / "adapt"
+    tiny = ["candidates=3", "train_objects=3", "refine_iterations=10", "finetune_steps=2", "batch_size=8"]
+    tiny += ["test_samples=2", "test_objects=1", "workers=0", "replay=0", "rounds=1"]
+    cmd = [INTERMASH, "adapt", "allegro_left", *tiny, "--ckpt", str(ck), "--out", str(out)]
+    rd = out / "rounds" / "r00"
+
+    def finished():
+        f = rd / "times.json"
+        try:
+            return sorted(json.loads(f.read_text())) if f.is_file() else []
+        except json.JSONDecodeError:  # mid-replace: the next poll reads it
+            return []
+
+    log = interrupt_repeatedly(
+        cmd,
+        600,
+        2,
+        seed=11,
+        progress=finished,
+        # first kill: refine done; second: one more stage done since that attempt began
+        kill_when=lambda before, now: len(now) > len(before) and ("refine" in now),
+    )
+    _check_interrupts(log)
+    assert log[0]["rc"] == -signal.SIGKILL and "refine" in log[0]["after"], log
+    assert not (out / "model.ckpt").exists(), "no round finished, so no model is installed"
+    refined = rd / "refined.grasps.safetensors"
+    stamp, before = refined.stat().st_mtime_ns, json.loads((rd / "times.json").read_text())
+    _run(cmd)
+    after = json.loads((rd / "times.json").read_text())
+    assert refined.stat().st_mtime_ns == stamp, "the finished refine stage was not redone"
+    assert {k: after[k] for k in before} == before, "the finished stages keep their times"
+    assert set(after) >= {"sample", "refine", "filter", "accept", "tokens", "measure"}
+    rep = json.loads((out / "report.json").read_text())
+    assert [r["round"] for r in rep["rounds"]] == [0]
+    assert open_dataset(out / "dataset").manifest["hands"]["allegro_left"]["candidates"] == 9
+    import torch
+
+    assert "allegro_left" in torch.load(out / "model.ckpt", map_location="cpu", weights_only=True)["hands"]
