@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -142,3 +143,35 @@ def test_data_pack_cli_packs_with_a_version(packed, tmp_path):
     )
     ds = open_dataset(out)
     assert ds.manifest["version"] == 2 and ds.hands == ["allegro", "barrett"]
+
+
+def _committed_datasets() -> list[Path]:
+    root = Path(__file__).resolve().parents[2] / "data"
+    return sorted(p.parent for p in [*root.glob("*/manifest.json"), *root.glob("*/*/manifest.json")])
+
+
+@pytest.mark.parametrize("folder", _committed_datasets(), ids=lambda p: p.name)
+def test_every_committed_dataset_after_v1_is_within_its_hands_limits(folder):
+    """Every dataset under data/ (intermash-synth-v2, the adapt datasets) verifies, and, v1 apart, every grasp of
+    a registered hand lies within that hand's limits (the limits read from the hand, the check done here)."""
+    from intermash_core import create
+    from intermash_core.dataset import open_dataset
+    from intermash_core.registry import get_registry
+
+    ds = open_dataset(folder)  # checksums
+    if ds.manifest["name"] == "intermash-synth-v1":
+        pytest.skip("v1's violations are pinned by test_the_shipped_dataset_joints_are_within_the_hands_limits")
+    known = set(get_registry().names("hands"))
+    checked = 0
+    for hand in ds.hands:
+        if hand not in known:  # a user's hand of this machine (data/adapt): not registered here
+            continue
+        h = create("hands", hand, {"dtype": "float64"})
+        g = ds.load(hand)
+        col = [list(h.joint_names).index(n) for n in g.joint_names]
+        lo, hi = h.lower.numpy()[col], h.upper.numpy()[col]
+        over = np.maximum(lo - g.joints, g.joints - hi).max() if len(g) else 0.0
+        assert over <= 1e-6, f"{folder}/{hand}: a joint lies {over:.4f} rad outside its limit"
+        checked += 1
+    if not checked:
+        pytest.skip(f"{folder}: none of its hands {ds.hands} is registered here")

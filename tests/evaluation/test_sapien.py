@@ -112,29 +112,38 @@ if os.environ.get("TEST_EVAL_DIE_ON_OBJECT"):  # a spawned evaluator worker: die
 """
 
 
-def test_a_worker_dying_between_grasps_costs_no_grasp_and_one_that_always_dies_is_an_error(
-    dgn_subset, monkeypatch, tmp_path
-):
-    """A worker that dies before it starts a grasp (here: as it takes in the grasp's object) is replaced and the
-    grasp evaluated by the fresh worker, so every grasp gets a result; workers that die every time are an
-    ``EvaluationError`` naming workers=0, not a hang. Injected by a ``sitecustomize`` on the workers' path."""
+def _dying_workers(monkeypatch, tmp_path, marker: str):
     import os
 
-    from intermash_core.errors import EvaluationError
-
-    hand, grasps, objects = dgn_subset
-    sub = grasps.select(np.arange(0, 6))
     (tmp_path / "sitecustomize.py").write_text(_WORKER_DYING_BEFORE_A_GRASP)
     monkeypatch.setenv(
         "PYTHONPATH", os.pathsep.join(filter(None, [str(tmp_path), os.environ.get("PYTHONPATH")]))
     )
-    monkeypatch.setenv("TEST_EVAL_DIE_ON_OBJECT", str(tmp_path / "died"))
+    monkeypatch.setenv("TEST_EVAL_DIE_ON_OBJECT", marker)
+
+
+def test_a_worker_dying_between_grasps_costs_no_grasp(dgn_subset, monkeypatch, tmp_path):
+    """A worker that dies before it starts a grasp (here: as it takes in the grasp's object) is replaced and the
+    grasp evaluated by the fresh worker, so every grasp gets a result, the one an in-process run gives.
+    Injected by a ``sitecustomize`` on the workers' path (the first worker to take in an object dies)."""
+    hand, grasps, objects = dgn_subset
+    sub = grasps.select(np.arange(0, 6))
+    _dying_workers(monkeypatch, tmp_path, str(tmp_path / "died"))
     ref = create("evaluators", "sapien", {"protocol": "dro", "workers": 0}).evaluate(hand, sub, objects)
     rep = create("evaluators", "sapien", {"protocol": "dro", "workers": 2}).evaluate(hand, sub, objects)
     assert (tmp_path / "died").exists(), "the planted death happened"
     assert [r.error for r in rep.results] == [None] * 6 and rep.summary.errors == 0
     assert [r.success for r in rep.results] == [r.success for r in ref.results]
-    monkeypatch.setenv("TEST_EVAL_DIE_ON_OBJECT", "always")
+
+
+@pytest.mark.slow  # 20-30 s: three worker start-ups
+def test_workers_that_always_die_before_a_grasp_are_an_error_not_a_hang(dgn_subset, monkeypatch, tmp_path):
+    """Workers that die every time they take in an object: an ``EvaluationError`` naming workers=0."""
+    from intermash_core.errors import EvaluationError
+
+    hand, grasps, objects = dgn_subset
+    sub = grasps.select(np.arange(0, 4))
+    _dying_workers(monkeypatch, tmp_path, "always")
     with pytest.raises(EvaluationError, match="die before they take a grasp.*workers=0"):
         create("evaluators", "sapien", {"protocol": "dro", "workers": 2}).evaluate(hand, sub, objects)
 

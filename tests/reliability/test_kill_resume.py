@@ -372,6 +372,7 @@ def refine_case(tmp_path_factory):
     return cmd, span, load_grasps(ref)
 
 
+@pytest.mark.slow  # 20-40 s (the default suite has the library-level reuse test, tests/data/test_refine.py)
 def test_refine_killed_mid_run_resumes_its_finished_batches(refine_case, tmp_path):
     """SIGKILL once two of the six batches are kept, then Ctrl-C once more are: the batches stay beside the
     output (``.NAME.parts``) and the rerun refines only the rest, to the grasps of the uninterrupted run."""
