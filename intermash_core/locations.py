@@ -28,7 +28,11 @@ LOCATIONS: dict[str, tuple[str, str | None, str]] = {
         "data/checkpoints/intermash-dit-cpu/model.ckpt",
         "the shipped generator checkpoint",
     ),
-    "assets": ("INTERMASH_SHARED_ASSETS", None, "the reference assets (real robot hands, DexGraspNet samples)"),
+    "assets": (
+        "INTERMASH_SHARED_ASSETS",
+        None,
+        "the reference assets (real robot hands, DexGraspNet samples)",
+    ),
 }
 
 

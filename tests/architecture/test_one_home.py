@@ -11,10 +11,9 @@ from intermash_core import GraspBatch, create
 
 
 def test_the_dit_reads_layouts_with_the_core_parser_and_its_dim_check():
-    from intermash_dit.model import as_layout, template_groups
-
     from intermash_core.errors import DataFormatError
     from intermash_core.interfaces import TokenLayout
+    from intermash_dit.model import as_layout, template_groups
 
     lay = create("representations", "intermash").layout
     d = lay.to_json()
@@ -34,7 +33,9 @@ def test_closest_points_on_triangles_takes_numpy_and_torch():
     p = rng.normal(size=(300, 3)) * 1.5
     got = closest_points_on_triangles(p, tri)
     assert isinstance(got, np.ndarray)
-    torch.testing.assert_close(torch.as_tensor(got), closest_points_on_triangles(torch.as_tensor(p), torch.as_tensor(tri)))
+    torch.testing.assert_close(
+        torch.as_tensor(got), closest_points_on_triangles(torch.as_tensor(p), torch.as_tensor(tri))
+    )
     # brute force: a dense barycentric grid on each triangle (edges and corners included)
     k = 60
     u, v = np.meshgrid(np.linspace(0, 1, k + 1), np.linspace(0, 1, k + 1))
@@ -49,7 +50,6 @@ def test_closest_points_on_triangles_takes_numpy_and_torch():
 
 def test_the_geometric_evaluator_uses_the_core_closest_point():
     import intermash_sapien.geometric as geometric
-
     from intermash_core.geometry import mesh_query
 
     assert geometric.closest_points_on_triangles is mesh_query.closest_points_on_triangles
@@ -58,7 +58,9 @@ def test_the_geometric_evaluator_uses_the_core_closest_point():
 
 def _batch(object_ids):
     n = len(object_ids)
-    return GraspBatch("h", ("j",), list(object_ids), np.ones(n), np.tile(np.eye(4), (n, 1, 1)), np.zeros((n, 1)))
+    return GraspBatch(
+        "h", ("j",), list(object_ids), np.ones(n), np.tile(np.eye(4), (n, 1, 1)), np.zeros((n, 1))
+    )
 
 
 def test_spread_over_objects_takes_turns_in_id_order():
@@ -103,9 +105,7 @@ def test_one_ik_option_declaration():
     for argv in (["sample", "--help"], ["experiment", "--help"]):
         sub = parser
         for word in argv[:-1]:
-            sub = next(
-                a for a in sub._actions if a.__class__.__name__ == "_SubParsersAction"
-            ).choices[word]
+            sub = next(a for a in sub._actions if a.__class__.__name__ == "_SubParsersAction").choices[word]
         (act,) = [a for a in sub._actions if "--ik" in a.option_strings]
         assert act.default == [] and act.metavar == "KEY=VALUE" and act.__class__.__name__ == "_AppendAction"
         helps.append(act.help)
@@ -118,12 +118,11 @@ def allegro():
 
 
 def test_the_posed_hand_mesh_of_the_viewer_and_the_pictures_is_the_core_one(allegro):
-    from intermash_pipeline.render import posed_hand_mesh as picture_mesh
-    from intermash_viewer.hand_view import posed_hand_mesh as viewer_mesh
+    from scipy.spatial.transform import Rotation
 
     from intermash_core.geometry.hand_mesh import posed_hand_mesh
-
-    from scipy.spatial.transform import Rotation
+    from intermash_pipeline.render import posed_hand_mesh as picture_mesh
+    from intermash_viewer.hand_view import posed_hand_mesh as viewer_mesh
 
     q = allegro.random_q(1, generator=torch.Generator().manual_seed(0))[0].numpy()
     T = np.eye(4)
@@ -144,11 +143,10 @@ def test_the_posed_hand_mesh_of_the_viewer_and_the_pictures_is_the_core_one(alle
 
 
 def test_a_hand_without_link_meshes_has_no_posed_mesh(allegro):
-    from intermash_pipeline.render import posed_hand_mesh as picture_mesh
-
     from intermash_core.errors import UsageError
     from intermash_core.geometry.hand_mesh import posed_hand_mesh
     from intermash_core.testing.declared import declared_only_hand
+    from intermash_pipeline.render import posed_hand_mesh as picture_mesh
 
     bare = declared_only_hand(allegro)
     assert posed_hand_mesh(bare, allegro.template_q.numpy()) is None
@@ -160,10 +158,9 @@ def test_a_hand_without_link_meshes_has_no_posed_mesh(allegro):
 
 
 def test_anchor_colours_have_one_rule():
+    from intermash_core.interfaces.patches import anchor_colours
     from intermash_mash.cli import anchor_colours as patch_picture_colours
     from intermash_viewer.colours import anchor_colours as viewer_colours
-
-    from intermash_core.interfaces.patches import anchor_colours
 
     a = create("representations", "intermash").anchors.numpy()
     c = anchor_colours(a)
@@ -174,12 +171,12 @@ def test_anchor_colours_have_one_rule():
 
 
 def test_the_viewer_reads_token_headers_with_the_core_schema_reader(tmp_path, monkeypatch):
-    from intermash_viewer.sources import _token_meta
     from safetensors.torch import save
 
     from intermash_core import grasp_file
     from intermash_core.errors import DataFormatError, SchemaVersionError
     from intermash_core.token_file import TokenShard, save_tokens
+    from intermash_viewer.sources import _token_meta
 
     shard = TokenShard(
         torch.zeros(2, 3, 4), torch.zeros(2), None, None, np.ones(2), np.arange(2), "bps", {}, {}, "allegro",

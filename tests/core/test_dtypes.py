@@ -50,7 +50,9 @@ def _components(mano_model):
         ("representation 'vae'", lambda: create("representations", "vae", {"dtype": "float16"})),
         (
             "IK solver 'patch'",
-            lambda: PatchIK(create("hands", "allegro"), create("representations", "bps"), IKConfig(dtype="float16")),
+            lambda: PatchIK(
+                create("hands", "allegro"), create("representations", "bps"), IKConfig(dtype="float16")
+            ),
         ),
     ]
 

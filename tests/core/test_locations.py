@@ -28,9 +28,8 @@ def test_defaults_are_below_the_project_and_environment_values_win(monkeypatch, 
 
 
 def test_the_shipped_dataset_and_checkpoint_are_these_locations(monkeypatch, tmp_path):
-    from intermash_pipeline.quickstart import default_checkpoint
-
     from intermash_core.dataset import default_dataset
+    from intermash_pipeline.quickstart import default_checkpoint
 
     monkeypatch.setenv("INTERMASH_PROJECT_DIR", str(tmp_path))
     monkeypatch.delenv("INTERMASH_DATASET", raising=False)
@@ -41,7 +40,9 @@ def test_the_shipped_dataset_and_checkpoint_are_these_locations(monkeypatch, tmp
 
 def test_assets_have_no_default_and_the_error_names_the_variable(monkeypatch):
     monkeypatch.delenv("INTERMASH_SHARED_ASSETS", raising=False)
-    with pytest.raises(UsageError, match="the zero-shot experiment needs the reference assets.*INTERMASH_SHARED_ASSETS"):
+    with pytest.raises(
+        UsageError, match="the zero-shot experiment needs the reference assets.*INTERMASH_SHARED_ASSETS"
+    ):
         location("assets", "the zero-shot experiment")
     with pytest.raises(UsageError, match="unknown location 'nope'"):
         location("nope")
@@ -53,8 +54,10 @@ def test_no_library_path_leaves_its_package():
     for f in sorted([*REPO.glob("intermash_core/**/*.py"), *REPO.glob("plugins/intermash_*/**/*.py")]):
         if f.name == "locations.py" and f.parent.name == "intermash_core":
             continue
-        package = f.relative_to(REPO).parts[0] if f.parts[len(REPO.parts)] == "intermash_core" else "/".join(
-            f.relative_to(REPO).parts[:2]
+        package = (
+            f.relative_to(REPO).parts[0]
+            if f.parts[len(REPO.parts)] == "intermash_core"
+            else "/".join(f.relative_to(REPO).parts[:2])
         )
         for m in pat.finditer(f.read_text()):
             target = f.resolve().parents[int(m.group(1))]

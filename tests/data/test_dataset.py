@@ -160,7 +160,9 @@ def test_every_committed_dataset_after_v1_is_within_its_hands_limits(folder):
 
     ds = open_dataset(folder)  # checksums
     if ds.manifest["name"] == "intermash-synth-v1":
-        pytest.skip("v1's violations are pinned by test_the_shipped_dataset_joints_are_within_the_hands_limits")
+        pytest.skip(
+            "v1's violations are pinned by test_the_shipped_dataset_joints_are_within_the_hands_limits"
+        )
     known = set(get_registry().names("hands"))
     checked = 0
     for hand in ds.hands:

@@ -366,7 +366,15 @@ def refine_case(tmp_path_factory):
     idx = np.concatenate([np.flatnonzero(np.asarray(g.object_ids) == o)[:2] for o in objs])
     d = tmp_path_factory.mktemp("refine")
     f = save_grasps(d / "in.grasps.safetensors", g.select(idx))
-    cmd = [INTERMASH, "data", "refine", str(f), "iterations=60", "batch_objects=1", "synthesis.hand_points=512"]
+    cmd = [
+        INTERMASH,
+        "data",
+        "refine",
+        str(f),
+        "iterations=60",
+        "batch_objects=1",
+        "synthesis.hand_points=512",
+    ]
     ref = d / "reference.grasps.safetensors"
     span, _ = _run(cmd + ["--out", str(ref)])
     return cmd, span, load_grasps(ref)
@@ -384,7 +392,12 @@ def test_refine_killed_mid_run_resumes_its_finished_batches(refine_case, tmp_pat
         return len(list(parts.glob("batch_*.npz")))
 
     log = interrupt_repeatedly(
-        cmd + ["--out", str(out)], span, 2, seed=7, progress=kept, kill_when=lambda before, now: now >= before + 2
+        cmd + ["--out", str(out)],
+        span,
+        2,
+        seed=7,
+        progress=kept,
+        kill_when=lambda before, now: now >= before + 2,
     )
     _check_interrupts(log)
     assert log[0]["rc"] == -signal.SIGKILL and log[0]["after"] >= 2, log

@@ -285,5 +285,8 @@ def test_experiment_quickstart_vae_and_train_check_their_output_before_the_work(
         (["train", "tiny", f"data=[{tokens / 'tok_a'}]", f"out={f}", "holdout=0"], "out"),
     ):
         rc, msg = _cli(args, capsys)
-        assert rc == 2 and msg.startswith(f"intermash: error: {said} ") and "Traceback" not in msg, (args, msg)
+        assert rc == 2 and msg.startswith(f"intermash: error: {said} ") and "Traceback" not in msg, (
+            args,
+            msg,
+        )
         assert any(w in msg for w in ("is a file", "not a folder", "is a folder")), msg
