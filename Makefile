@@ -17,7 +17,7 @@ export INTERMASH_SHARED_ASSETS  ?= $(abspath $(CURDIR)/../shared/assets)
 export MESA_SHADER_CACHE_DIR    ?= $(CACHE)/mesa
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: install quickstart test test-all lint bench data clean
+.PHONY: install quickstart test test-all lint bench data data-v2 clean
 
 install: $(STAMP)
 
@@ -61,6 +61,13 @@ data: install
 	done
 	$(VENV)/bin/intermash data pack $(addprefix $(DATA_RUNS)/,$(DATA_HANDS)) --name $(DATASET) --out data/$(DATASET)
 	$(VENV)/bin/intermash data info data/$(DATASET)
+
+# Version 2 (data/intermash-synth-v2): v1's accepted grasps refined inside the joint limits and simulated again
+# (`intermash data rebuild`; resumable, its work folder in runs/data/). Time on 2 cores: docs/data.md.
+data-v2: install
+	$(VENV)/bin/intermash data rebuild data/$(DATASET) iterations=200 seed=0 --out data/intermash-synth-v2 \
+	  --work runs/data/intermash-synth-v2
+	$(VENV)/bin/intermash data info data/intermash-synth-v2
 
 bench: install
 	$(PY) bench/hands.py

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import subprocess
 import sys
 import time
@@ -40,32 +39,9 @@ from pathlib import Path
 import yaml
 from common import print_table, write_json
 
+from intermash_core.stats import detectable, two_proportion, wilson
+
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95 % Wilson score interval of a proportion k / n."""
-    if n == 0:
-        return (math.nan, math.nan)
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (c - h, c + h)
-
-
-def two_proportion(k1: int, n1: int, k2: int, n2: int) -> tuple[float, float]:
-    """(difference p1 - p2, z) of the pooled two-proportion test."""
-    p1, p2 = k1 / n1, k2 / n2
-    p = (k1 + k2) / (n1 + n2)
-    se = math.sqrt(max(p * (1 - p) * (1 / n1 + 1 / n2), 1e-12))
-    return p1 - p2, (p1 - p2) / se
-
-
-def detectable(p: float, n1: int, n2: int) -> float:
-    """The smallest difference a two-sided 5 % test detects with 80 % power around the rate ``p``."""
-    se = math.sqrt(max(p * (1 - p), 1e-6) * (1 / n1 + 1 / n2))
-    return (1.96 + 0.84) * se
 
 
 def _train(plan, arm, seed, out: Path, minutes: float, threads: int) -> Path:

@@ -32,7 +32,13 @@ def _cmd_experiment(args) -> int:
     tokens = Path(args.tokens) if args.tokens else None
     ik = key_values(args.ik, "--ik")
     rows = run_experiment(
-        args.name, args.preset, out, progress=lambda m: print(m, flush=True), tokens=tokens, ik=ik
+        args.name,
+        args.preset,
+        out,
+        progress=lambda m: print(m, flush=True),
+        tokens=tokens,
+        ik=ik,
+        seeds=args.seeds,
     )
     print((out / "table.md").read_text())
     print(f"table: {out / 'table.md'} ({len(rows)} rows), {out / 'table.json'}")
@@ -79,6 +85,12 @@ def add_commands(subparsers) -> None:
         "--tokens",
         default=None,
         help="a token folder shared by experiments (each hand encoded once; default OUT/tokens)",
+    )
+    p.add_argument(
+        "--seeds",
+        type=int,
+        default=1,
+        help="train and sample every arm with seeds 0..N-1 (a rerun with more seeds keeps the finished ones)",
     )
     add_ik_option(
         p,

@@ -264,12 +264,21 @@ def _extra_hands(out: Path) -> None:
     reset_plugin_manager()
 
 
+def _arm_dir(out: Path, arm: Arm, seed: int) -> Path:
+    """An arm's folder for one seed: ``OUT/arms/<arm>`` for seed 0 (the layout of one-seed runs), and
+    ``OUT/arms/<arm>/seed<k>`` for seed k."""
+    d = out / "arms" / _slug(arm.name)
+    return d if seed == 0 else d / f"seed{seed}"
+
+
 def _arm_steps(preset: Preset, factor: float, arm: Arm) -> int:
     return max(1, int(round(preset.steps * factor * arm.steps_factor))) if arm.steps_factor > 0 else 0
 
 
-def _train(arm: Arm, preset: Preset, steps: int, folders: list[Path], out: Path, init: Path | None) -> Path:
-    run = out / "arms" / _slug(arm.name) / "train"
+def _train(
+    arm: Arm, preset: Preset, steps: int, folders: list[Path], out: Path, init: Path | None, seed: int = 0
+) -> Path:
+    run = _arm_dir(out, arm, seed) / "train"
     ck = run / "model.ckpt"
     if ck.is_file() and (run / "done.json").is_file():
         return ck
@@ -283,6 +292,8 @@ def _train(arm: Arm, preset: Preset, steps: int, folders: list[Path], out: Path,
         f"sampling.steps={preset.sample_steps}",
         "progress=false",
     ]
+    if seed:
+        ov.append(f"seed={seed}")  # seed 0 is train's default: one-seed folders keep their identity
     if arm.ratios:
         ov.append(f"ratios=[{','.join(str(r) for r in arm.ratios)}]")
     if init is not None:
@@ -295,9 +306,9 @@ def _train(arm: Arm, preset: Preset, steps: int, folders: list[Path], out: Path,
 
 
 def _evaluate(
-    arm: Arm, hand: str, ck: Path, preset: Preset, out: Path, test_ids_arg: list[str], ik: dict
+    arm: Arm, hand: str, ck: Path, preset: Preset, out: Path, test_ids_arg: list[str], ik: dict, seed: int = 0
 ) -> dict:
-    res_dir = out / "arms" / _slug(arm.name) / "eval"
+    res_dir = _arm_dir(out, arm, seed) / "eval"
     grasps = res_dir / f"{hand}.grasps.safetensors"
     report = res_dir / f"{hand}.json"
     if report.is_file():
@@ -311,7 +322,8 @@ def _evaluate(
     argv = [
         "sample", "--ckpt", str(ck), "--hand", hand, "--num", str(preset.samples), "--out", str(grasps),
         "--eval", "dro", "--workers", str(preset.eval_workers), "--guidance", "on" if arm.guidance else "off",
-        "--steps", str(preset.sample_steps), *test_ids_arg, *(f"--ik={k}={v}" for k, v in ik.items()),
+        "--steps", str(preset.sample_steps), "--seed", str(seed), *test_ids_arg,
+        *(f"--ik={k}={v}" for k, v in ik.items()),
     ]  # fmt: skip
     t = time.perf_counter()
     printed = run_command(argv)
@@ -405,9 +417,9 @@ def check_experiment_folder(out: Path, ident: dict) -> None:
 DGA_COLUMNS = ("single-hand",)
 
 
-def _evaluate_dga(arm: Arm, hand: str, preset: Preset, out: Path) -> dict:
+def _evaluate_dga(arm: Arm, hand: str, preset: Preset, out: Path, seed: int = 0) -> dict:
     """``intermash eval --protocol dga`` on the arm's samples of ``hand`` (resumes; returns its summary)."""
-    res_dir = out / "arms" / _slug(arm.name) / "eval"
+    res_dir = _arm_dir(out, arm, seed) / "eval"
     folder = res_dir / f"{hand}.dga"
     if not (folder / "summary.json").is_file():
         run_command(
@@ -428,8 +440,13 @@ def run_experiment(
     progress=None,
     tokens: Path | None = None,
     ik: dict | None = None,
+    seeds: int = 1,
 ) -> list[dict]:
     """Run (or resume) an experiment; returns its table rows (also ``out/table.json`` and ``out/table.md``).
+
+    ``seeds``: each arm is trained and sampled with seeds 0..seeds-1 (seed 0 in ``arms/<arm>``, seed k in
+    ``arms/<arm>/seed<k>``); finished seeds are kept, so a rerun with more seeds adds only the new ones, and the
+    table gives per arm the mean, the per-seed values, a 95 % interval and each arm's difference from the baseline.
 
     ``tokens``: a token folder shared between experiments (each hand and representation encoded once, keyed by
     what it is made from); default ``out/tokens``. ``ik``: patch-IK options for sampling, passed to
@@ -447,6 +464,9 @@ def run_experiment(
     if preset_name not in PRESETS:
         raise UnknownComponentError("experiment preset", preset_name, list(PRESETS))
     preset = PRESETS[preset_name]
+    if int(seeds) < 1:
+        raise UsageError(f"experiment: --seeds must be >= 1, got {seeds}")
+    seeds = int(seeds)
     what, arms, factor = EXPERIMENTS[name]
     from intermash_core.files import check_output_folder
 
@@ -463,44 +483,134 @@ def run_experiment(
     if preset.test_objects:
         test_ids_arg = ["--max-objects", str(preset.test_objects)]
     rows, ckpts = [], {}
-    for arm in arms:
-        rep_opts = []
-        if arm.representation == "vae":
-            rep_opts = [f"weights={_vae_weights(dataset, preset, out)}"]
-        folders = [_tokens(dataset, h, arm.representation, preset, out, rep_opts, tokens) for h in arm.hands]
-        steps = _arm_steps(preset, factor, arm)
-        init = ckpts.get(arm.init_from)
-        progress(f"[{name}] arm {arm.name}: {steps} steps on {', '.join(arm.hands)}")
-        ck = _train(arm, preset, steps, folders, out, init) if steps else init
-        ckpts[arm.name] = ck
-        for h in arm.eval_hands:
-            progress(f"[{name}] arm {arm.name}: evaluating {h}")
-            r = _evaluate(arm, h, ck, preset, out, test_ids_arg, dict(ik or {}))
-            e = r["eval"]
-            rows.append(
-                {
-                    "arm": arm.name,
-                    "hand": h,
-                    "zero_shot": r["zero_shot"],
-                    "grasps": r["grasps"],
-                    "success": e["success_rate"],
-                    "suc6": e["suc6"],
-                    "suc1": e["suc1"],
-                    "penetration_mm": e["penetration_mm_mean"],
-                    "diversity": e["diversity"],
-                    "seconds_per_grasp": r["seconds"]["per_grasp"],
-                    "train_steps": steps,
-                    "ik": r.get("ik"),  # None: a report written before the options were recorded
-                }
+    for seed in range(seeds):
+        for arm in arms:
+            rows += _run_arm(
+                name, arm, seed, preset, factor, dataset, out, tokens, ckpts, test_ids_arg, ik, progress
             )
-            if name in DGA_COLUMNS:
-                d = _evaluate_dga(arm, h, preset, out)
-                rows[-1].update({"dga_suc6": d["suc6"], "dga_suc1": d["suc1"]})
     doc = {"experiment": name, "preset": preset_name, "what": what, "paper": PAPER[name],
-           "preset_sizes": dataclasses.asdict(preset), "rows": rows}  # fmt: skip
+           "preset_sizes": dataclasses.asdict(preset), "seeds": seeds, "rows": rows,
+           "summary": summarize_rows(rows), "differences": differences(rows)}  # fmt: skip
     atomic_write_json(out / "table.json", doc)
     atomic_write_text(out / "table.md", table_markdown(doc))
     return rows
+
+
+def _run_arm(
+    name, arm, seed, preset, factor, dataset, out, tokens, ckpts, test_ids_arg, ik, progress
+) -> list[dict]:
+    """Train (or resume) one arm for one seed and evaluate it on its hands; returns its table rows. ``ckpts``
+    maps ``(arm name, seed)`` to the checkpoints made so far (a fine-tuning arm starts from its seed's)."""
+    rep_opts = []
+    if arm.representation == "vae":
+        rep_opts = [f"weights={_vae_weights(dataset, preset, out)}"]
+    folders = [_tokens(dataset, h, arm.representation, preset, out, rep_opts, tokens) for h in arm.hands]
+    steps = _arm_steps(preset, factor, arm)
+    init = ckpts.get((arm.init_from, seed))
+    tag = f"[{name}] arm {arm.name}" + (f" seed {seed}" if seed else "")
+    progress(f"{tag}: {steps} steps on {', '.join(arm.hands)}")
+    ck = _train(arm, preset, steps, folders, out, init, seed) if steps else init
+    ckpts[(arm.name, seed)] = ck
+    rows = []
+    for h in arm.eval_hands:
+        progress(f"{tag}: evaluating {h}")
+        r = _evaluate(arm, h, ck, preset, out, test_ids_arg, dict(ik or {}), seed)
+        e = r["eval"]
+        rows.append(
+            {
+                "arm": arm.name,
+                "hand": h,
+                "seed": seed,
+                "zero_shot": r["zero_shot"],
+                "grasps": r["grasps"],
+                "success": e["success_rate"],
+                "suc6": e["suc6"],
+                "suc1": e["suc1"],
+                "penetration_mm": e["penetration_mm_mean"],
+                "diversity": e["diversity"],
+                "seconds_per_grasp": r["seconds"]["per_grasp"],
+                "train_steps": steps,
+                "ik": r.get("ik"),  # None: a report written before the options were recorded
+            }
+        )
+        if name in DGA_COLUMNS:
+            d = _evaluate_dga(arm, h, preset, out, seed)
+            rows[-1].update({"dga_suc6": d["suc6"], "dga_suc1": d["suc1"]})
+    return rows
+
+
+def _groups(rows: list[dict]) -> dict[tuple[str, str], list[dict]]:
+    g: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        g.setdefault((r["arm"], r["hand"]), []).append(r)
+    return g
+
+
+def summarize_rows(rows: list[dict]) -> list[dict]:
+    """Per arm and hand over its seeds: the mean success, the per-seed values and a 95 % interval (a t-interval
+    over the seeds with two or more; the Wilson interval of the pooled grasps with one), and the pooled counts."""
+    from intermash_core.stats import mean_interval, wilson
+
+    out = []
+    for (arm, hand), rs in _groups(rows).items():
+        vals = [float(r["success"]) for r in rs]
+        k = sum(float(r["success"]) * int(r["grasps"]) for r in rs)
+        n = sum(int(r["grasps"]) for r in rs)
+        m, lo, hi = mean_interval(vals)
+        method = "t over seeds"
+        if len(rs) < 2:
+            (lo, hi), method = wilson(k, n), "Wilson, pooled grasps"
+        out.append(
+            {
+                "arm": arm,
+                "hand": hand,
+                "seeds": len(rs),
+                "success_mean": m,
+                "ci95": [lo, hi],
+                "ci_method": method,
+                "per_seed": vals,
+                "successes": round(k),
+                "grasps": n,
+                "suc6_mean": float(np.mean([r["suc6"] for r in rs])),
+                "suc1_mean": float(np.mean([r["suc1"] for r in rs])),
+            }
+        )
+    return out
+
+
+def differences(rows: list[dict]) -> list[dict]:
+    """Per hand, each arm against the first arm evaluated on that hand (the design's baseline): the difference of
+    mean success with its 95 % Welch interval over seeds (two or more per arm), the pooled two-proportion test's
+    p-value, and the smallest difference that test detects with 80 % power at these counts (``detectable``).
+    A difference is ``inconclusive`` when its interval (or, with one seed, the test at 5 %) does not exclude 0."""
+    from intermash_core.stats import detectable, two_proportion_p, welch_interval
+
+    groups = _groups(rows)
+    out = []
+    for hand in dict.fromkeys(r["hand"] for r in rows):
+        arms = [a for (a, h) in groups if h == hand]
+        base = arms[0]
+        for arm in arms[1:]:
+            A, B = groups[(arm, hand)], groups[(base, hand)]
+            ka = sum(r["success"] * r["grasps"] for r in A)
+            kb = sum(r["success"] * r["grasps"] for r in B)
+            na, nb = sum(r["grasps"] for r in A), sum(r["grasps"] for r in B)
+            d, lo, hi = welch_interval([r["success"] for r in A], [r["success"] for r in B])
+            p = two_proportion_p(ka, na, kb, nb) if na and nb else float("nan")
+            decided = (lo > 0 or hi < 0) if np.isfinite(lo) else (p < 0.05)
+            out.append(
+                {
+                    "hand": hand,
+                    "arm": arm,
+                    "baseline": base,
+                    "difference": d,
+                    "ci95": [lo, hi],
+                    "p_two_proportion": p,
+                    "detectable": detectable((ka + kb) / max(na + nb, 1), max(na, 1), max(nb, 1)),
+                    "verdict": ("higher" if d > 0 else "lower") if decided else "inconclusive",
+                }
+            )
+    return out
 
 
 def _fmt(v) -> str:
@@ -509,12 +619,19 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def _pct(v) -> str:
+    return "nan" if v is None or not np.isfinite(v) else f"{100 * v:.1f}"
+
+
 def table_markdown(doc: dict) -> str:
     cols = ["arm", "hand", "success", "suc6", "suc1", "penetration_mm", "diversity", "grasps", "train_steps"]
     if any("dga_suc6" in r for r in doc["rows"]):  # the dga push test beside dro (DGA_COLUMNS)
         cols[5:5] = ["dga_suc6", "dga_suc1"]
+    seeds = int(doc.get("seeds", 1))
+    if seeds > 1:
+        cols.insert(2, "seed")
     lines = [
-        f"# {doc['experiment']} ({doc['preset']} preset)",
+        f"# {doc['experiment']} ({doc['preset']} preset{f', {seeds} seeds' if seeds > 1 else ''})",
         "",
         doc["what"] + ".",
         "",
@@ -523,6 +640,28 @@ def table_markdown(doc: dict) -> str:
     ]
     for r in doc["rows"]:
         hand = r["hand"] + (" (zero-shot)" if r.get("zero_shot") else "")
-        lines.append("| " + " | ".join(_fmt(hand if c == "hand" else r[c]) for c in cols) + " |")
+        lines.append("| " + " | ".join(_fmt(hand if c == "hand" else r.get(c)) for c in cols) + " |")
+    if doc.get("summary"):
+        lines += ["", "Per arm over its seeds (success in %; 95 % interval: a t-interval over seeds, or Wilson "
+                  "over the pooled grasps for one seed):", "",
+                  "| arm | hand | seeds | mean | 95 % interval | per seed | successes / grasps |",
+                  "| --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+        for x in doc["summary"]:
+            lines.append(
+                f"| {x['arm']} | {x['hand']} | {x['seeds']} | {_pct(x['success_mean'])} | "
+                f"{_pct(x['ci95'][0])}-{_pct(x['ci95'][1])} | {', '.join(_pct(v) for v in x['per_seed'])} | "
+                f"{x['successes']} / {x['grasps']} |"
+            )
+    if doc.get("differences"):
+        lines += ["", "Each arm against the first arm on that hand (points; Welch interval over seeds, the pooled "
+                  "two-proportion test, and the smallest difference it detects with 80 % power):", "",
+                  "| hand | arm - baseline | difference | 95 % interval | p | detectable | verdict |",
+                  "| --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+        for x in doc["differences"]:
+            lines.append(
+                f"| {x['hand']} | {x['arm']} - {x['baseline']} | {_pct(x['difference'])} | "
+                f"{_pct(x['ci95'][0])} to {_pct(x['ci95'][1])} | {_fmt(x['p_two_proportion'])} | "
+                f"{_pct(x['detectable'])} | {x['verdict']} |"
+            )
     lines += ["", f"Paper: {doc['paper']}.", ""]
     return "\n".join(lines)

@@ -117,3 +117,50 @@ def test_a_shared_token_folder_is_keyed_by_what_the_tokens_are_made_from(tmp_pat
     w3.write_bytes(b"weights two")
     k = [_token_key(a, "vae", [f"weights={w}"]) for w in (w1, w2, w3)]
     assert k[0] == k[1] != k[2]
+
+
+@pytest.mark.slow  # about 3 minutes: two seeds of a two-arm design (trained, sampled, simulated), then a third
+@pytest.mark.sapien
+def test_seeds_give_per_seed_rows_intervals_and_differences_and_a_rerun_keeps_finished_seeds(tmp_path):
+    from intermash_core.stats import mean_interval
+    from intermash_pipeline.experiments import EXPERIMENTS, _arm_dir, run_experiment
+
+    name = "cross-embodiment"
+    rows = run_experiment(name, "tiny", tmp_path, progress=lambda m: None, seeds=2)
+    _, arms, _ = EXPERIMENTS[name]
+    per_seed = sum(len(a.eval_hands) for a in arms)
+    assert len(rows) == 2 * per_seed and sorted({r["seed"] for r in rows}) == [0, 1]
+    for a in arms:  # seed 1 trains its own model with its own seed
+        cfg = (_arm_dir(tmp_path, a, 1) / "train" / "config.yaml").read_text()
+        assert "seed: 1" in cfg
+        assert (_arm_dir(tmp_path, a, 0) / "train" / "config.yaml").is_file()
+    doc = json.loads((tmp_path / "table.json").read_text())
+    assert doc["seeds"] == 2
+    for x in doc["summary"]:  # the mean and its t-interval, from the rows (computed here from them)
+        vals = [r["success"] for r in rows if (r["arm"], r["hand"]) == (x["arm"], x["hand"])]
+        assert x["per_seed"] == vals and x["seeds"] == 2
+        m, lo, hi = mean_interval(vals)
+        assert x["success_mean"] == pytest.approx(sum(vals) / 2)
+        assert x["ci95"] == pytest.approx([lo, hi], nan_ok=True) and x["ci_method"] == "t over seeds"
+    diffs = {(d["hand"], d["arm"]): d for d in doc["differences"]}
+    assert set(diffs) == {("shadow", "shadow+barrett"), ("shadow", "shadow+barrett+allegro"),
+                          ("barrett", "shadow+barrett+allegro")}  # fmt: skip
+    for d in diffs.values():
+        assert d["verdict"] in ("higher", "lower", "inconclusive") and d["detectable"] > 0
+    md = (tmp_path / "table.md").read_text()
+    assert "2 seeds" in md and "| seed |" in md and "95 % interval" in md
+    # a third seed: seeds 0 and 1 are kept (their checkpoints untouched), seed 2 is added
+    ck = _arm_dir(tmp_path, arms[0], 1) / "train" / "model.ckpt"
+    stamp = ck.stat().st_mtime_ns
+    rows3 = run_experiment(name, "tiny", tmp_path, progress=lambda m: None, seeds=3)
+    assert rows3[: len(rows)] == rows and len(rows3) == 3 * per_seed
+    assert ck.stat().st_mtime_ns == stamp
+
+
+def test_seeds_below_one_are_refused(tmp_path):
+    from intermash_core.errors import UsageError
+    from intermash_pipeline.experiments import run_experiment
+
+    with pytest.raises(UsageError, match="--seeds must be >= 1"):
+        run_experiment("zero-shot", "tiny", tmp_path / "x", seeds=0)
+    assert not (tmp_path / "x").exists()
