@@ -14,7 +14,7 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-# each design trains, samples and simulates (about 3 minutes on 2 cores for the smallest): `slow`, so the default
+# each design trains, samples and simulates two seeds (about 3-6 minutes on 2 cores for the smallest): `slow`, so the default
 # suite leaves them out (the quickstart test covers the pipeline once) and `pytest -m slow` or `make test-all`
 # runs them
 @pytest.mark.slow
@@ -23,37 +23,38 @@ pytestmark = pytest.mark.skipif(
     "name", ["single-hand", "cross-embodiment", "human-prior", "representation", "components", "zero-shot"]
 )
 def test_tiny_preset_runs_and_writes_its_table(name, tmp_path):
+    """Two seeds (``--seeds 2``) of the design: every row a real evaluation of that seed's samples."""
     from intermash_dit.pipeline import DEFAULT_IK
-    from intermash_pipeline.experiments import DGA_COLUMNS, EXPERIMENTS, PRESETS, _slug, run_experiment
+    from intermash_pipeline.experiments import DGA_COLUMNS, EXPERIMENTS, PRESETS, _arm_dir, run_experiment
 
-    rows = run_experiment(name, "tiny", tmp_path, progress=lambda m: None)
+    rows = run_experiment(name, "tiny", tmp_path, progress=lambda m: None, seeds=2)
     _, arms, _ = EXPERIMENTS[name]
-    assert len(rows) == sum(len(a.eval_hands) for a in arms)
+    assert len(rows) == 2 * sum(len(a.eval_hands) for a in arms)
     doc = json.loads((tmp_path / "table.json").read_text())
-    assert doc["experiment"] == name and doc["rows"] == rows
+    assert doc["experiment"] == name and doc["rows"] == rows and doc["seeds"] == 2
+    assert len(doc["summary"]) == sum(len(a.eval_hands) for a in arms)
     md = (tmp_path / "table.md").read_text()
     for a in arms:
         assert a.name in md
         if a.steps_factor > 0:
-            assert (tmp_path / "arms" / _slug(a.name) / "train" / "config.yaml").is_file()
+            for seed in (0, 1):
+                assert (_arm_dir(tmp_path, a, seed) / "train" / "config.yaml").is_file()
+    arm_of = {a.name: a for a in arms}
     p = PRESETS["tiny"]
     for r in rows:  # every row is a real evaluation of the samples on the test objects
         assert r["grasps"] == p.samples * p.test_objects
-        ev = json.loads((tmp_path / "arms" / _slug(r["arm"]) / "eval" / f"{r['hand']}.json").read_text())
+        ev_dir = _arm_dir(tmp_path, arm_of[r["arm"]], r["seed"]) / "eval"
+        ev = json.loads((ev_dir / f"{r['hand']}.json").read_text())
         assert ev["eval"]["success_rate"] == r["success"] and ev["grasps"] == r["grasps"]
         # the options the samples were solved with, as `intermash sample` reports them
         assert r["ik"] == DEFAULT_IK
         if name in DGA_COLUMNS:  # the dga push test of the same samples, beside dro
-            dga = json.loads(
-                (
-                    tmp_path / "arms" / _slug(r["arm"]) / "eval" / f"{r['hand']}.dga" / "summary.json"
-                ).read_text()
-            )
+            dga = json.loads((ev_dir / f"{r['hand']}.dga" / "summary.json").read_text())
             assert dga["protocol"] == "dga" and dga["n"] == r["grasps"]
             assert (r["dga_suc6"], r["dga_suc1"]) == (dga["suc6"], dga["suc1"])
     assert ("dga_suc6" in md) == (name in DGA_COLUMNS)
     # a rerun resumes: nothing is trained or sampled again, the same table comes back
-    again = run_experiment(name, "tiny", tmp_path, progress=lambda m: None)
+    again = run_experiment(name, "tiny", tmp_path, progress=lambda m: None, seeds=2)
     assert again == rows
 
 
