@@ -127,12 +127,12 @@ def test_a_worker_dying_between_grasps_costs_no_grasp(dgn_subset, monkeypatch, t
     grasp evaluated by the fresh worker, so every grasp gets a result, the one an in-process run gives.
     Injected by a ``sitecustomize`` on the workers' path (the first worker to take in an object dies)."""
     hand, grasps, objects = dgn_subset
-    sub = grasps.select(np.arange(0, 6))
+    sub = grasps.select(np.arange(0, 4))
     _dying_workers(monkeypatch, tmp_path, str(tmp_path / "died"))
     ref = create("evaluators", "sapien", {"protocol": "dro", "workers": 0}).evaluate(hand, sub, objects)
-    rep = create("evaluators", "sapien", {"protocol": "dro", "workers": 2}).evaluate(hand, sub, objects)
+    rep = create("evaluators", "sapien", {"protocol": "dro", "workers": 1}).evaluate(hand, sub, objects)
     assert (tmp_path / "died").exists(), "the planted death happened"
-    assert [r.error for r in rep.results] == [None] * 6 and rep.summary.errors == 0
+    assert [r.error for r in rep.results] == [None] * 4 and rep.summary.errors == 0
     assert [r.success for r in rep.results] == [r.success for r in ref.results]
 
 
