@@ -168,14 +168,14 @@ class HandEmbodiment(abc.ABC):
         """(J,) the canonical template pose (fingers slightly open, inside the limits)."""
 
     @property
-    @abc.abstractmethod
     def num_joints(self) -> int:
         """J, the length of the full joint vector (``len(joint_names)``)."""
+        return len(self.joint_names)
 
     @property
-    @abc.abstractmethod
     def num_dof(self) -> int:
         """D, the number of independent DoF (``len(dof_names)``)."""
+        return len(self.dof_names)
 
     @abc.abstractmethod
     def random_q(self, n: int, generator: torch.Generator | None = None) -> torch.Tensor:

@@ -289,14 +289,6 @@ class Embodiment(HandEmbodiment):
         return self._template
 
     @property
-    def num_joints(self) -> int:
-        return len(self.joint_names)
-
-    @property
-    def num_dof(self) -> int:
-        return len(self.dof_names)
-
-    @property
     def palm_normal(self) -> torch.Tensor:
         """(3,) base-frame unit vector out of the palm (the manifest's ``palm_normal``)."""
         return self._palm_normal

@@ -164,14 +164,6 @@ class ManoHand(HandEmbodiment):
         return self._template
 
     @property
-    def num_joints(self) -> int:
-        return len(self.joint_names)
-
-    @property
-    def num_dof(self) -> int:
-        return len(self.dof_names)
-
-    @property
     def palm_normal(self):
         """(3,) wrist-frame unit normal of the plane of the non-thumb finger joints, on the palm side."""
         return self._palm_normal
