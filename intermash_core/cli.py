@@ -24,6 +24,29 @@ def console():
     return Console(highlight=False, soft_wrap=True)
 
 
+def progress_bar(transient: bool = False, remaining: bool = False):
+    """The commands' progress display (rich): a task's description, a bar, done / total and the elapsed time (or,
+    with ``remaining``, the estimated time left); ``transient`` clears it when done."""
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    clock = TimeRemainingColumn() if remaining else TimeElapsedColumn()
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        clock,
+        console=console(),
+        transient=transient,
+    )
+
+
 def command_group(subparsers, name: str, help: str = ""):
     """Return the sub-command action of command group ``name`` (``intermash NAME ...``), creating it if needed.
 

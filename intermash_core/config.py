@@ -30,6 +30,7 @@ __all__ = [
     "save_resolved",
     "ConfigSources",
     "check_choices",
+    "check_fields",
 ]
 
 T = TypeVar("T")
@@ -123,6 +124,17 @@ def check_choices(cfg: T, where: str = "config") -> T:
     """
     _check_choices(cfg, where, f"{type(cfg).__name__}.")
     return cfg
+
+
+def check_fields(cfg: Any, where: str, checks: list[tuple[str, bool, str]]) -> None:
+    """Raise :class:`ConfigError` for the first ``(key, ok, why)`` of ``checks`` that is not ``ok``:
+    ``"{where}: {key} {why}, got {value!r}"`` (``key`` may be dotted, e.g. ``synthesis.n_contact``)."""
+    for key, ok, why in checks:
+        if not ok:
+            value = cfg
+            for part in key.split("."):
+                value = getattr(value, part)
+            raise ConfigError(f"{where}: {key} {why}, got {value!r}")
 
 
 @functools.cache

@@ -30,6 +30,7 @@ __all__ = [
     "is_dataset",
     "write_manifest",
     "HandGrasps",
+    "hand_files",
     "write_evaluated_dataset",
     "default_dataset",
     "code_version",
@@ -184,6 +185,15 @@ def write_manifest(root: str | Path, fields: dict[str, Any]) -> Path:
     return atomic_write_json(root / MANIFEST, manifest)
 
 
+def hand_files(hand: str) -> dict[str, str]:
+    """A hand's files in a dataset folder (the manifest's ``files`` entry of the hand), relative to the folder."""
+    return {
+        "grasps": f"{hand}/grasps.grasps.safetensors",
+        "candidates": f"{hand}/candidates.grasps.safetensors",
+        "summary": f"{hand}/summary.json",
+    }
+
+
 @dataclasses.dataclass
 class HandGrasps:
     """One hand's part of a dataset written by :func:`write_evaluated_dataset`.
@@ -259,11 +269,7 @@ def write_evaluated_dataset(
             **{k: summary[k] for k in summary if k not in ("hand", "protocol")},
             "per_object": dict(sorted(per_object.items())),
             "config": f"configs/{hand}.yaml",
-            "files": {
-                "grasps": f"{hand}/grasps.grasps.safetensors",
-                "candidates": f"{hand}/candidates.grasps.safetensors",
-                "summary": f"{hand}/summary.json",
-            },
+            "files": hand_files(hand),
         }
         objects = objects or c.meta.get("objects")
     write_manifest(

@@ -34,7 +34,8 @@ from pathlib import Path
 import numpy as np
 
 from intermash_core.cli import run_command
-from intermash_core.errors import ConfigError, UsageError
+from intermash_core.config import check_fields
+from intermash_core.errors import UsageError
 from intermash_core.files import atomic_write_json, atomic_write_text
 
 __all__ = ["AdaptConfig", "run_adapt"]
@@ -87,9 +88,7 @@ class AdaptConfig:
             ("test_objects", self.test_objects >= 0, "must be >= 0 (0: all)"),
             ("workers", self.workers >= 0, "must be >= 0 (0: simulate in this process)"),
         ]
-        for key, ok, why in checks:
-            if not ok:
-                raise ConfigError(f"adapt: {key} {why}, got {getattr(self, key)!r}")
+        check_fields(self, "adapt", checks)
 
 
 #: settings a rerun may change: the budget and the resources (everything else is the run's identity)

@@ -557,6 +557,8 @@ def summarize_rows(rows: list[dict]) -> list[dict]:
         k = sum(float(r["success"]) * int(r["grasps"]) for r in rs)
         n = sum(int(r["grasps"]) for r in rs)
         m, lo, hi = mean_interval(vals)
+        if np.isfinite(lo):  # a rate's interval, cut to [0, 1]
+            lo, hi = max(0.0, lo), min(1.0, hi)
         method = "t over seeds"
         if len(rs) < 2:
             (lo, hi), method = wilson(k, n), "Wilson, pooled grasps"
@@ -623,6 +625,12 @@ def _pct(v) -> str:
     return "nan" if v is None or not np.isfinite(v) else f"{100 * v:.1f}"
 
 
+def _md_table(caption: str, header: list[str], rows: list[list]) -> list[str]:
+    """A markdown table (lines) after a blank line and its caption."""
+    out = ["", caption, "", "| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
+    return out + ["| " + " | ".join(str(v) for v in r) + " |" for r in rows]
+
+
 def table_markdown(doc: dict) -> str:
     cols = ["arm", "hand", "success", "suc6", "suc1", "penetration_mm", "diversity", "grasps", "train_steps"]
     if any("dga_suc6" in r for r in doc["rows"]):  # the dga push test beside dro (DGA_COLUMNS)
@@ -642,26 +650,28 @@ def table_markdown(doc: dict) -> str:
         hand = r["hand"] + (" (zero-shot)" if r.get("zero_shot") else "")
         lines.append("| " + " | ".join(_fmt(hand if c == "hand" else r.get(c)) for c in cols) + " |")
     if doc.get("summary"):
-        lines += ["", "Per arm over its seeds (success in %; 95 % interval: a t-interval over seeds, or Wilson "
-                  "over the pooled grasps for one seed):", "",
-                  "| arm | hand | seeds | mean | 95 % interval | per seed | successes / grasps |",
-                  "| --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
-        for x in doc["summary"]:
-            lines.append(
-                f"| {x['arm']} | {x['hand']} | {x['seeds']} | {_pct(x['success_mean'])} | "
-                f"{_pct(x['ci95'][0])}-{_pct(x['ci95'][1])} | {', '.join(_pct(v) for v in x['per_seed'])} | "
-                f"{x['successes']} / {x['grasps']} |"
-            )
+        lines += _md_table(
+            "Per arm over its seeds (success in %; 95 % interval: a t-interval over seeds, or Wilson over the "
+            "pooled grasps for one seed):",
+            ["arm", "hand", "seeds", "mean", "95 % interval", "per seed", "successes / grasps"],
+            [
+                [x["arm"], x["hand"], x["seeds"], _pct(x["success_mean"]),
+                 f"{_pct(x['ci95'][0])}-{_pct(x['ci95'][1])}", ", ".join(_pct(v) for v in x["per_seed"]),
+                 f"{x['successes']} / {x['grasps']}"]
+                for x in doc["summary"]
+            ],
+        )  # fmt: skip
     if doc.get("differences"):
-        lines += ["", "Each arm against the first arm on that hand (points; Welch interval over seeds, the pooled "
-                  "two-proportion test, and the smallest difference it detects with 80 % power):", "",
-                  "| hand | arm - baseline | difference | 95 % interval | p | detectable | verdict |",
-                  "| --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
-        for x in doc["differences"]:
-            lines.append(
-                f"| {x['hand']} | {x['arm']} - {x['baseline']} | {_pct(x['difference'])} | "
-                f"{_pct(x['ci95'][0])} to {_pct(x['ci95'][1])} | {_fmt(x['p_two_proportion'])} | "
-                f"{_pct(x['detectable'])} | {x['verdict']} |"
-            )
+        lines += _md_table(
+            "Each arm against the first arm on that hand (points; Welch interval over seeds, the pooled "
+            "two-proportion test, and the smallest difference it detects with 80 % power):",
+            ["hand", "arm - baseline", "difference", "95 % interval", "p", "detectable", "verdict"],
+            [
+                [x["hand"], f"{x['arm']} - {x['baseline']}", _pct(x["difference"]),
+                 f"{_pct(x['ci95'][0])} to {_pct(x['ci95'][1])}", _fmt(x["p_two_proportion"]),
+                 _pct(x["detectable"]), x["verdict"]]
+                for x in doc["differences"]
+            ],
+        )  # fmt: skip
     lines += ["", f"Paper: {doc['paper']}.", ""]
     return "\n".join(lines)

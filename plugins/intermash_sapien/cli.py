@@ -94,8 +94,7 @@ def _launch_processes(args, name: str, options: dict, hand_name: str) -> None:
 def _evaluate_into_the_folder(args, ev, hand, grasps, objects, con):
     """Check that ``--out`` is this run's (or new), hold its lock, record the run and evaluate with a progress
     bar; returns the evaluator's report."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
-
+    from intermash_core.cli import progress_bar
     from intermash_core.files import atomic_write_json, folder_lock
 
     from .run_folder import check_run, write_run
@@ -115,14 +114,7 @@ def _evaluate_into_the_folder(args, ev, hand, grasps, objects, con):
                 "objects": args.objects or grasps.meta.get("objects", "primitives"),
             },
         )
-        with Progress(
-            "[progress.description]{task.description}",
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeRemainingColumn(),
-            console=con,
-            transient=True,
-        ) as prog:
+        with progress_bar(transient=True, remaining=True) as prog:
             task = prog.add_task(f"eval {args.protocol}", total=len(grasps))
             with ev:
                 return ev.evaluate(

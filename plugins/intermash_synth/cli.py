@@ -68,9 +68,7 @@ def add_commands(subparsers) -> None:
 
 
 def _cmd_synth(args) -> int:
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    from intermash_core.cli import console
+    from intermash_core.cli import progress_bar
     from intermash_core.config import load_config
 
     from .job import SynthJobConfig, run_synthesis
@@ -91,10 +89,7 @@ def _cmd_synth(args) -> int:
         )
         fabric.launch(_fabric_main, cfg, args.out)
         return 0
-    con = console()
-    with Progress(
-        TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=con
-    ) as prog:
+    with progress_bar() as prog:
         tasks = {}
 
         def progress(kind, done, total, label):
@@ -111,10 +106,9 @@ def _cmd_refine(args) -> int:
     import shutil
 
     import numpy as np
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
     from intermash_core import load_grasps, save_grasps
-    from intermash_core.cli import console
+    from intermash_core.cli import progress_bar
     from intermash_core.config import load_config
     from intermash_core.files import check_output_file
     from intermash_core.interfaces import resolve_object_set
@@ -127,9 +121,7 @@ def _cmd_refine(args) -> int:
     cfg.validate()
     grasps = load_grasps(args.grasps)
     objects = resolve_object_set(args.objects, grasps.meta)
-    with Progress(
-        "refine", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console(), transient=True
-    ) as prog:
+    with progress_bar(transient=True) as prog:
         task = prog.add_task("refine", total=len(grasps))
         out = refine_grasps(
             grasps, objects, cfg, progress=lambda d, n: prog.update(task, completed=d), work_dir=work
@@ -153,9 +145,7 @@ def _cmd_refine(args) -> int:
 
 
 def _cmd_rebuild(args) -> int:
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    from intermash_core.cli import console
+    from intermash_core.cli import progress_bar
     from intermash_core.config import load_config
     from intermash_core.files import check_output_folder
 
@@ -164,13 +154,7 @@ def _cmd_rebuild(args) -> int:
     check_output_folder(args.out, "--out")  # before any work
     cfg, _ = load_config(RebuildConfig, args.config or [], list(args.overrides))
     cfg.validate()
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=console(),
-    ) as prog:
+    with progress_bar() as prog:
         tasks = {}
 
         def progress(hand, stage, done, total):

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from intermash_core.dataset import code_version
+from intermash_core.dataset import code_version, hand_files
 from intermash_core.errors import UsageError
 from intermash_core.files import replace_folder
 
@@ -144,11 +144,7 @@ def _pack_run(
         "iterations": summary["iterations"],
         "per_object": dict(sorted(per_object.items())),
         "config": f"configs/{hand}.yaml",
-        "files": {
-            "grasps": f"{hand}/grasps.grasps.safetensors",
-            "candidates": f"{hand}/candidates.grasps.safetensors",
-            "summary": f"{hand}/summary.json",
-        },
+        "files": hand_files(hand),
         "run": str(run),
     }
     return hand, entry, accepted.meta.get("objects"), summary["protocol"], commit

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from intermash_core.config import check_fields
 from intermash_core.errors import ConfigError, UsageError
 
 from .refine import RefineConfig, refine_grasps
@@ -46,13 +47,15 @@ class RebuildConfig:
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first invalid field."""
-        for key, ok, why in [
-            ("iterations", self.iterations >= 0, "must be >= 0"),
-            ("workers", self.workers >= 0, "must be >= 0 (0: in this process)"),
-            ("version", self.version >= 0, "must be >= 0 (0: the source's + 1)"),
-        ]:
-            if not ok:
-                raise ConfigError(f"data rebuild: {key} {why}, got {getattr(self, key)!r}")
+        check_fields(
+            self,
+            "data rebuild",
+            [
+                ("iterations", self.iterations >= 0, "must be >= 0"),
+                ("workers", self.workers >= 0, "must be >= 0 (0: in this process)"),
+                ("version", self.version >= 0, "must be >= 0 (0: the source's + 1)"),
+            ],
+        )
         self.refine.validate()
 
 

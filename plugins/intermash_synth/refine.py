@@ -15,6 +15,7 @@ import time
 import numpy as np
 import torch
 
+from intermash_core.config import check_fields
 from intermash_core.errors import ConfigError
 from intermash_core.types import GraspBatch
 
@@ -37,18 +38,17 @@ class RefineConfig:
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first invalid field."""
-        for key, ok, why in [
-            ("iterations", self.iterations >= 0, "must be >= 0"),
-            ("batch_objects", self.batch_objects >= 1, "must be >= 1"),
-            ("threads", self.threads >= 0, "must be >= 0 (0: automatic)"),
-            ("synthesis.n_contact", self.synthesis.n_contact >= 1, "must be >= 1"),
-            ("synthesis.sdf_resolution", self.synthesis.sdf_resolution >= 8, "must be >= 8"),
-        ]:
-            if not ok:
-                value = self
-                for part in key.split("."):
-                    value = getattr(value, part)
-                raise ConfigError(f"data refine: {key} {why}, got {value!r}")
+        check_fields(
+            self,
+            "data refine",
+            [
+                ("iterations", self.iterations >= 0, "must be >= 0"),
+                ("batch_objects", self.batch_objects >= 1, "must be >= 1"),
+                ("threads", self.threads >= 0, "must be >= 0 (0: automatic)"),
+                ("synthesis.n_contact", self.synthesis.n_contact >= 1, "must be >= 1"),
+                ("synthesis.sdf_resolution", self.synthesis.sdf_resolution >= 8, "must be >= 8"),
+            ],
+        )
 
 
 def refine_grasps(

@@ -64,17 +64,9 @@ def _cmd_encode(args) -> int:
         )
         fabric.launch(_fabric_main, job, args.data, args.out)
         return 0
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    from intermash_core.cli import progress_bar
 
-    from intermash_core.cli import console
-
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=console(),
-    ) as prog:
+    with progress_bar() as prog:
         task = prog.add_task("encode", total=None)
         res = run_encode(
             job,

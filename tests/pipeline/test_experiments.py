@@ -142,7 +142,7 @@ def test_seeds_give_per_seed_rows_intervals_and_differences_and_a_rerun_keeps_fi
         assert x["per_seed"] == vals and x["seeds"] == 2
         m, lo, hi = mean_interval(vals)
         assert x["success_mean"] == pytest.approx(sum(vals) / 2)
-        assert x["ci95"] == pytest.approx([lo, hi], nan_ok=True) and x["ci_method"] == "t over seeds"
+        assert x["ci95"] == pytest.approx([max(0.0, lo), min(1.0, hi)]) and x["ci_method"] == "t over seeds"
     diffs = {(d["hand"], d["arm"]): d for d in doc["differences"]}
     assert set(diffs) == {("shadow", "shadow+barrett"), ("shadow", "shadow+barrett+allegro"),
                           ("barrett", "shadow+barrett+allegro")}  # fmt: skip
