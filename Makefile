@@ -62,10 +62,10 @@ data: install
 	$(VENV)/bin/intermash data pack $(addprefix $(DATA_RUNS)/,$(DATA_HANDS)) --name $(DATASET) --out data/$(DATASET)
 	$(VENV)/bin/intermash data info data/$(DATASET)
 
-# Version 2 (data/intermash-synth-v2): v1's accepted grasps refined inside the joint limits and simulated again
+# Version 2 (data/intermash-synth-v2): v1's accepted grasps projected into the joint limits and simulated again
 # (`intermash data rebuild`; resumable, its work folder in runs/data/). Time on 2 cores: docs/data.md.
 data-v2: install
-	$(VENV)/bin/intermash data rebuild data/$(DATASET) iterations=200 seed=0 --out data/intermash-synth-v2 \
+	$(VENV)/bin/intermash data rebuild data/$(DATASET) --out data/intermash-synth-v2 \
 	  --work runs/data/intermash-synth-v2
 	$(VENV)/bin/intermash data info data/intermash-synth-v2
 

@@ -1,15 +1,17 @@
 """``intermash data rebuild``: a new version of a dataset from an old one's accepted grasps.
 
-Each hand's accepted grasps are refined with the synthesis energy (:func:`.refine.refine_grasps`: every step,
-the first included, is projected into the hand's joint limits) and simulated again under the filter's
-protocol; the grasps that pass are the new version's. This is how ``intermash-synth-v2`` was made from v1, whose
-grasps lay outside their hands' joint limits (issue 28): the simulator clamped those joints, so what it accepted
-was not the stored grasp.
+Each hand's accepted grasps are projected into the hand's joint limits (``iterations=0``, the default: the
+independent DoF clamped, mimic joints following, nothing else changed) or refined with the synthesis energy
+(``iterations=N``: :func:`.refine.refine_grasps`, whose every step is projected into the limits), then simulated
+again under the filter's protocol; the grasps that pass are the new version's. This is how
+``intermash-synth-v2`` was made from v1, whose grasps lay outside their hands' joint limits (issue 28): the
+simulator clamped those joints, so what it accepted was not the stored grasp.
 
 Work folder (``--work``, default ``.OUT.work`` beside ``OUT``)::
 
     rebuild.json                        the request: source manifest hash and options (a rerun must match)
-    <hand>/refined.grasps.safetensors   the refined grasps (written atomically; kept batches in .parts)
+    <hand>/refined.grasps.safetensors   the projected or refined grasps (written atomically; a refinement
+                                        keeps its finished batches in .refine.parts)
     <hand>/eval/                        the evaluation folder (resumes)
 
 A rerun skips what is finished; the dataset is written last (:func:`intermash_core.dataset.
@@ -37,7 +39,7 @@ class RebuildConfig:
     """Options of ``intermash data rebuild`` (every field can be given as ``key=value``)."""
 
     hands: list[str] = dataclasses.field(default_factory=list)  # the hands to rebuild (empty: all)
-    iterations: int = 200  # refinement steps from each accepted grasp (0: projection into the limits only)
+    iterations: int = 0  # refinement steps from each accepted grasp (0: the joints projected into the limits)
     seed: int = 0  # refinement draws and evaluation seed
     protocol: str = ""  # the filter's protocol (empty: the source dataset's)
     workers: int = 2  # simulation worker processes
@@ -115,7 +117,8 @@ def _refined(ds, hand: str, cfg: RebuildConfig, work: Path, progress):
     if f.is_file():
         g = load_grasps(f)
         made = g.meta.get("refine", {})
-        if len(g) != n or made.get("iterations") != cfg.iterations or made.get("seed") != cfg.seed:
+        seed = None if cfg.iterations == 0 else cfg.seed  # a projection draws nothing
+        if len(g) != n or made.get("iterations") != cfg.iterations or made.get("seed") != seed:
             raise UsageError(
                 f"{f}: {len(g)} grasps refined with iterations={made.get('iterations')} seed={made.get('seed')}, "
                 f"not the {n} of {ds.root}/{hand} with iterations={cfg.iterations} seed={cfg.seed}; "
@@ -124,6 +127,11 @@ def _refined(ds, hand: str, cfg: RebuildConfig, work: Path, progress):
         g.extras.setdefault("source_index", np.arange(n, dtype=np.int64))  # refinement keeps the order
         return g
     src = ds.load(hand)
+    if cfg.iterations == 0:
+        out = _projected(src)
+        out.extras["source_index"] = np.arange(len(src), dtype=np.int64)
+        save_grasps(f, out)
+        return out
     rcfg = dataclasses.replace(cfg.refine, iterations=cfg.iterations, seed=cfg.seed)
     parts = work / hand / ".refine.parts"
     out = refine_grasps(
@@ -137,6 +145,28 @@ def _refined(ds, hand: str, cfg: RebuildConfig, work: Path, progress):
     save_grasps(f, out)
     shutil.rmtree(parts, ignore_errors=True)
     return out
+
+
+def _projected(src):
+    """``src`` with its joints projected into the hand's limits (the independent DoF clamped, mimic joints
+    following), in float64; poses, objects and the source's extras (its synthesis energies) kept as they are.
+    ``meta["refine"]`` records ``iterations: 0``; extra ``projected_rad``: each grasp's largest joint change."""
+    import torch
+
+    from intermash_core import GraspBatch, create
+
+    h = create("hands", src.hand, {"dtype": "float64"})
+    col = [list(h.joint_names).index(n) for n in src.joint_names]
+    q = torch.zeros(len(src), len(h.joint_names), dtype=torch.float64)
+    q[:, col] = torch.as_tensor(src.joints, dtype=torch.float64)
+    qd = h.reduce(q)  # (N, D)
+    lo, hi = h.reduce(h.lower[None])[0], h.reduce(h.upper[None])[0]
+    joints = h.expand(torch.maximum(torch.minimum(qd, hi), lo))[:, col].numpy()  # (N, J) in the file's order
+    extras = {**src.extras, "projected_rad": np.abs(joints - src.joints).max(1) if len(src) else np.zeros(0)}
+    meta = {**src.meta, "refine": {"iterations": 0, "seed": None, "projection": "joint limits (float64)"}}
+    return GraspBatch(
+        src.hand, src.joint_names, src.object_ids, src.object_scales, src.root_pose, joints, extras, meta
+    )
 
 
 def _evaluated(grasps, hand: str, protocol: str, cfg: RebuildConfig, work: Path, progress):
