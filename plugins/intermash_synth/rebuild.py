@@ -213,18 +213,22 @@ def rebuild_dataset(source, out, cfg: RebuildConfig | None = None, work=None, pr
     work = Path(work) if work is not None else out.with_name(f".{out.name}.work")
     _check_work(work, _request(ds.root / "manifest.json", cfg, protocol))
     version = cfg.version or int(ds.manifest.get("version", 1)) + 1
+    how = (
+        "projected into the joint limits"
+        if cfg.iterations == 0
+        else f"refined {cfg.iterations} steps inside the joint limits"
+    )
     parts = {}
     for hand in hands:
         g = _evaluated(_refined(ds, hand, cfg, work, progress), hand, protocol, cfg, work, progress)
         src_cfg = (ds.root / "configs" / f"{hand}.yaml").read_text() if (ds.root / "configs").is_dir() else ""
+        opts = {**dataclasses.asdict(cfg), "protocol": protocol}
+        for k in ("hands", "name", "version", "workers") + (("refine",) if cfg.iterations == 0 else ()):
+            opts.pop(k)
         config = (
-            f"# data rebuild of {ds.manifest['name']} v{ds.manifest.get('version')}: its accepted grasps, refined "
-            f"and simulated again\n"
-            + "".join(
-                f"{k}: {json.dumps(v)}\n"
-                for k, v in dataclasses.asdict(cfg).items()
-                if k not in ("hands", "name", "version", "workers")
-            )
+            f"# data rebuild of {ds.manifest['name']} v{ds.manifest.get('version')}: its accepted grasps, {how}, "
+            f"then simulated again\n"
+            + "".join(f"{k}: {json.dumps(v)}\n" for k, v in opts.items())
             + f"# the source's config (configs/{hand}.yaml there):\n"
             + "".join(f"#   {line}\n" for line in src_cfg.splitlines())
         )
@@ -238,7 +242,7 @@ def rebuild_dataset(source, out, cfg: RebuildConfig | None = None, work=None, pr
         parts,
         protocol,
         f"intermash data rebuild {ds.manifest['name']} iterations={cfg.iterations} seed={cfg.seed} "
-        f"(the source's accepted grasps, refined inside the joint limits, then simulated again under {protocol})",
+        f"(the source's accepted grasps, {how}, then simulated again under {protocol})",
         extra={
             "source": {
                 "name": ds.manifest["name"],
