@@ -58,7 +58,7 @@ PRESETS = {
     # ~4.5 min of dro): the designs run on 2026-12-17 (human-prior, zero-shot) used every grasp and 64 samples
     # (their table.json records the sizes) and took 85 and 114 minutes
     "cpu": Preset("cpu", 1500, 64, 400, 32, 0, 25, 2, 1500),
-    "paper": Preset("paper", 200_000, 256, 0, 64, 0, 50, 8, 20_000),
+    "paper": Preset("base", 200_000, 256, 0, 64, 0, 50, 8, 20_000),  # the `base` train preset (DiT-S width)
 }
 
 

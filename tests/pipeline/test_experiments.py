@@ -165,3 +165,18 @@ def test_seeds_below_one_are_refused(tmp_path):
     with pytest.raises(UsageError, match="--seeds must be >= 1"):
         run_experiment("zero-shot", "tiny", tmp_path / "x", seeds=0)
     assert not (tmp_path / "x").exists()
+
+
+def test_every_experiment_preset_names_a_train_preset_and_a_model_preset():
+    """`experiment --preset P` runs `intermash train P.model`: that must be one of train's presets (its YAML) and
+    name a model size (the `paper` preset once named a train preset that does not exist)."""
+    import yaml
+
+    from intermash_dit.cli import CONFIG_DIR
+    from intermash_dit.model import PRESETS as MODEL_PRESETS
+    from intermash_pipeline.experiments import PRESETS
+
+    for name, p in PRESETS.items():
+        f = CONFIG_DIR / f"{p.model}.yaml"
+        assert f.is_file(), f"experiment preset {name!r}: no train preset {p.model!r}"
+        assert yaml.safe_load(f.read_text())["preset"] in MODEL_PRESETS, name
