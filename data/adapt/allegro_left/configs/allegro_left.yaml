@@ -1,17 +1,17 @@
 # intermash adapt (the loop's settings; OUT/adapt.json)
 hand: "allegro_left"
-ckpt: "/work/adaptrun2/data/checkpoints/intermash-dit-cpu/model.ckpt"
+ckpt: "/work/main/data/checkpoints/intermash-dit-cpu/model.ckpt"
 objects: "primitives"
-out: "/work/main/runs/adapt/allegro_left"
-minutes: 65.0
-rounds: 2
+out: "runs/adapt/allegro_left"
+minutes: 60.0
+rounds: 12
 candidates: 8
 train_objects: 0
 refine_iterations: 200
 finetune_steps: 150
 replay: 64
 replay_dataset: ""
-replay_dir: "/work/main/runs/adapt/replay"
+replay_dir: ""
 new_hand_ratio: 0.5
 lr: 0.0003
 muon_lr: 0.005
