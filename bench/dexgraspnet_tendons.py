@@ -59,14 +59,8 @@ for v in variants:
     r = ev.evaluate(hand, sub, objects)
     ok = [bool(x.success) for x in r.results]
     out[v] = ok
-    print(
-        v,
-        "pass %d / %d = %.1f%%" % (sum(ok), len(ok), 100 * np.mean(ok)),
-        "errors",
-        r.summary.errors,
-        "%.0f s" % (time.perf_counter() - t),
-        flush=True,
-    )
+    secs = time.perf_counter() - t
+    print(f"{v} pass {sum(ok)} / {len(ok)} = {100 * np.mean(ok):.1f}% errors {r.summary.errors} {secs:.0f} s", flush=True)
 base = np.array(out[variants[0]])
 for v in variants[1:]:
     o = np.array(out[v])
