@@ -60,7 +60,10 @@ for v in variants:
     ok = [bool(x.success) for x in r.results]
     out[v] = ok
     secs = time.perf_counter() - t
-    print(f"{v} pass {sum(ok)} / {len(ok)} = {100 * np.mean(ok):.1f}% errors {r.summary.errors} {secs:.0f} s", flush=True)
+    print(
+        f"{v} pass {sum(ok)} / {len(ok)} = {100 * np.mean(ok):.1f}% errors {r.summary.errors} {secs:.0f} s",
+        flush=True,
+    )
 base = np.array(out[variants[0]])
 for v in variants[1:]:
     o = np.array(out[v])

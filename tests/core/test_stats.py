@@ -27,7 +27,13 @@ def test_the_two_proportion_test_is_the_uncorrected_chi_square_test():
 
 
 def test_t_quantiles_match_the_table():
-    for df, q in [(1, 12.706), (2, 4.303), (4, 2.776), (10, 2.228), (30, 2.042)]:  # two-sided 95 % critical values
+    for df, q in [
+        (1, 12.706),
+        (2, 4.303),
+        (4, 2.776),
+        (10, 2.228),
+        (30, 2.042),
+    ]:  # two-sided 95 % critical values
         assert stats.t_quantile(df) == pytest.approx(q, abs=5e-4)
 
 
