@@ -278,6 +278,28 @@ def _writable(folder: Path) -> bool:
     return True
 
 
+def check_request(path: str | os.PathLike, request: dict, what: str, fix: str) -> Path:
+    """The run identity of a resumable work folder: ``path`` (a JSON file) must hold ``request`` (``{"options":
+    {...}, other keys}``), or is written with it when missing (its folder created). A different one is a
+    :class:`UsageError` naming the differing options (and other keys), then ``what`` and ``fix``. An unreadable
+    file counts as different."""
+    path = Path(path)
+    request = json.loads(json.dumps(request))  # as it reads back (tuples become lists)
+    if not path.is_file():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return atomic_write_json(path, request)
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        old = {}
+    if old != request:
+        a, b = old.get("options", {}), request.get("options", {})
+        keys = sorted(k for k in {*a, *b} if a.get(k) != b.get(k))
+        keys += sorted(k for k in {*old, *request} - {"options"} if old.get(k) != request.get(k))
+        raise UsageError(f"{path.parent}: {what} (differs in {keys}); {fix}")
+    return path
+
+
 def check_output_folder(path: str | os.PathLike, option: str = "--out") -> Path:
     """Check, before any work, that ``path`` can be an output folder: not an existing file, and writable (or
     creatable in a writable parent). Raises :class:`UsageError` naming ``option`` and the path."""

@@ -28,6 +28,7 @@ import numpy as np
 
 from intermash_core.config import check_fields
 from intermash_core.errors import ConfigError, UsageError
+from intermash_core.files import check_request
 
 from .refine import RefineConfig, refine_grasps
 
@@ -70,6 +71,8 @@ def _new_name(src: dict, version: int) -> str:
 
 
 def _request(src_manifest: Path, cfg: RebuildConfig, protocol: str) -> dict:
+    """What the work folder's ``rebuild.json`` holds: the source manifest's hash and the options that change
+    the grasps (not which hands, nor how fast)."""
     from intermash_core.files import sha256_file
 
     opts = dataclasses.asdict(cfg)
@@ -78,31 +81,7 @@ def _request(src_manifest: Path, cfg: RebuildConfig, protocol: str) -> dict:
     opts["protocol"] = protocol
     opts["refine"].pop("threads")
     opts["refine"].pop("device")
-    return json.loads(json.dumps({"source_manifest_sha256": sha256_file(src_manifest), "options": opts}))
-
-
-def _check_work(work: Path, request: dict) -> None:
-    """Refuse a work folder of another request (naming the differing keys); record the request in a new one."""
-    from intermash_core.files import atomic_write_json
-
-    f = work / "rebuild.json"
-    if f.is_file():
-        try:
-            old = json.loads(f.read_text())
-        except json.JSONDecodeError:
-            old = {}
-        if old != request:
-            a, b = old.get("options", {}), request["options"]
-            keys = sorted(k for k in {*a, *b} if a.get(k) != b.get(k))
-            if old.get("source_manifest_sha256") != request["source_manifest_sha256"]:
-                keys.append("the source dataset")
-            raise UsageError(
-                f"{work}: a work folder of another rebuild (differs in {keys}); rerun with those options, "
-                f"give another --work, or delete it to start over"
-            )
-    else:
-        work.mkdir(parents=True, exist_ok=True)
-        atomic_write_json(f, request)
+    return {"source_manifest_sha256": sha256_file(src_manifest), "options": opts}
 
 
 def _refined(ds, hand: str, cfg: RebuildConfig, work: Path, progress):
@@ -113,7 +92,8 @@ def _refined(ds, hand: str, cfg: RebuildConfig, work: Path, progress):
     from intermash_core.interfaces import resolve_object_set
 
     f = work / hand / "refined.grasps.safetensors"
-    n = len(ds.load(hand))
+    src = ds.load(hand)
+    n = len(src)
     if f.is_file():
         g = load_grasps(f)
         made = g.meta.get("refine", {})
@@ -126,7 +106,6 @@ def _refined(ds, hand: str, cfg: RebuildConfig, work: Path, progress):
             )
         g.extras.setdefault("source_index", np.arange(n, dtype=np.int64))  # refinement keeps the order
         return g
-    src = ds.load(hand)
     if cfg.iterations == 0:
         out = _projected(src)
         out.extras["source_index"] = np.arange(len(src), dtype=np.int64)
@@ -211,7 +190,13 @@ def rebuild_dataset(source, out, cfg: RebuildConfig | None = None, work=None, pr
         raise ConfigError(f"data rebuild: hands {unknown} are not in {ds.root} (it has {ds.hands})")
     protocol = cfg.protocol or str(ds.manifest.get("protocol") or "dro")
     work = Path(work) if work is not None else out.with_name(f".{out.name}.work")
-    _check_work(work, _request(ds.root / "manifest.json", cfg, protocol))
+    request = _request(ds.root / "manifest.json", cfg, protocol)
+    check_request(
+        work / "rebuild.json",
+        request,
+        "a work folder of another rebuild",
+        "rerun with those options, give another --work, or delete it to start over",
+    )
     version = cfg.version or int(ds.manifest.get("version", 1)) + 1
     how = (
         "projected into the joint limits"

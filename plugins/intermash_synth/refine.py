@@ -110,13 +110,11 @@ def refine_grasps(
 
 
 def _work(work_dir, grasps: GraspBatch, cfg: RefineConfig):
-    """The resume folder ``work_dir`` (created, with ``request.json``), or ``None``; a folder made for other
-    grasps or options is a :class:`UsageError` naming the differing keys."""
-    import json
+    """The resume folder ``work_dir`` (created, with ``request.json``: the grasps' hash and the options), or
+    ``None``; a folder made for other grasps or options is a :class:`UsageError` naming the differing keys."""
     from pathlib import Path
 
-    from intermash_core.errors import UsageError
-    from intermash_core.files import atomic_write_json
+    from intermash_core.files import check_request
     from intermash_core.grasp_file import grasps_hash
 
     if work_dir is None:
@@ -125,25 +123,12 @@ def _work(work_dir, grasps: GraspBatch, cfg: RefineConfig):
     opts = dataclasses.asdict(cfg)
     for k in ("threads", "device"):  # how, not what: a resume may use other threads or another device
         opts.pop(k)
-    opts = json.loads(json.dumps(opts))  # as it reads back (tuples become lists)
-    request = {"grasps_hash": grasps_hash(grasps), "options": opts}
-    f = work / "request.json"
-    if f.is_file():
-        try:
-            old = json.loads(f.read_text())
-        except json.JSONDecodeError:
-            old = {}
-        if old != request:
-            before = old.get("options", {})
-            keys = sorted(k for k in {*before, *opts} if before.get(k) != opts.get(k))
-            keys += ["the grasps"] if old.get("grasps_hash") != request["grasps_hash"] else []
-            raise UsageError(
-                f"{work}: holds an interrupted refinement of other grasps or options (differs in {keys}); "
-                f"rerun with those, or delete the folder to start over"
-            )
-    else:
-        work.mkdir(parents=True, exist_ok=True)
-        atomic_write_json(f, request)
+    check_request(
+        work / "request.json",
+        {"grasps_hash": grasps_hash(grasps), "options": opts},
+        "holds an interrupted refinement of other grasps or options",
+        "rerun with those, or delete the folder to start over",
+    )
     return work
 
 
