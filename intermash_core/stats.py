@@ -16,10 +16,15 @@ __all__ = [
     "t_quantile",
     "mean_interval",
     "welch_interval",
+    "Z80",
+    "grasps_to_detect",
+    "seeds_to_detect",
 ]
 
 #: the two-sided 95 % quantile of the standard normal
 Z95 = 1.959963984540054
+#: the standard normal's 80 % quantile (80 % power)
+Z80 = 0.8416212335729143
 
 
 def wilson(k: float, n: int, z: float = Z95) -> tuple[float, float]:
@@ -50,7 +55,7 @@ def two_proportion_p(k1: float, n1: int, k2: float, n2: int) -> float:
 def detectable(p: float, n1: int, n2: int) -> float:
     """The smallest difference a two-sided 5 % two-proportion test detects with 80 % power around rate ``p``."""
     se = math.sqrt(max(p * (1 - p), 1e-6) * (1 / n1 + 1 / n2))
-    return (Z95 + 0.8416212335729143) * se
+    return (Z95 + Z80) * se
 
 
 def t_quantile(df: float, q: float = 0.975) -> float:
@@ -85,3 +90,26 @@ def welch_interval(a: list[float], b: list[float]) -> tuple[float, float, float]
     df = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1))
     h = t_quantile(df) * se
     return ma - mb, ma - mb - h, ma - mb + h
+
+
+def grasps_to_detect(p1: float, p2: float) -> float:
+    """Grasps per arm at which a two-sided 5 % test of two proportions detects rates ``p1`` against ``p2`` with 80 %
+    power (unpooled normal approximation; ``inf`` when they are equal)."""
+    d = abs(p1 - p2)
+    if d == 0:
+        return math.inf
+    return (Z95 + Z80) ** 2 * (p1 * (1 - p1) + p2 * (1 - p2)) / d**2
+
+
+def seeds_to_detect(a: list[float], b: list[float], d: float) -> float:
+    """Seeds per arm at which a two-sided 5 % comparison of per-seed means detects a difference ``d`` with 80 %
+    power, from the seed-to-seed variances of ``a`` and ``b`` (two or more values each; ``nan`` otherwise; normal
+    approximation, so a t-test needs one or two more)."""
+    if len(a) < 2 or len(b) < 2:
+        return math.nan
+    if d == 0:
+        return math.inf
+    ma, mb = sum(a) / len(a), sum(b) / len(b)
+    va = sum((v - ma) ** 2 for v in a) / (len(a) - 1)
+    vb = sum((v - mb) ** 2 for v in b) / (len(b) - 1)
+    return (Z95 + Z80) ** 2 * (va + vb) / d**2

@@ -34,6 +34,8 @@ __all__ = [
     "experiment_identity",
     "check_experiment_folder",
     "PAPER",
+    "CLAIMS",
+    "Claim",
 ]
 
 
@@ -88,10 +90,17 @@ EXPERIMENTS: dict[str, tuple[str, list[Arm], float]] = {
         "Shadow alone vs Shadow + Barrett (+ Allegro) joint training, evaluated on Shadow (and Barrett)",
         [
             Arm("shadow", ("shadow",), ("shadow",)),
-            Arm("shadow+barrett", ("shadow", "barrett"), ("shadow", "barrett")),
-            Arm("shadow+barrett+allegro", ("shadow", "barrett", "allegro"), ("shadow", "barrett")),
-        ],
-        0.2,  # three arms, the same 300 steps each (a joint arm sees fewer Shadow grasps per step)
+            Arm("shadow+barrett", ("shadow", "barrett"), ("shadow", "barrett"), steps_factor=2.0),
+            Arm(
+                "shadow+barrett+allegro",
+                ("shadow", "barrett", "allegro"),
+                ("shadow", "barrett"),
+                steps_factor=3.0,
+            ),
+        ],  # fmt: skip
+        # equal exposure: a joint arm mixes its hands 1:1, so it trains 2x / 3x the steps to see as many Shadow
+        # grasps as Shadow alone (300, 600 and 900 steps at the cpu preset)
+        0.2,
     ),
     "human-prior": (
         "robot only vs robot + human data 1:1 fine-tuning (from the robot model), evaluated on the robot; the "
@@ -104,11 +113,11 @@ EXPERIMENTS: dict[str, tuple[str, list[Arm], float]] = {
                 ("shadow",),
                 (1.0, 1.0),
                 init_from="shadow",
-                steps_factor=0.5,
+                steps_factor=1.0,  # equal exposure: at 1:1 it sees as many Shadow grasps as the control's 0.5
             ),
             Arm("shadow fine-tune (control)", ("shadow",), ("shadow",), init_from="shadow", steps_factor=0.5),
         ],  # fmt: skip
-        0.2,  # 300 steps, then two 150-step fine-tunes of that model at the cpu preset
+        0.2,  # 300 steps, then fine-tunes of that model: 300 steps at 1:1 and the 150-step control (cpu preset)
     ),
     "representation": (
         "InterMASH vs BPS vs VAE tokens at 128 anchors, same model and budget (no physics, no NEA)",
@@ -157,6 +166,62 @@ PAPER = {
     "representation": "success Barrett / Allegro / Shadow: BPS 4.5/3.9/5.4, VAE 24.8/11.1/10.4, InterMASH 52.7/15.9/20.0",
     "components": "Barrett / Shadow: none 80.17/51.06, +phys-train 86.10/59.50, +phys-sample 85.20/61.20, +NEA 90.30/64.15",
     "zero-shot": "not in the paper; D(R,O) 53 % and T(R,O) 20 % reported on finger-removed hands (unverified)",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Claim:
+    """A difference the paper reports: on ``hand``, ``arm`` against ``baseline`` (success rates)."""
+
+    hand: str
+    arm: str
+    baseline: str
+    difference: float | None  # the paper's difference (a fraction; None: the direction only)
+    note: str = ""
+
+    @property
+    def sign(self) -> int:
+        return 1 if self.difference is None or self.difference > 0 else -1
+
+
+def _rep_claims() -> tuple[Claim, ...]:
+    paper = {"bps": (4.5, 3.9, 5.4), "vae": (24.8, 11.1, 10.4), "intermash": (52.7, 15.9, 20.0)}
+    hands = ("barrett", "allegro", "shadow")
+    return tuple(
+        Claim(
+            h, r, "intermash", round((paper[r][i] - paper["intermash"][i]) / 100, 4), "the in-house VAE row"
+        )
+        for r in ("bps", "vae")
+        for i, h in enumerate(hands)
+    )
+
+
+#: each design's claimed differences (method notes section 5), judged by :func:`differences`
+CLAIMS: dict[str, tuple[Claim, ...]] = {
+    "single-hand": (),  # absolute figures only (paper Table 1), compared in docs/results.md
+    "cross-embodiment": (
+        Claim("shadow", "shadow+barrett", "shadow", 0.0653, "Shadow 64.15 % joint vs 57.62 % alone"),
+    ),
+    "human-prior": (
+        Claim(
+            "shadow",
+            "shadow+human 1:1 fine-tune",
+            "shadow fine-tune (control)",
+            0.032,
+            "Suc.6 25.8 -> 29.0 (the paper has no fine-tune control: its baseline is the robot model)",
+        ),
+    ),  # fmt: skip
+    "representation": _rep_claims(),
+    "components": tuple(
+        Claim(h, arm, "none", round(d / 100, 4), "the paper's rows are cumulative; ours switch one on")
+        for arm, ds in (
+            ("+phys-train", (5.93, 8.44)),
+            ("+phys-sample", (5.03, 10.14)),
+            ("+NEA", (10.13, 13.09)),
+        )
+        for h, d in zip(("barrett", "shadow"), ds)
+    ),
+    "zero-shot": (),
 }
 
 
@@ -490,7 +555,7 @@ def run_experiment(
             )
     doc = {"experiment": name, "preset": preset_name, "what": what, "paper": PAPER[name],
            "preset_sizes": dataclasses.asdict(preset), "seeds": seeds, "rows": rows,
-           "summary": summarize_rows(rows), "differences": differences(rows)}  # fmt: skip
+           "summary": summarize_rows(rows), "differences": differences(rows, CLAIMS[name])}  # fmt: skip
     atomic_write_json(out / "table.json", doc)
     atomic_write_text(out / "table.md", table_markdown(doc))
     return rows
@@ -580,38 +645,65 @@ def summarize_rows(rows: list[dict]) -> list[dict]:
     return out
 
 
-def differences(rows: list[dict]) -> list[dict]:
-    """Per hand, each arm against the first arm evaluated on that hand (the design's baseline): the difference of
-    mean success with its 95 % Welch interval over seeds (two or more per arm), the pooled two-proportion test's
-    p-value, and the smallest difference that test detects with 80 % power at these counts (``detectable``).
-    A difference is ``inconclusive`` when its interval (or, with one seed, the test at 5 %) does not exclude 0."""
-    from intermash_core.stats import detectable, two_proportion_p, welch_interval
+def differences(rows: list[dict], claims: tuple[Claim, ...] = ()) -> list[dict]:
+    """Per hand, each arm against the first arm evaluated on that hand (the design's baseline), plus every pair of
+    ``claims`` (the paper's differences): the difference of mean success with its 95 % Welch interval over seeds
+    (two or more per arm), the pooled two-proportion test's p-value, and the smallest difference that test
+    detects with 80 % power at these counts (``detectable``).
+
+    A difference is decided when its interval (or, with one seed, the test at 5 %) excludes 0. Its ``verdict`` is
+    ``reproduced`` / ``opposite`` (decided, in / against the claim's direction) or ``inconclusive`` for a claimed
+    pair, ``higher`` / ``lower`` / ``inconclusive`` for the others. Every pair also gets the sizes at which the
+    observed difference (and, for a claim, the paper's) would be detected: ``grasps_needed`` per arm for the
+    pooled test, ``seeds_needed`` per arm from the seed-to-seed spread.
+    """
+    from intermash_core.stats import (
+        detectable,
+        grasps_to_detect,
+        seeds_to_detect,
+        two_proportion_p,
+        welch_interval,
+    )
 
     groups = _groups(rows)
-    out = []
+    pairs: list[tuple[str, str, str]] = []
     for hand in dict.fromkeys(r["hand"] for r in rows):
         arms = [a for (a, h) in groups if h == hand]
-        base = arms[0]
-        for arm in arms[1:]:
-            A, B = groups[(arm, hand)], groups[(base, hand)]
-            ka = sum(r["success"] * r["grasps"] for r in A)
-            kb = sum(r["success"] * r["grasps"] for r in B)
-            na, nb = sum(r["grasps"] for r in A), sum(r["grasps"] for r in B)
-            d, lo, hi = welch_interval([r["success"] for r in A], [r["success"] for r in B])
-            p = two_proportion_p(ka, na, kb, nb) if na and nb else float("nan")
-            decided = (lo > 0 or hi < 0) if np.isfinite(lo) else (p < 0.05)
-            out.append(
-                {
-                    "hand": hand,
-                    "arm": arm,
-                    "baseline": base,
-                    "difference": d,
-                    "ci95": [lo, hi],
-                    "p_two_proportion": p,
-                    "detectable": detectable((ka + kb) / max(na + nb, 1), max(na, 1), max(nb, 1)),
-                    "verdict": ("higher" if d > 0 else "lower") if decided else "inconclusive",
-                }
-            )
+        pairs += [(hand, arm, arms[0]) for arm in arms[1:]]
+    claim_of = {(c.hand, c.arm, c.baseline): c for c in claims}
+    pairs += [k for k in claim_of if k not in pairs and (k[1], k[0]) in groups and (k[2], k[0]) in groups]
+    out = []
+    for hand, arm, base in pairs:
+        A, B = groups[(arm, hand)], groups[(base, hand)]
+        a, b = [r["success"] for r in A], [r["success"] for r in B]
+        ka, kb = sum(r["success"] * r["grasps"] for r in A), sum(r["success"] * r["grasps"] for r in B)
+        na, nb = sum(r["grasps"] for r in A), sum(r["grasps"] for r in B)
+        d, lo, hi = welch_interval(a, b)
+        p = two_proportion_p(ka, na, kb, nb) if na and nb else float("nan")
+        decided = (lo > 0 or hi < 0) if np.isfinite(lo) else (p < 0.05)
+        pa, pb = ka / max(na, 1), kb / max(nb, 1)
+        x = {
+            "hand": hand,
+            "arm": arm,
+            "baseline": base,
+            "difference": d,
+            "ci95": [lo, hi],
+            "p_two_proportion": p,
+            "detectable": detectable((ka + kb) / max(na + nb, 1), max(na, 1), max(nb, 1)),
+            "grasps_needed": grasps_to_detect(pa, pb),
+            "seeds_needed": seeds_to_detect(a, b, d),
+            "verdict": ("higher" if d > 0 else "lower") if decided else "inconclusive",
+        }
+        c = claim_of.get((hand, arm, base))
+        if c is not None:
+            x["paper_difference"] = c.difference
+            x["paper_note"] = c.note
+            if decided:
+                x["verdict"] = "reproduced" if (d > 0) == (c.sign > 0) else "opposite"
+            if c.difference is not None:  # the paper's effect around our baseline rate
+                x["grasps_needed_paper"] = grasps_to_detect(min(max(pb + c.difference, 0.0), 1.0), pb)
+                x["seeds_needed_paper"] = seeds_to_detect(a, b, c.difference)
+        out.append(x)
     return out
 
 
@@ -662,14 +754,25 @@ def table_markdown(doc: dict) -> str:
             ],
         )  # fmt: skip
     if doc.get("differences"):
+
+        def size(v) -> str:
+            return "-" if v is None or not np.isfinite(v) else f"{int(np.ceil(v))}"
+
+        def paper(x) -> str:
+            v = x.get("paper_difference", "-")
+            return v if isinstance(v, str) else ("+" if v is None else _pct(v))
+
         lines += _md_table(
-            "Each arm against the first arm on that hand (points; Welch interval over seeds, the pooled "
-            "two-proportion test, and the smallest difference it detects with 80 % power):",
-            ["hand", "arm - baseline", "difference", "95 % interval", "p", "detectable", "verdict"],
+            "Each arm against the first arm on that hand, and each difference the paper reports (points; Welch "
+            "interval over seeds, the pooled two-proportion test, the smallest difference it detects with 80 % "
+            "power, and the grasps or seeds per arm at which the observed difference would be detected):",
+            ["hand", "arm - baseline", "difference", "95 % interval", "p", "detectable", "paper",
+             "grasps needed", "seeds needed", "verdict"],
             [
                 [x["hand"], f"{x['arm']} - {x['baseline']}", _pct(x["difference"]),
                  f"{_pct(x['ci95'][0])} to {_pct(x['ci95'][1])}", _fmt(x["p_two_proportion"]),
-                 _pct(x["detectable"]), x["verdict"]]
+                 _pct(x["detectable"]), paper(x), size(x.get("grasps_needed")), size(x.get("seeds_needed")),
+                 x["verdict"]]
                 for x in doc["differences"]
             ],
         )  # fmt: skip

@@ -56,3 +56,21 @@ def test_the_detectable_difference_has_80_percent_power():
     se = math.sqrt(p * (1 - p) * 2 / n)
     power = 1 - sps.norm.cdf(1.959964 - d / se) + sps.norm.cdf(-1.959964 - d / se)
     assert power == pytest.approx(0.8, abs=1e-3)
+
+
+def test_the_grasps_and_seeds_to_detect_give_80_percent_power():
+    """At the returned sizes a two-sided 5 % z-test of the difference has power 0.8 (the power computed here from
+    the normal CDF with the unpooled standard error); equal rates need infinitely many, one seed cannot tell."""
+
+    def power(d, se):
+        return 1 - sps.norm.cdf(1.959964 - d / se) + sps.norm.cdf(-1.959964 - d / se)
+
+    for p1, p2 in [(0.30, 0.20), (0.05, 0.02), (0.64, 0.58)]:
+        n = stats.grasps_to_detect(p1, p2)
+        assert power(abs(p1 - p2), math.sqrt((p1 * (1 - p1) + p2 * (1 - p2)) / n)) == pytest.approx(0.8, abs=2e-3)
+    assert stats.grasps_to_detect(0.3, 0.3) == math.inf
+    a, b, d = [0.10, 0.14, 0.12], [0.05, 0.09, 0.04], 0.03
+    n = stats.seeds_to_detect(a, b, d)
+    se = math.sqrt((np.var(a, ddof=1) + np.var(b, ddof=1)) / n)
+    assert power(d, se) == pytest.approx(0.8, abs=2e-3)
+    assert math.isnan(stats.seeds_to_detect([0.1], b, d)) and stats.seeds_to_detect(a, b, 0) == math.inf

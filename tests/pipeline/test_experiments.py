@@ -147,7 +147,9 @@ def test_seeds_give_per_seed_rows_intervals_and_differences_and_a_rerun_keeps_fi
     assert set(diffs) == {("shadow", "shadow+barrett"), ("shadow", "shadow+barrett+allegro"),
                           ("barrett", "shadow+barrett+allegro")}  # fmt: skip
     for d in diffs.values():
-        assert d["verdict"] in ("higher", "lower", "inconclusive") and d["detectable"] > 0
+        claimed = d["arm"] == "shadow+barrett" and d["hand"] == "shadow"  # the paper's difference (CLAIMS)
+        verdicts = ("reproduced", "opposite", "inconclusive") if claimed else ("higher", "lower", "inconclusive")
+        assert d["verdict"] in verdicts and d["detectable"] > 0 and ("paper_difference" in d) == claimed
     md = (tmp_path / "table.md").read_text()
     assert "2 seeds" in md and "| seed |" in md and "95 % interval" in md
     # a third seed: seeds 0 and 1 are kept (their checkpoints untouched), seed 2 is added
@@ -180,3 +182,38 @@ def test_every_experiment_preset_names_a_train_preset_and_a_model_preset():
         f = CONFIG_DIR / f"{p.model}.yaml"
         assert f.is_file(), f"experiment preset {name!r}: no train preset {p.model!r}"
         assert yaml.safe_load(f.read_text())["preset"] in MODEL_PRESETS, name
+
+
+def test_claimed_differences_get_reproduced_opposite_or_inconclusive_and_the_sizes_to_settle_them():
+    """Synthetic per-seed rows (no training): a claim whose Welch interval excludes 0 in its direction is
+    reproduced, against it opposite, one that includes 0 inconclusive; the sizes needed come with each."""
+    from scipy import stats as sps
+
+    from intermash_pipeline.experiments import CLAIMS, Claim, differences
+
+    def rows(arm, rates, n=352):
+        return [
+            {"arm": arm, "hand": "shadow", "seed": i, "success": r, "grasps": n} for i, r in enumerate(rates)
+        ]
+
+    base, up, down, same = [0.20, 0.22, 0.21], [0.30, 0.31, 0.29], [0.10, 0.12, 0.11], [0.19, 0.24, 0.21]
+    data = rows("b", base) + rows("up", up) + rows("down", down) + rows("same", same)
+    claims = (Claim("shadow", "up", "b", 0.05), Claim("shadow", "down", "b", 0.05), Claim("shadow", "same", "b", 0.05),
+              Claim("shadow", "up", "down", None))  # fmt: skip
+    got = {(x["arm"], x["baseline"]): x for x in differences(data, claims)}
+    assert got[("up", "b")]["verdict"] == "reproduced" and got[("down", "b")]["verdict"] == "opposite"
+    assert got[("same", "b")]["verdict"] == "inconclusive"
+    assert got[("up", "down")]["verdict"] == "reproduced" and got[("up", "down")]["paper_difference"] is None
+    ref = sps.ttest_ind(up, base, equal_var=False).confidence_interval(0.95)
+    assert got[("up", "b")]["ci95"] == pytest.approx([ref.low, ref.high], abs=1e-9)
+    s = got[("same", "b")]
+    assert s["grasps_needed"] > 3 * 352 and s["seeds_needed"] > 3  # the observed 0.01 needs far more of both
+    assert s["grasps_needed_paper"] < s["grasps_needed"]  # the paper's 5 points are easier to see
+    # every design's claims name its own arms and hands
+    from intermash_pipeline.experiments import EXPERIMENTS
+
+    for name, cs in CLAIMS.items():
+        _, arms, _ = EXPERIMENTS[name]
+        by = {a.name: a for a in arms}
+        for c in cs:
+            assert c.hand in by[c.arm].eval_hands and c.hand in by[c.baseline].eval_hands, (name, c)
