@@ -39,6 +39,8 @@ __all__ = [
     "FINGER_NAMES",
     "HAND_CAPABILITIES",
     "HAND_INFO_KEYS",
+    "float64_tensors",
+    "place_tensors",
 ]
 
 #: Semantic finger names, thumb first (the order of fingers and fingertips everywhere).
@@ -69,6 +71,26 @@ HAND_CAPABILITIES: dict[str, str] = {
 
 #: Keys every :meth:`HandEmbodiment.info` dict has (a hand may add more).
 HAND_INFO_KEYS: tuple[str, ...] = ("name", "dof", "num_joints", "joint_names", "base_link", "fingertips")
+
+
+def float64_tensors(obj) -> dict[str, torch.Tensor]:
+    """The tensor attributes of ``obj`` (a hand built in float64 on the CPU), kept so that :func:`place_tensors`
+    derives every device and dtype from them: a hand moved to float32 and back to float64 is then the hand built in
+    float64, bit for bit (a cast back would keep float32's rounding, and simulators amplify that)."""
+    import torch
+
+    return {k: v for k, v in vars(obj).items() if isinstance(v, torch.Tensor)}
+
+
+def place_tensors(obj, originals: dict[str, torch.Tensor], device, dtype) -> None:
+    """Set ``obj``'s tensor attributes to ``originals`` (from :func:`float64_tensors`) on ``device``, floating ones
+    in ``dtype``; tensor attributes made later (not in ``originals``) are cast from their current values."""
+    import torch
+
+    for k, v in list(vars(obj).items()):
+        if isinstance(v, torch.Tensor):
+            v = originals.get(k, v)
+            setattr(obj, k, v.to(device=device, dtype=dtype) if v.is_floating_point() else v.to(device))
 
 
 @dataclasses.dataclass

@@ -24,7 +24,14 @@ from intermash_core.dtypes import torch_dtype
 from intermash_core.errors import HandAssetError, UsageError
 from intermash_core.files import sha256_file
 from intermash_core.geometry.rigid import invert_rigid, pose_link_points
-from intermash_core.interfaces.embodiment import KEYPOINT_NAMES, HandEmbodiment, PosedHand, SurfaceSamples
+from intermash_core.interfaces.embodiment import (
+    KEYPOINT_NAMES,
+    HandEmbodiment,
+    PosedHand,
+    SurfaceSamples,
+    float64_tensors,
+    place_tensors,
+)
 from intermash_core.interfaces.kinematics import KinematicTree, TreeJoint
 
 from .derive import SPREAD_ALIGNMENT, fill_manifest
@@ -246,10 +253,13 @@ class Embodiment(HandEmbodiment):
 
     # -- device / dtype -------------------------------------------------------------------------------
     def _to_inplace(self, device, dtype) -> None:
-        for k, v in list(vars(self).items()):
-            if isinstance(v, torch.Tensor):
-                setattr(self, k, v.to(device=device, dtype=dtype) if v.is_floating_point() else v.to(device))
-        self._chain = self._chain.to(dtype=dtype, device=device)
+        """Every tensor (and the FK chain) from the float64 originals kept at construction, on ``device`` in
+        ``dtype`` (:func:`~intermash_core.interfaces.embodiment.place_tensors`)."""
+        if not hasattr(self, "_f64"):  # first call, from __init__: everything is float64 on the CPU
+            self._f64 = float64_tensors(self)
+            self._chain_f64 = copy.deepcopy(self._chain)
+        place_tensors(self, self._f64, device, dtype)
+        self._chain = copy.deepcopy(self._chain_f64).to(dtype=dtype, device=device)
         self._device, self._dtype = device, dtype
         self._samples_cache = {}
 
@@ -259,7 +269,6 @@ class Embodiment(HandEmbodiment):
         if device == self._device and dtype == self._dtype:
             return self
         new = copy.copy(self)
-        new._chain = copy.deepcopy(self._chain)
         new._to_inplace(device, dtype)
         return new
 

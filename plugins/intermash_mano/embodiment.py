@@ -19,7 +19,13 @@ import torch
 
 from intermash_core.dtypes import torch_dtype
 from intermash_core.geometry.sampling import sample_surface
-from intermash_core.interfaces.embodiment import KEYPOINT_NAMES, HandEmbodiment, SurfaceSamples
+from intermash_core.interfaces.embodiment import (
+    KEYPOINT_NAMES,
+    HandEmbodiment,
+    SurfaceSamples,
+    float64_tensors,
+    place_tensors,
+)
 
 from .model import load_mano_model
 from .rig import FINGER_JOINTS, MANO_JOINTS, MANO_TIPS, ManoRig, build_rig
@@ -121,9 +127,11 @@ class ManoHand(HandEmbodiment):
         return cls(rig, name=name, model_path=model_path, device=device, dtype=dtype)
 
     def _move(self, device, dtype):
-        for k, v in list(vars(self).items()):
-            if isinstance(v, torch.Tensor):
-                setattr(self, k, v.to(device=device, dtype=dtype) if v.is_floating_point() else v.to(device))
+        """Every tensor from the float64 originals kept at construction (``place_tensors``), on ``device`` in
+        ``dtype``."""
+        if not hasattr(self, "_f64"):  # first call, from __init__: everything is float64 on the CPU
+            self._f64 = float64_tensors(self)
+        place_tensors(self, self._f64, device, dtype)
         self._device, self._dtype = device, dtype
         self._samples = {}
 

@@ -56,6 +56,18 @@ def test_same_inputs_same_summary_across_worker_counts(dgn_subset, tmp_path):
     assert json.dumps(a.results_json(), sort_keys=True) == json.dumps(b.results_json(), sort_keys=True)
 
 
+def test_the_callers_hand_dtype_does_not_change_a_result(dgn_subset):
+    """The evaluator simulates in float64 whatever hand it is given: a float32 hand gives the displacements of the
+    float64 one, to the bit (it used to cast float32's rounded limits and FK back up, and PhysX turned the 1e-8
+    difference into other displacements for most grasps and other outcomes for marginal ones)."""
+    hand, grasps, objects = dgn_subset
+    sub = grasps.select(np.arange(0, len(grasps), 8))
+    ev = create("evaluators", "sapien", {"protocol": "dro", "workers": 0})
+    a = ev.evaluate(hand, sub, objects).summary
+    b = ev.evaluate(hand.to(dtype="float32"), sub, objects).summary
+    assert json.dumps(a.results_json(), sort_keys=True) == json.dumps(b.results_json(), sort_keys=True)
+
+
 _CRASHING_WORKER = """
 import os
 

@@ -85,6 +85,19 @@ class EmbodimentContract:
         d = (h32.link_poses(q.float()).double() - hand.link_poses(q)).abs().max().item()
         assert d < self.fk_tol32
 
+    def test_float32_and_back_is_the_float64_hand_bit_for_bit(self, hand):
+        """A hand moved to float32 and back equals the one built in float64 (limits, template, FK): the values
+        come from the float64 originals, not from a cast of float32's rounding (a simulator amplifies 1e-8 into
+        other outcomes for marginal grasps: docs/evaluation.md, "Float precision")."""
+        import torch
+
+        back = hand.to(dtype="float32").to(dtype="float64")
+        assert back.dtype == torch.float64
+        for name in ("lower", "upper", "template_q"):
+            assert torch.equal(getattr(back, name), getattr(hand, name)), name
+        q = hand.random_q(8, generator=torch.Generator().manual_seed(4))
+        assert torch.equal(back.link_poses(q), hand.link_poses(q))
+
     def test_fk_is_differentiable(self, hand):
         import torch
 
