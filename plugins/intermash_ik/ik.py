@@ -162,11 +162,15 @@ class PatchIK:
         T = self.hand.link_poses(q, root)
         return pose_link_points(T, self._link, self._local).reshape(q.shape[0], self.n, self.k, 3)
 
-    def solve_points(self, target: torch.Tensor, sdf=None) -> IKResult:
+    def solve_points(
+        self, target: torch.Tensor, sdf=None, init_root: torch.Tensor | None = None, init_joints=None
+    ) -> IKResult:
         """IK for decoded hand patches ``target`` (B, n, R, 3) (anchor order).
 
         ``sdf``: the objects' :class:`~intermash_core.geometry.sdf_grid.SdfStack` (one grid per row); with it and
         a physics weight set, the fit ends with the object-aware phase (see :class:`IKConfig`).
+        ``init_root`` (B, 4, 4) and ``init_joints`` (B, J): a warm start (default: the closed-form root of the
+        template's patch centres and the template joints); joints are clamped just inside their limits.
         """
         cfg = self.cfg
         t0 = time.perf_counter()
@@ -184,14 +188,15 @@ class PatchIK:
                 src = self._template_centres[None].expand(B, -1, -1)
                 dst = target.mean(2)
                 R0, t0_ = umeyama(src.double(), dst.double())
+        if init_root is not None:
+            init_root = torch.as_tensor(init_root, device=self.device, dtype=self.dtype)
+            R0, t0_ = init_root[:, :3, :3], init_root[:, :3, 3]
         r6 = matrix_to_rot6d(R0.to(self.dtype)).clone().requires_grad_(True)
         t = t0_.to(self.dtype).clone().requires_grad_(True)
-        z = (
-            _logit((self.q0 - self.lo) / (self.hi - self.lo).clamp_min(1e-9))
-            .expand(B, -1)
-            .clone()
-            .requires_grad_(True)
-        )
+        q_init = self.q0.expand(B, -1)
+        if init_joints is not None:  # (B, J) full joints -> (B, D) independent DoF
+            q_init = self.hand.reduce(torch.as_tensor(init_joints, device=self.device, dtype=self.dtype))
+        z = _logit((q_init - self.lo) / (self.hi - self.lo).clamp_min(1e-9)).clone().requires_grad_(True)
         opt = torch.optim.Adam([r6, t, z], lr=cfg.lr)
         sched = torch.optim.lr_scheduler.StepLR(opt, 10, gamma=cfg.lr_decay)
         tgt_flat = target.reshape(B, -1, 3)
@@ -239,10 +244,12 @@ class PatchIK:
             root.double().cpu().numpy(), q.double().cpu().numpy(), r, r < cfg.success_threshold_m, secs
         )
 
-    def solve(self, tokens: torch.Tensor, resolution: int = 64, sdf=None) -> IKResult:
-        """IK for (B, n, D) tokens of the representation (``sdf``: see :meth:`solve_points`)."""
+    def solve(
+        self, tokens: torch.Tensor, resolution: int = 64, sdf=None, init_root=None, init_joints=None
+    ) -> IKResult:
+        """IK for (B, n, D) tokens of the representation (``sdf``, the warm start: see :meth:`solve_points`)."""
         dec = self.rep.decode(tokens.to(torch.float64), resolution=resolution)
-        return self.solve_points(dec.hand_points, sdf)
+        return self.solve_points(dec.hand_points, sdf, init_root, init_joints)
 
     def to_grasps(self, res: IKResult, object_ids, object_scales, meta=None) -> GraspBatch:
         return GraspBatch(

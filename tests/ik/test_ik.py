@@ -180,3 +180,26 @@ def test_the_object_aware_phase_pulls_a_penetrating_hand_out():
     out = ik.solve_points(target, sdf)
     assert np.median(depth(out)) < 0.5 * np.median(depth(plain)), (depth(plain), depth(out))
     assert out.residual_m.mean() < 0.03  # still near the target patches
+
+
+def test_a_warm_start_begins_at_the_given_pose():
+    """``init_root`` / ``init_joints``: with no iterations the solver returns the start itself (the grasp), and
+    from it the default fit stays closer to the grasp than the fit from the template does."""
+    from intermash_ik.ik import IKConfig, PatchIK
+    from tests.representation.conftest import grasp_like
+
+    hand, g, objects = grasp_like("allegro", 4)
+    g = _away_from_template(hand, g, seed=2)
+    rep = create("representations", "intermash")
+    enc = rep.encode(hand, g, objects)
+    h64 = create("hands", "allegro", {"dtype": "float64"})
+    still = PatchIK(h64, rep, IKConfig(iterations=0, dtype="float64")).solve(
+        enc.tokens, init_root=g.root_pose, init_joints=g.joints
+    )
+    assert np.allclose(still.joints, g.joints, atol=1e-6) and np.allclose(still.root_pose, g.root_pose, atol=1e-9)
+    ik = PatchIK(h64, rep, IKConfig(dtype="float64"))
+    warm = ik.solve(enc.tokens, init_root=g.root_pose, init_joints=g.joints)
+    cold = ik.solve(enc.tokens)
+    e_warm = _surface_error(hand, warm.joints, warm.root_pose, g).mean()
+    e_cold = _surface_error(hand, cold.joints, cold.root_pose, g).mean()
+    assert e_warm < e_cold, (e_warm, e_cold)
