@@ -67,6 +67,13 @@ class AdaptConfig:
     test_samples: int = 16  # raw samples per test object (the measurement)
     test_objects: int = 0  # at most this many test objects (0: all)
     protocol: str = "dro"  # the filter's and the measurement's protocol
+    # robust filter (0: off): a candidate that passes joins the dataset only when `robust_copies` perturbed copies
+    # of it (root moved ~robust_root_mm and turned ~robust_root_deg, joints ~robust_joint_rad; Gaussian, seeded)
+    # pass too: marginal grasps, whose verdict a small error flips, are left out (docs/adapt.md, "Robust filter")
+    robust_copies: int = 0
+    robust_root_mm: float = 2.0
+    robust_root_deg: float = 1.0
+    robust_joint_rad: float = 0.02
     workers: int = 2  # simulation workers
     seed: int = 0
 
@@ -87,6 +94,10 @@ class AdaptConfig:
             ("test_samples", self.test_samples >= 1, "must be >= 1"),
             ("test_objects", self.test_objects >= 0, "must be >= 0 (0: all)"),
             ("workers", self.workers >= 0, "must be >= 0 (0: simulate in this process)"),
+            ("robust_copies", self.robust_copies >= 0, "must be >= 0 (0: no robust filter)"),
+            ("robust_root_mm", self.robust_root_mm >= 0, "must be >= 0"),
+            ("robust_root_deg", self.robust_root_deg >= 0, "must be >= 0"),
+            ("robust_joint_rad", self.robust_joint_rad >= 0, "must be >= 0"),
         ]
         check_fields(self, "adapt", checks)
 
@@ -180,6 +191,8 @@ def _identity(cfg: AdaptConfig) -> dict:
 
     d = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in RESUMABLE}
     d["ckpt"] = sha256_file(cfg.ckpt)
+    if not cfg.robust_copies:  # off: the identity of the runs made before the robust filter existed
+        d = {k: v for k, v in d.items() if not k.startswith("robust_")}
     return d
 
 
@@ -351,6 +364,30 @@ def _install(src: Path, dst: Path) -> None:
     tmp.replace(dst)
 
 
+def _robust_filter(cfg: AdaptConfig, plan: _Plan, refined: Path, ok: list[int], r: int, rd: Path) -> None:
+    """Simulate ``cfg.robust_copies`` perturbed copies of the candidates that passed (rows ``ok`` of ``refined``)
+    into ``rd/robust`` (``intermash eval``; copy-major, :func:`intermash_core.perturb.perturb_grasps`)."""
+    from intermash_core import create, load_grasps, save_grasps
+    from intermash_core.perturb import Perturbation, perturb_grasps
+
+    scale = Perturbation(cfg.robust_root_mm / 1000, np.radians(cfg.robust_root_deg), cfg.robust_joint_rad)
+    hand = create("hands", plan.hand, {"dtype": "float64"})
+    copies = perturb_grasps(load_grasps(refined).select(np.asarray(ok)), hand, cfg.robust_copies, scale,
+                            seed=cfg.seed + 7919 * (r + 1))  # fmt: skip
+    path = rd / "robust.grasps.safetensors"
+    if not path.is_file():
+        save_grasps(path, copies)
+    run_command(["eval", str(path), "--protocol", cfg.protocol, "--out", str(rd / "robust"), "--workers",
+                 str(cfg.workers), "--seed", str(cfg.seed)])  # fmt: skip
+
+
+def _robust_survivors(ok: list[int], copies: int, folder: Path) -> list[int]:
+    """The rows of ``ok`` whose every perturbed copy passed (the copies' results in ``folder``)."""
+    rows = _results(folder)
+    n = len(ok)
+    return [i for j, i in enumerate(ok) if all(rows[c * n + j]["success"] for c in range(copies))]
+
+
 def _round(cfg: AdaptConfig, plan: _Plan, r: int, ckpt: Path, replay: dict, progress) -> dict:
     """Run (or finish) round ``r`` from checkpoint ``ckpt``; returns its record."""
     rd = plan.out / "rounds" / f"r{r:02d}"
@@ -395,6 +432,10 @@ def _round(cfg: AdaptConfig, plan: _Plan, r: int, ckpt: Path, replay: dict, prog
     rows = _results(rd / "filter")
     n_cand = len(rows)
     ok = [i for i in sorted(rows) if rows[i]["success"]]
+    passed = len(ok)
+    if cfg.robust_copies and ok:
+        stage("robust", lambda: _robust_filter(cfg, plan, refined, ok, r, rd))
+        ok = _robust_survivors(ok, cfg.robust_copies, rd / "robust")
     accepted = rd / "accepted.grasps.safetensors"
 
     def write_accepted():
@@ -422,6 +463,7 @@ def _round(cfg: AdaptConfig, plan: _Plan, r: int, ckpt: Path, replay: dict, prog
         "success_rate": m["success_rate"],
         "penetration_mm_mean": m["penetration_mm_mean"],
         "accepted": len(ok),
+        "passed": passed,  # candidates that passed the filter (more than `accepted` with the robust filter)
         "candidates": n_cand,
         "seconds": round(sum(times.values()), 1),
         "accepted_total": dataset["accepted"],
