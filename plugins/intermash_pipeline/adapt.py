@@ -591,6 +591,15 @@ def _report_md(cfg: AdaptConfig, plan: _Plan, report: dict) -> None:
         "| round | raw success | penetration (mm) | accepted / candidates | accepted per minute | minutes |",
         "|---|---|---|---|---|---|",
     ]
+    if cfg.robust_copies:
+        lines[2] += (
+            f" Robust filter: {cfg.robust_copies} perturbed copies of each passing candidate must pass too "
+            "(`(P passed)`: the candidates that passed before it)."
+        )
+
+    def robust(x) -> str:
+        return f" ({x['passed']} passed)" if cfg.robust_copies and "passed" in x else ""
+
     z = report.get("zero_shot")
     if z:
         lines.append(
@@ -601,7 +610,7 @@ def _report_md(cfg: AdaptConfig, plan: _Plan, report: dict) -> None:
         m = x["seconds"] / 60
         lines.append(
             f"| {x['round']} | {x['success_rate']:.1%} | {x['penetration_mm_mean']:.1f} | {x['accepted']} / "
-            f"{x['candidates']} | {x['accepted'] / m if m else 0:.1f} | {m:.1f} |"
+            f"{x['candidates']}{robust(x)} | {x['accepted'] / m if m else 0:.1f} | {m:.1f} |"
         )
     if report.get("minutes") is not None:
         lines += ["", f"Total: {report['minutes']:.1f} minutes (stopped by {report.get('stopped', '-')})."]
