@@ -311,7 +311,13 @@ def _accepted_dataset(cfg: AdaptConfig, plan: _Plan, rounds: list[int]) -> dict:
         rd = plan.out / "rounds" / f"r{r:02d}"
         g = load_grasps(rd / "refined.grasps.safetensors")
         rows = _results(rd / "filter")
-        g.extras["success"] = np.array([bool(rows[i]["success"]) for i in range(len(g))], dtype=np.uint8)
+        passed = np.array([bool(rows[i]["success"]) for i in range(len(g))])
+        ok = passed.copy()
+        if cfg.robust_copies:  # accepted = passed and every perturbed copy passed (the round's accepted file)
+            ok[:] = False
+            ok[_robust_survivors(list(np.flatnonzero(passed)), cfg.robust_copies, rd / "robust")] = True
+            g.extras["passed_filter"] = passed.astype(np.uint8)
+        g.extras["success"] = ok.astype(np.uint8)
         g.extras["penetration_mm"] = np.array([float(rows[i]["penetration_mm"]) for i in range(len(g))])
         g.extras["round"] = np.full(len(g), r, dtype=np.int64)
         cands.append(g)
@@ -382,7 +388,10 @@ def _robust_filter(cfg: AdaptConfig, plan: _Plan, refined: Path, ok: list[int], 
 
 
 def _robust_survivors(ok: list[int], copies: int, folder: Path) -> list[int]:
-    """The rows of ``ok`` whose every perturbed copy passed (the copies' results in ``folder``)."""
+    """The rows of ``ok`` whose every perturbed copy passed (the copies' results in ``folder``; none when ``ok``
+    is empty, since no copies were made)."""
+    if not ok:
+        return []
     rows = _results(folder)
     n = len(ok)
     return [i for j, i in enumerate(ok) if all(rows[c * n + j]["success"] for c in range(copies))]

@@ -198,43 +198,51 @@ def test_replay_needs_the_checkpoints_hands_in_the_replay_dataset(tmp_path):
 @pytest.mark.sapien
 def test_the_robust_filter_keeps_a_candidate_only_when_every_perturbed_copy_passes(tmp_path):
     """``robust_copies``: the copies are simulated by ``intermash eval`` (copy-major rows); a candidate survives
-    when all its copies pass. With zero perturbation the copies are the candidates themselves, so the survivors
-    are exactly the candidates that pass a plain evaluation (computed here with the evaluator directly)."""
-    from intermash_core import create, load_grasps, save_grasps
+    when all its copies pass, and the round's dataset accepts only the survivors. With zero perturbation the
+    copies are the candidates themselves, so the survivors are exactly the candidates that pass the filter."""
+    from intermash_core import load_grasps, save_grasps
+    from intermash_core.cli import run_command
     from intermash_core.dataset import open_dataset
     from intermash_core.files import read_jsonl
-    from intermash_core.interfaces import resolve_object_set
-    from intermash_pipeline.adapt import _identity, _Plan, _robust_filter, _robust_survivors
-
-    ds = open_dataset(default_dataset())
-    g = ds.load("allegro")
-    g = g.select(g.spread_over_objects(4))
-    refined = tmp_path / "refined.grasps.safetensors"
-    save_grasps(refined, g)
-    plan = _Plan(tmp_path, "allegro", [], [], "intermash", [], "", [], [], [])
-    ok = [0, 1, 2, 3]
-    base = ["hand=allegro", "ckpt=x", "workers=0"]
-    still = _config([*base, "robust_copies=2", "robust_root_mm=0", "robust_root_deg=0", "robust_joint_rad=0"])
-    _robust_filter(still, plan, refined, ok, 0, tmp_path / "still")
-    rows = list(read_jsonl(tmp_path / "still" / "robust" / "results.jsonl"))
-    assert len(rows) == 8  # 2 copies x 4 candidates
-    hand = create("hands", "allegro", {"dtype": "float64"})
-    with create("evaluators", "sapien", {"protocol": "dro", "workers": 0}) as ev:
-        plain = [bool(r.success) for r in ev.evaluate(hand, g, resolve_object_set(meta=g.meta)).results]
-    assert _robust_survivors(ok, 2, tmp_path / "still" / "robust") == [i for i in ok if plain[i]]
-    # a real perturbation: the copies are the seeded perturbed grasps, and a candidate survives iff both passed
-    moved = _config(
-        [*base, "robust_copies=2", "robust_root_mm=5", "robust_root_deg=3", "robust_joint_rad=0.1"]
+    from intermash_pipeline.adapt import (
+        _accepted_dataset,
+        _identity,
+        _Plan,
+        _robust_filter,
+        _robust_survivors,
     )
-    _robust_filter(moved, plan, refined, ok, 0, tmp_path / "moved")
-    copies = load_grasps(tmp_path / "moved" / "robust.grasps.safetensors")
-    assert list(copies.extras["perturbed_from"]) == ok + ok
-    assert np.abs(copies.joints - np.concatenate([g.joints] * 2)).max() > 0.01
-    res = {
-        r["index"]: bool(r["success"]) for r in read_jsonl(tmp_path / "moved" / "robust" / "results.jsonl")
-    }
-    want = [i for i in ok if res[i] and res[4 + i]]
-    assert _robust_survivors(ok, 2, tmp_path / "moved" / "robust") == want
+
+    g = open_dataset(default_dataset()).load("allegro")
+    g = g.select(g.spread_over_objects(4))
+    rd = tmp_path / "rounds" / "r00"
+    rd.mkdir(parents=True)
+    refined = rd / "refined.grasps.safetensors"
+    save_grasps(refined, g)
+    run_command(["eval", str(refined), "--protocol", "dro", "--out", str(rd / "filter"), "--workers", "0"])
+    filt = {r["index"]: bool(r["success"]) for r in read_jsonl(rd / "filter" / "results.jsonl")}
+    ok = [i for i in range(4) if filt[i]]
+    assert len(ok) >= 3  # dataset grasps: they pass
+    plan = _Plan(tmp_path, "allegro", [], [], "intermash", [], "", [], [], [])
+    base = ["hand=allegro", "ckpt=x", "workers=0", "robust_copies=2"]
+    still = _config([*base, "robust_root_mm=0", "robust_root_deg=0", "robust_joint_rad=0"])
+    _robust_filter(still, plan, refined, ok, 0, tmp_path / "still")
+    assert len(list(read_jsonl(tmp_path / "still" / "robust" / "results.jsonl"))) == 2 * len(ok)
+    assert _robust_survivors(ok, 2, tmp_path / "still" / "robust") == ok
+    # a real perturbation: the copies are the seeded perturbed grasps, and a candidate survives iff both passed
+    moved = _config([*base, "robust_root_mm=5", "robust_root_deg=3", "robust_joint_rad=0.1"])
+    _robust_filter(moved, plan, refined, ok, 0, rd)
+    copies = load_grasps(rd / "robust.grasps.safetensors")
+    assert list(copies.extras["perturbed_from"]) == list(range(len(ok))) * 2
+    assert np.abs(copies.joints - np.concatenate([g.joints[ok]] * 2)).max() > 0.01
+    cop = {r["index"]: bool(r["success"]) for r in read_jsonl(rd / "robust" / "results.jsonl")}
+    n = len(ok)
+    survivors = [i for j, i in enumerate(ok) if cop[j] and cop[n + j]]
+    assert _robust_survivors(ok, 2, rd / "robust") == survivors
+    # the round's dataset counts as accepted the candidates that passed the filter and the robust copies
+    assert _accepted_dataset(moved, plan, [0])["accepted"] == len(survivors)
+    flags = open_dataset(tmp_path / "dataset").load("allegro", "candidates").extras
+    assert list(np.flatnonzero(flags["success"])) == survivors
+    assert [i for i in range(4) if flags["passed_filter"][i]] == ok
     # off, the identity has no robust_* keys (runs made before the filter existed resume unchanged)
     assert not any(k.startswith("robust_") for k in _identity(_config(["hand=allegro", f"ckpt={refined}"])))
     assert _identity(_config(["hand=allegro", f"ckpt={refined}", "robust_copies=2"]))["robust_copies"] == 2
