@@ -229,7 +229,7 @@ def test_the_robust_filter_keeps_a_candidate_only_when_every_perturbed_copy_pass
     assert len(list(read_jsonl(tmp_path / "still" / "robust" / "results.jsonl"))) == 2 * len(ok)
     assert _robust_survivors(ok, 2, tmp_path / "still" / "robust") == ok
     # a real perturbation: the copies are the seeded perturbed grasps, and a candidate survives iff both passed
-    moved = _config([*base, "robust_root_mm=5", "robust_root_deg=3", "robust_joint_rad=0.1"])
+    moved = _config([*base, "robust_root_mm=3", "robust_root_deg=2", "robust_joint_rad=0.05"])
     _robust_filter(moved, plan, refined, ok, 0, rd)
     copies = load_grasps(rd / "robust.grasps.safetensors")
     assert list(copies.extras["perturbed_from"]) == list(range(len(ok))) * 2
@@ -238,6 +238,9 @@ def test_the_robust_filter_keeps_a_candidate_only_when_every_perturbed_copy_pass
     n = len(ok)
     survivors = [i for j, i in enumerate(ok) if cop[j] and cop[n + j]]
     assert _robust_survivors(ok, 2, rd / "robust") == survivors
+    assert (
+        0 < len(survivors) < len(ok)
+    )  # at this seed and scale some copies fail: both branches are exercised
     # the round's dataset counts as accepted the candidates that passed the filter and the robust copies
     assert _accepted_dataset(moved, plan, [0])["accepted"] == len(survivors)
     flags = open_dataset(tmp_path / "dataset").load("allegro", "candidates").extras
