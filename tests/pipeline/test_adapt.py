@@ -195,6 +195,7 @@ def test_replay_needs_the_checkpoints_hands_in_the_replay_dataset(tmp_path):
         _replay(_config(["hand=allegro_left", f"ckpt={ck}", "replay=2"]), plan, lambda m: None)
 
 
+@pytest.mark.slow  # 12-20 simulations and an `intermash eval` start-up: 30-80 s (`pytest -m slow`)
 @pytest.mark.sapien
 def test_the_robust_filter_keeps_a_candidate_only_when_every_perturbed_copy_passes(tmp_path):
     """``robust_copies``: the copies are simulated by ``intermash eval`` (copy-major rows); a candidate survives
