@@ -214,6 +214,9 @@ class EmbodimentContract:
         wild = q + 4 * noise * span
         c = hand.clamp(wild)
         assert c.shape == wild.shape and c.dtype == wild.dtype
+        torch.testing.assert_close(
+            c, torch.minimum(torch.maximum(wild, hand.lower), hand.upper), rtol=0, atol=0
+        )
         assert torch.all(c >= hand.lower) and torch.all(c <= hand.upper)
         assert torch.equal(hand.clamp(c), c)
         inside = (wild >= hand.lower) & (wild <= hand.upper)
