@@ -38,6 +38,13 @@ def add_commands(subparsers) -> None:
     p.add_argument("--base-link", default=None, help="link whose pose grasps describe (default: derived)")
     p.add_argument("--mjcf-root-body", default=None, help="MJCF body to use as the hand root")
     p.add_argument("--force", action="store_true", help="overwrite an existing manifest of that name")
+    p.add_argument(
+        "--surface",
+        choices=("visual", "collision"),
+        default=None,
+        help="the geometry that is the hand's surface (representation, contacts, penetration); default: "
+        "visual (a note gives the gap where the collision elements lie > 2 mm from the visual meshes)",
+    )
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=_cmd_add)
 
@@ -66,6 +73,7 @@ def add_hand(
     base_link: str | None = None,
     mjcf_root_body: str | None = None,
     force: bool = False,
+    surface: str | None = None,
 ):
     """Derive and write a manifest for ``path``; returns ``(manifest path, Embodiment)``.
 
@@ -75,7 +83,7 @@ def add_hand(
     from intermash_core.files import check_output_folder
 
     from .checks import geometry_problems
-    from .derive import fill_manifest
+    from .derive import derive_surface, fill_manifest
     from .description import load_description, mirror_description
     from .embodiment import Embodiment
 
@@ -118,6 +126,8 @@ def add_hand(
     m.mjcf_root_body = mjcf_root_body or (desc.root if m.format == "mjcf" else None)
     m.base_link = base_link
     m.description = f"added from {path.name}" + (f" (mirrored across {mirror})" if mirror else "")
+    m.surface = surface
+    derive_surface(m, desc)
     fill_manifest(m, desc)
     m.notes = list(dict.fromkeys(m.notes + desc.notes))
     created = not target.exists()
@@ -141,7 +151,7 @@ def _cmd_add(args) -> int:
     from intermash_core.cli import console
 
     mp, emb = add_hand(
-        args.path, args.name, args.out, args.mirror, args.base_link, args.mjcf_root_body, args.force
+        args.path, args.name, args.out, args.mirror, args.base_link, args.mjcf_root_body, args.force, args.surface
     )
     info = emb.info()
     if args.json:

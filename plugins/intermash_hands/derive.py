@@ -21,7 +21,7 @@ import trimesh
 from intermash_core.errors import HandAssetError
 from intermash_core.geometry.sampling import farthest_point_sampling
 
-from .geometry import link_meshes, merge, sample_surface
+from .geometry import merge, sample_surface, surface_gap, surface_link_meshes
 from .kinematics_np import link_transforms_np
 from .manifest import FINGERS, Finger, HandManifest
 from .robot_model import RobotDescription
@@ -52,6 +52,8 @@ __all__ = [
     "derive_representation_links",
     "derive_contact_candidates",
     "derive_collision_proxies",
+    "SURFACE_GAP_M",
+    "derive_surface",
     "fill_manifest",
     "derive_manifest",
     "virtual_root_joints",
@@ -64,6 +66,9 @@ SPREAD_ALIGNMENT = 0.7
 CANDIDATES_PER_LINK = 10
 #: template pose: flexion joints this fraction of the way from the zero pose toward closing
 TEMPLATE_FLEXION = 0.15
+#: a hand whose links' visual surfaces lie this far (median over links, m) from their collision geometry gets a
+#: note on it (:func:`derive_surface`)
+SURFACE_GAP_M = 0.002
 #: links of the palm's ancestors reaching this far behind the wrist (m) are an arm, not the hand
 ARM_BEHIND_WRIST_M = 0.06
 
@@ -162,7 +167,7 @@ class DerivationContext:
         Ts_root = link_transforms_np(desc, q_zero)
         base_inv = np.linalg.inv(Ts_root[m.base_link])
         Ts = {k: base_inv @ v for k, v in Ts_root.items()}
-        meshes = link_meshes(desc, "surface")
+        meshes = surface_link_meshes(desc, m.surface)
         palm, leaves = finger_leaves(desc, vset)
         chains = {}
         for lf in leaves:
@@ -584,6 +589,36 @@ STEPS: tuple[Callable[[HandManifest, DerivationContext], None], ...] = (
 )
 
 
+def derive_surface(m: HandManifest, desc: RobotDescription) -> None:
+    """``surface``: which geometry is the hand's surface, for a manifest that leaves it empty.
+
+    The visual surface is kept (``surface: visual``). The simulator touches with the collision elements, so
+    where the visual surfaces lie more than :data:`SURFACE_GAP_M` from the collision geometry (median over
+    the links that have both kinds, :func:`~.geometry.surface_gap`), a note gives the gap and the way to make
+    the collision geometry the surface (``--surface collision``): the representation, contact candidates,
+    self-collision spheres and penetration then describe the hand that is simulated. It is not the default:
+    on the one hand measured so far (the Shadow URDF of ``shadowhand_sr_grasp``, 12 mm gap) the synthesizer
+    accepted 14 of 48 candidates with the collision surface and 19 of 48 with the visual one (docs/adapt.md).
+
+    Only ``intermash hand add`` and ``hand check`` run this step: a manifest read from disk without the
+    field keeps the visual surface (:func:`fill_manifest` does not change it).
+    """
+    if m.surface is not None:
+        return
+    m.surface = "visual"
+    gap = surface_gap(desc)
+    med = float(np.median(list(gap.values()))) if gap else 0.0
+    if med <= SURFACE_GAP_M:
+        return
+    worst = sorted(gap.items(), key=lambda kv: -kv[1])[:3]
+    m.notes.append(
+        f"the collision geometry differs from the visual surface (median gap {med * 1000:.1f} mm over {len(gap)} "
+        f"links; largest {', '.join(f'{k} {v * 1000:.1f} mm' for k, v in worst)}); the simulator touches with "
+        "the collision geometry and the hand's surface is the visual one (add again with --surface collision, "
+        "or set surface: collision, to make the collision geometry the surface)"
+    )
+
+
 def fill_manifest(m: HandManifest, desc: RobotDescription, seed: int = 0) -> HandManifest:
     """Fill every field the manifest leaves empty with the derived value (in place; returns ``m``)."""
     virtual = virtual_root_joints(desc)
@@ -601,5 +636,6 @@ def derive_manifest(desc: RobotDescription, name: str, model: str, folder, seed:
     m = HandManifest(name=name, model=model, folder=Path(folder), format=desc.format)
     if desc.format == "mjcf":
         m.mjcf_root_body = desc.root
+    derive_surface(m, desc)
     fill_manifest(m, desc, seed=seed)
     return m

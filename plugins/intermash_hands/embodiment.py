@@ -36,7 +36,7 @@ from intermash_core.interfaces.kinematics import KinematicTree, TreeJoint
 
 from .derive import SPREAD_ALIGNMENT, fill_manifest
 from .description import load_description
-from .geometry import link_meshes, merge, sample_surface
+from .geometry import link_meshes, merge, sample_surface, surface_link_meshes
 from .kinematics_backend import pk, pkf, tf
 from .manifest import HandManifest, load_manifest
 from .mirror import mirror_description
@@ -365,8 +365,9 @@ class Embodiment(HandEmbodiment):
     # -- geometry -------------------------------------------------------------------------------------
     @cached_property
     def surface_meshes(self) -> dict:
-        """Surface meshes (trimesh, link frames) per link: visual geometry, falling back to collision."""
-        return {k: merge(v) for k, v in link_meshes(self.description, "surface").items()}
+        """Surface meshes (trimesh, link frames) per link: the manifest's ``surface`` geometry (visual by
+        default, falling back to collision; ``surface: collision`` the other way round)."""
+        return {k: merge(v) for k, v in surface_link_meshes(self.description, self.manifest.surface).items()}
 
     @cached_property
     def collision_meshes(self) -> dict:
@@ -502,6 +503,7 @@ class Embodiment(HandEmbodiment):
             "description": m.description,
             "files": {"manifest": str(m.manifest_path), "model": str(m.model_path), "format": m.format},
             "mirror": m.mirror,
+            "surface": m.surface or "visual",
             "base_link": self.base_link,
             "dof": self.num_dof,
             "num_joints": self.num_joints,

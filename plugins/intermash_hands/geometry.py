@@ -10,7 +10,7 @@ from intermash_core.geometry.sampling import sample_surface as _sample
 
 from .robot_model import Geometry, RobotDescription
 
-__all__ = ["geometry_mesh", "link_meshes", "sample_surface", "merge"]
+__all__ = ["geometry_mesh", "link_meshes", "surface_link_meshes", "surface_gap", "sample_surface", "merge"]
 
 _MESH_CACHE: dict[tuple, trimesh.Trimesh] = {}
 
@@ -75,6 +75,38 @@ def link_meshes(desc: RobotDescription, which: str = "surface") -> dict[str, lis
         ms = [m for m in ms if len(m.faces) and m.area > 1e-10]
         if ms:
             out[name] = ms
+    return out
+
+
+def surface_link_meshes(desc: RobotDescription, surface: str | None) -> dict[str, list[trimesh.Trimesh]]:
+    """The meshes of a hand's surface per link, by a manifest's ``surface`` field: ``"collision"`` takes the
+    collision elements (falling back to visual ones), ``"visual"`` or ``None`` the visual elements (falling
+    back to collision ones)."""
+    return link_meshes(desc, "collision" if surface == "collision" else "surface")
+
+
+def surface_gap(desc: RobotDescription, n: int = 400, seed: int = 0) -> dict[str, float]:
+    """How far each link's visual surface lies from its collision geometry.
+
+    For every link with both visual and collision elements: the median, over ``n`` area-weighted samples of
+    the visual surface, of the distance (m) from the sample to the nearest point of the collision meshes'
+    surface. 0 where both are the same meshes; the thickness of the gap where the collision geometry is a
+    smaller stand-in (a box inside a finger's visual mesh).
+
+    Returns
+    -------
+    dict
+        link -> median distance in metres (links lacking either kind are left out).
+    """
+    vis, col = link_meshes(desc, "surface"), link_meshes(desc, "collision")
+    out: dict[str, float] = {}
+    for ln, link in desc.links.items():
+        if not (link.visuals and link.collisions) or ln not in vis or ln not in col:
+            continue
+        _, _, _, pts, _ = sample_surface(vis[ln], n, seed)
+        c = merge(col[ln])
+        _, dist, _ = trimesh.proximity.closest_point(c, pts)  # (n,)
+        out[ln] = float(np.median(dist))
     return out
 
 

@@ -30,6 +30,7 @@ __all__ = [
 
 MANIFEST_NAME = "hand.yaml"
 MANIFEST_VERSION = 1
+SURFACES = ("visual", "collision")  # the values of a manifest's ``surface`` field
 FINGERS = FINGER_NAMES  # semantic finger names, thumb first (defined in the core)
 
 
@@ -63,6 +64,9 @@ class HandManifest:
     contact_candidates: dict[str, list[list[float]]] = dataclasses.field(default_factory=dict)
     collision_proxies: list[dict[str, Any]] = dataclasses.field(default_factory=list)
     palm_normal: list[float] | None = None  # base-frame unit vector pointing out of the palm (derived)
+    # which geometry is the hand's surface (representation, contact candidates, self-collision proxies,
+    # penetration): "visual" (the default when absent) or "collision" (what the simulator touches with)
+    surface: str | None = None
     notes: list[str] = dataclasses.field(default_factory=list)
 
     @property
@@ -96,6 +100,8 @@ class HandManifest:
         d["template_q"] = {k: float(v) for k, v in self.template_q.items()}
         if self.palm_normal is not None:
             d["palm_normal"] = [float(v) for v in self.palm_normal]
+        if self.surface is not None:
+            d["surface"] = self.surface
         d["contact_candidates"] = self.contact_candidates
         d["collision_proxies"] = self.collision_proxies
         if self.notes:
@@ -128,7 +134,7 @@ def _opt(d: dict, key: str, types, where: str, default):
 _KNOWN = {
     "schema_version", "name", "description", "model", "format", "mjcf_root_body", "mirror", "base_link",
     "joint_names", "mimic", "fingers", "keypoints", "representation_links", "template_q",
-    "contact_candidates", "collision_proxies", "palm_normal", "notes",
+    "contact_candidates", "collision_proxies", "palm_normal", "surface", "notes",
 }  # fmt: skip
 
 
@@ -175,6 +181,12 @@ def load_manifest(path: str | Path) -> HandManifest:
     mirror = d.get("mirror")
     if mirror not in (None, "x", "y", "z"):
         raise HandAssetError(f"{where}: mirror {mirror!r} must be one of x, y, z")
+    surface = d.get("surface")
+    if surface not in (None, *SURFACES):
+        raise HandAssetError(
+            f"{where}: surface {surface!r} must be one of {', '.join(SURFACES)} (the geometry the hand's surface "
+            "is taken from: its visual elements, or the collision elements the simulator touches with)"
+        )
     return HandManifest(
         name=name,
         model=model,
@@ -193,6 +205,7 @@ def load_manifest(path: str | Path) -> HandManifest:
         contact_candidates=_opt(d, "contact_candidates", dict, where, {}),
         collision_proxies=_opt(d, "collision_proxies", list, where, []),
         palm_normal=d.get("palm_normal"),
+        surface=surface,
         notes=[str(n) for n in _opt(d, "notes", list, where, [])],
     )
 
