@@ -11,6 +11,8 @@ import pytest
 
 from intermash_core.errors import HandAssetError
 
+from .test_descriptions import GOOD
+
 R, r = 0.012, 0.005  # visual and collision radius of the finger links (m)
 CENTRE = np.array([0.0, 0.0, 0.02])  # the spheres' centre in their link frame
 
@@ -21,19 +23,13 @@ def _finger(name: str) -> str:
 
 
 BOX = '<geometry><box size="0.05 0.05 0.02"/></geometry>'
-URDF = f"""<robot name="two_spheres">
+# the three-joint hand of test_descriptions, its links replaced by the spheres above
+URDF = GOOD.split("\n", 1)[0].replace('"two"', '"two_spheres"') + f"""
   <link name="base"><visual>{BOX}</visual><collision>{BOX}</collision></link>
   {_finger("f1")}
   {_finger("f2")}
   {_finger("t1")}
-  <joint name="j1" type="revolute"><parent link="base"/><child link="f1"/><origin xyz="0.02 0 0.01"/>
-    <axis xyz="1 0 0"/><limit lower="0" upper="1.5"/></joint>
-  <joint name="j2" type="revolute"><parent link="base"/><child link="f2"/><origin xyz="-0.02 0 0.01"/>
-    <axis xyz="1 0 0"/><limit lower="0" upper="1.5"/></joint>
-  <joint name="j3" type="revolute"><parent link="base"/><child link="t1"/><origin xyz="0 -0.03 0.0" rpy="1.2 0 0"/>
-    <axis xyz="1 0 0"/><limit lower="-1.2" upper="0.2"/></joint>
-</robot>
-"""
+""" + GOOD[GOOD.index("  <joint") :]
 # an icosphere of 3 subdivisions lies within 0.5 % of its radius
 TOL = 0.005 * R
 
