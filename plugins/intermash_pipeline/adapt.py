@@ -69,8 +69,9 @@ class AdaptConfig:
     protocol: str = "dro"  # the filter's and the measurement's protocol
     # robust filter (0: off): a candidate that passes joins the dataset only when `robust_copies` perturbed copies
     # of it (root moved ~robust_root_mm and turned ~robust_root_deg, joints ~robust_joint_rad; Gaussian, seeded)
-    # pass too: marginal grasps, whose verdict a small error flips, are left out (docs/adapt.md, "Robust filter")
-    robust_copies: int = 0
+    # pass too: marginal grasps, whose verdict a small error flips, are left out (docs/adapt.md, "Robust filter").
+    # On by default since 2026-12-21: with it three new hands reach >= 70 % raw success within the hour.
+    robust_copies: int = 2
     robust_root_mm: float = 2.0
     robust_root_deg: float = 1.0
     robust_joint_rad: float = 0.02
@@ -191,7 +192,7 @@ def _identity(cfg: AdaptConfig) -> dict:
 
     d = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in RESUMABLE}
     d["ckpt"] = sha256_file(cfg.ckpt)
-    if not cfg.robust_copies:  # off: the identity of the runs made before the robust filter existed
+    if not cfg.robust_copies:  # off (robust_copies=0): the identity of the runs made before the robust filter existed
         d = {k: v for k, v in d.items() if not k.startswith("robust_")}
     return d
 

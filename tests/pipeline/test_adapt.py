@@ -250,3 +250,22 @@ def test_the_robust_filter_keeps_a_candidate_only_when_every_perturbed_copy_pass
     # off, the identity has no robust_* keys (runs made before the filter existed resume unchanged)
     assert not any(k.startswith("robust_") for k in _identity(_config(["hand=allegro", f"ckpt={refined}"])))
     assert _identity(_config(["hand=allegro", f"ckpt={refined}", "robust_copies=2"]))["robust_copies"] == 2
+
+
+def test_the_robust_filter_is_the_default_and_a_folder_made_without_it_resumes_only_with_it_off(tmp_path):
+    """Folders made before the filter became the default hold no ``robust_*`` identity keys: a default rerun is
+    refused, naming ``robust_copies``, and ``robust_copies=0`` resumes them."""
+    from intermash_core.errors import UsageError
+    from intermash_pipeline.adapt import AdaptConfig, _check_identity
+
+    assert AdaptConfig().robust_copies == 2
+    ck = _checkpoint()
+    out = tmp_path / "old"
+    out.mkdir()
+    off = _config(["hand=allegro_left", f"ckpt={ck}", f"out={out}", *TINY, "robust_copies=0"])
+    _check_identity(off, out)
+    ident = json.loads((out / "adapt.json").read_text())["identity"]
+    assert not [k for k in ident if k.startswith("robust_")]
+    with pytest.raises(UsageError, match="robust_copies"):
+        _check_identity(_config(["hand=allegro_left", f"ckpt={ck}", f"out={out}", *TINY]), out)
+    _check_identity(off, out)  # resumes
