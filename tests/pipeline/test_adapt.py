@@ -87,7 +87,14 @@ def test_a_round_on_a_hand_added_from_a_collisionless_urdf_runs_end_to_end_and_r
     # the filter's verdicts are the simulator's rows; accepted = the successes among the refined candidates
     rows = {r["index"]: r for r in read_jsonl(rd / "filter" / "results.jsonl")}  # noqa: C416
     assert r0["candidates"] == len(rows) == 9  # 3 train objects x 3
-    assert r0["accepted"] == sum(bool(r["success"]) for r in rows.values())
+    ok = [i for i in sorted(rows) if rows[i]["success"]]
+    assert r0["passed"] == len(ok)
+    # the robust filter is on by default (2 copies, copy-major rows): accepted = the passed candidates whose
+    # copies all pass too
+    rob = {r["index"]: r for r in read_jsonl(rd / "robust" / "results.jsonl")}  # noqa: C416
+    assert len(rob) == 2 * len(ok)
+    kept = [i for j, i in enumerate(ok) if all(rob[c * len(ok) + j]["success"] for c in range(2))]
+    assert r0["accepted"] == len(kept)
     assert r0["accepted"] >= 1, "the seed gives accepted grasps, so fine-tuning runs"
     # the raw figure is the measurement's own evaluation (the test objects, no refinement)
     measure = list(read_jsonl(rd / "measure" / "test.eval_dro" / "results.jsonl"))
@@ -99,16 +106,15 @@ def test_a_round_on_a_hand_added_from_a_collisionless_urdf_runs_end_to_end_and_r
     assert ds.hands == [hand]
     acc = ds.load(hand)
     refined = load_grasps(rd / "refined.grasps.safetensors")
-    ok = [i for i in sorted(rows) if rows[i]["success"]]
-    np.testing.assert_array_equal(acc.joints, refined.joints[ok])
-    assert ds.manifest["hands"][hand]["accepted"] == len(ok)
+    np.testing.assert_array_equal(acc.joints, refined.joints[kept])
+    assert ds.manifest["hands"][hand]["accepted"] == len(kept)
     assert len(ds.load(hand, "candidates")) == 9
     # the adapted checkpoint knows the hand and holds its accepted grasps for retrieval
     import torch
 
     obj = torch.load(out / "model.ckpt", map_location="cpu", weights_only=True)
     assert hand in obj["hands"]
-    assert len(obj["retrieval"]["hands"][hand]["codes"]) == len(ok)
+    assert len(obj["retrieval"]["hands"][hand]["codes"]) == len(kept)
     base_bank = torch.load(ck, map_location="cpu", weights_only=True)["retrieval"]["hands"]
     for h, b in base_bank.items():  # the checkpoint's own hands keep their whole bank
         assert torch.equal(obj["retrieval"]["hands"][h]["codes"], b["codes"])
@@ -248,7 +254,8 @@ def test_the_robust_filter_keeps_a_candidate_only_when_every_perturbed_copy_pass
     assert list(np.flatnonzero(flags["success"])) == survivors
     assert [i for i in range(4) if flags["passed_filter"][i]] == ok
     # off, the identity has no robust_* keys (runs made before the filter existed resume unchanged)
-    assert not any(k.startswith("robust_") for k in _identity(_config(["hand=allegro", f"ckpt={refined}"])))
+    off = _config(["hand=allegro", f"ckpt={refined}", "robust_copies=0"])
+    assert not any(k.startswith("robust_") for k in _identity(off))
     assert _identity(_config(["hand=allegro", f"ckpt={refined}", "robust_copies=2"]))["robust_copies"] == 2
 
 
