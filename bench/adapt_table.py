@@ -5,8 +5,8 @@
         --json docs/bench/adapt_rounds.json
 
 Per run: the zero-shot start and every round (raw success on the test objects with its 95 % Wilson interval,
-penetration, accepted / candidates (with the robust filter: passed / accepted / candidates), accepted grasps per minute of the round, the round's minutes and the minutes
-since the start, setup included).
+penetration, accepted / candidates (with the robust filter: passed / accepted / candidates), accepted grasps
+per minute of the round, the round's minutes and the minutes since the start, setup included).
 """
 
 from __future__ import annotations
@@ -36,7 +36,8 @@ def rows(folder: Path) -> list[dict]:
                 "hand": rep["hand"], "round": r["round"], "success_rate": r["success_rate"],
                 "ci95": wilson(r["success_rate"] * n, n), "grasps": n,
                 "penetration_mm_mean": r["penetration_mm_mean"], "accepted": r["accepted"],
-                "candidates": r["candidates"], "passed": r.get("passed"), "accepted_per_minute": r["accepted"] / m if m else None,
+                "candidates": r["candidates"], "passed": r.get("passed"),
+                "accepted_per_minute": r["accepted"] / m if m else None,
                 "minutes": m, "elapsed_minutes": elapsed, "stage_seconds": r.get("stage_seconds"),
             }
         )  # fmt: skip
