@@ -31,13 +31,23 @@ def winding_number(points: torch.Tensor, tris: torch.Tensor, chunk: int = 512) -
     return torch.cat(out) if out else torch.zeros(0, dtype=points.dtype)
 
 
-def point_triangle_distance(points: torch.Tensor, tris: torch.Tensor, chunk: int = 2048, k: int = 24):
+def point_triangle_distance(
+    points: torch.Tensor,
+    tris: torch.Tensor,
+    chunk: int = 2048,
+    k: int = 24,
+    max_distance: float | None = None,
+):
     """Exact unsigned distance from points to a triangle set.
 
     Candidate triangles are pruned exactly with bounding spheres: a triangle with centre c and radius r is at
     least ``|p - c| - r`` away, so only the ``k`` triangles with the smallest such bound are tested, and a point
     whose best exact distance exceeds the next bound is re-tested against 8x as many (until none is left or
     every triangle was tested): the result is exact.
+
+    With ``max_distance``, only distances up to it are wanted: a point every triangle's bound puts farther is
+    not tested, and a point farther than ``max_distance`` gets ``inf``, a NaN closest point and face -1. Every
+    distance at most ``max_distance`` is the same, to the bit, as without it.
 
     Parameters
     ----------
@@ -58,7 +68,7 @@ def point_triangle_distance(points: torch.Tensor, tris: torch.Tensor, chunk: int
     tris = tris.to(points)
     F = tris.shape[0]
     if F <= BRUTE_FORCE_FACES:  # small meshes: testing every triangle is cheaper than pruning
-        return _brute_force(points, tris)
+        return _beyond(*_brute_force(points, tris), max_distance)
     centre = tris.mean(1)  # (F, 3)
     radius = (tris - centre[:, None]).norm(dim=-1).amax(1)  # (F,)
     k = min(k, F)
@@ -70,6 +80,8 @@ def point_triangle_distance(points: torch.Tensor, tris: torch.Tensor, chunk: int
         c = torch.zeros_like(p)
         f = torch.zeros(len(p), dtype=torch.long, device=p.device)
         todo = torch.arange(len(p), device=p.device)
+        if max_distance is not None:  # every triangle farther than wanted: nothing to test
+            todo = todo[lb.amin(1) <= max_distance]
         kk = k
         while len(todo):
             # test the kk triangles of smallest bound; a point whose best exact distance exceeds the next bound
@@ -91,12 +103,25 @@ def point_triangle_distance(points: torch.Tensor, tris: torch.Tensor, chunk: int
                 f[ids] = cand[r0 : r0 + step].gather(1, j[:, None])[:, 0]
             if kk >= F:
                 break
-            todo = todo[d[todo] > lbk[:, kk]]
+            again = d[todo] > lbk[:, kk]
+            if max_distance is not None:  # the pruned triangles are all farther than wanted
+                again &= lbk[:, kk] <= max_distance
+            todo = todo[again]
             kk = min(F, 8 * kk)
         out_d.append(d)
         out_c.append(c)
         out_f.append(f)
-    return torch.cat(out_d), torch.cat(out_c), torch.cat(out_f)
+    return _beyond(torch.cat(out_d), torch.cat(out_c), torch.cat(out_f), max_distance)
+
+
+def _beyond(d, c, f, max_distance):
+    """Mark the points farther than ``max_distance`` (``None``: none): distance inf, closest NaN, face -1."""
+    if max_distance is None:
+        return d, c, f
+    far = d > max_distance
+    d, c, f = d.clone(), c.clone(), f.clone()  # (N,), (N, 3), (N,)
+    d[far], c[far], f[far] = float("inf"), float("nan"), -1
+    return d, c, f
 
 
 #: meshes with at most this many triangles are searched exhaustively (a box). Pruning wins from ~20 triangles
@@ -225,10 +250,19 @@ class MeshQuery:
         )
         return votes >= 2
 
-    def closest(self, points: np.ndarray):
-        """``(distance (N,), closest point (N, 3), outward face normal there (N, 3))``."""
-        d, c, f = point_triangle_distance(torch.as_tensor(np.array(points), dtype=torch.float64), self._tris)
-        return d.numpy(), c.numpy(), np.asarray(self.mesh.face_normals)[f.numpy()]
+    def closest(self, points: np.ndarray, max_distance: float | None = None):
+        """``(distance (N,), closest point (N, 3), outward face normal there (N, 3))``.
+
+        With ``max_distance``, points farther than it get distance ``inf`` and NaN closest points and normals
+        (see :func:`point_triangle_distance`); the others are unchanged.
+        """
+        d, c, f = point_triangle_distance(
+            torch.as_tensor(np.array(points), dtype=torch.float64), self._tris, max_distance=max_distance
+        )
+        f = f.numpy()
+        normal = np.asarray(self.mesh.face_normals)[np.maximum(f, 0)]  # (N, 3)
+        normal[f < 0] = np.nan
+        return d.numpy(), c.numpy(), normal
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """(N,) unsigned distance to the surface."""

@@ -119,16 +119,21 @@ def presqueeze(
     h, s, root, qd = _squeeze_inputs(hand, q, root_pose, int(ps["links_points"]), seed)
     pts = h.surface_points(h.expand(qd), s, root)[0]  # (P, 3)
     P = pts.detach().numpy()
-    # only points near the object can be contacts: exact distances for those, +inf for the rest
+    # only points inside or within the threshold can be a link's contact: exact signed distances for those,
+    # +inf for the rest (a link whose nearest point is farther has no contact whatever that distance is)
+    thr = float(ps["contact_threshold"])
     lo, hi = query.mesh.bounds
-    margin = float(ps["contact_threshold"]) + 1e-3
+    margin = thr + 1e-3
     near = np.where(np.all((P >= lo - margin) & (P <= hi + margin), axis=1))[0]
     sd = np.full(len(P), np.inf)
     normal = np.zeros_like(P)
     if len(near):
-        d, _, nrm = query.closest(P[near])
-        sd[near] = np.where(query.contains(P[near]), -d, d)
-        normal[near] = nrm
+        inside = query.contains(P[near])
+        for ids, bound, sign in ((near[inside], None, -1.0), (near[~inside], thr, 1.0)):
+            if len(ids):
+                d, _, nrm = query.closest(P[ids], max_distance=bound)  # (n,), _, (n, 3)
+                sd[ids] = sign * d
+                normal[ids] = nrm
     link = s.link_index.numpy()
     sel = []
     for lk in np.unique(link):

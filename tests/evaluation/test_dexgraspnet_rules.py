@@ -60,3 +60,43 @@ def test_max_e_pen_fails_a_hand_pushed_into_the_object(tmp_path):
     ev = create("evaluators", "sapien", {"protocol": str(with_e_pen), "workers": 0})
     r = ev.evaluate(hand, deep, objects).results[0]
     assert r.metrics["e_pen"] > 1e-3 and r.metrics["penetration_valid"] == 0.0 and r.success is False
+
+
+def test_presqueeze_picks_each_links_deepest_point_within_the_threshold_and_skips_the_far_ones_exactly():
+    """The pre-squeeze computes exact distances only for points that can be a contact (inside, or within the
+    1 mm threshold). A sphere sized from the hand's own points puts its nearest point 0.75 mm out (one
+    contact link, found from the analytic distances |p| - R), then 15 mm in; both give, to the bit, what the
+    full distance query gives."""
+    import numpy as np
+    import torch
+    import trimesh
+
+    from intermash_core.geometry.mesh_query import MeshQuery
+    from intermash_sapien import protocols
+    from intermash_sapien.spec import load_spec
+
+    hand, g, _ = _box_grasp()
+    h = hand.to(dtype="float64")
+    spec = load_spec("dexgraspnet")
+    ps = spec["presqueeze"]
+    thr = float(ps["contact_threshold"])
+    q, root = g.joints[0].astype(np.float64), g.root_pose[0].astype(np.float64)
+    hh, s, rt, qd = protocols._squeeze_inputs(h, q, root, int(ps["links_points"]), 0)
+    with torch.no_grad():
+        r = hh.surface_points(hh.expand(qd), s, rt)[0].norm(dim=-1).numpy()  # (P,) distance to the centre
+    link = s.link_index.numpy()
+
+    class Full(MeshQuery):  # every near point's exact distance, whatever bound is asked for
+        def closest(self, points, max_distance=None):
+            return super().closest(points)
+
+    for out in (0.75e-3, -15e-3):  # nearest point 0.75 mm outside, then 15 mm inside
+        R = float(r.min()) - out
+        sph = trimesh.creation.icosphere(subdivisions=6, radius=R)  # faces within 2 um of the sphere
+        q1, n1 = protocols.presqueeze(h, q, root, MeshQuery(sph.vertices, sph.faces), spec)
+        q2, n2 = protocols.presqueeze(h, q, root, Full(sph.vertices, sph.faces), spec)
+        assert np.array_equal(q1, q2) and n1 == n2
+        expected = sum(bool((r[link == lk] - R).min() < thr) for lk in np.unique(link))
+        assert n1 == expected >= 1, (out, n1, expected)
+        assert not np.array_equal(q1, q)  # the step moved the joints
+    assert expected > 1  # 15 mm inside: several links
