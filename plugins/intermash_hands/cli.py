@@ -45,6 +45,14 @@ def add_commands(subparsers) -> None:
         help="the geometry that is the hand's surface (representation, contacts, penetration); default: "
         "visual (a note gives the gap where the collision elements lie > 2 mm from the visual meshes)",
     )
+    p.add_argument(
+        "--collides",
+        choices=("collision", "visual"),
+        default=None,
+        help="the geometry the simulator collides with; default: collision (the description's collision "
+        "elements); visual: its visual meshes (convex hulls), for collision elements that are a simplified "
+        "stand-in for the surface",
+    )
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=_cmd_add)
 
@@ -74,6 +82,7 @@ def add_hand(
     mjcf_root_body: str | None = None,
     force: bool = False,
     surface: str | None = None,
+    collides: str | None = None,
 ):
     """Derive and write a manifest for ``path``; returns ``(manifest path, Embodiment)``.
 
@@ -127,6 +136,7 @@ def add_hand(
     m.base_link = base_link
     m.description = f"added from {path.name}" + (f" (mirrored across {mirror})" if mirror else "")
     m.surface = surface
+    m.collides = collides
     derive_surface(m, desc)
     fill_manifest(m, desc)
     m.notes = list(dict.fromkeys(m.notes + desc.notes))
@@ -151,7 +161,8 @@ def _cmd_add(args) -> int:
     from intermash_core.cli import console
 
     mp, emb = add_hand(
-        args.path, args.name, args.out, args.mirror, args.base_link, args.mjcf_root_body, args.force, args.surface
+        args.path, args.name, args.out, args.mirror, args.base_link, args.mjcf_root_body, args.force, args.surface,
+        args.collides,
     )
     info = emb.info()
     if args.json:

@@ -606,6 +606,8 @@ def derive_surface(m: HandManifest, desc: RobotDescription) -> None:
     if m.surface is not None:
         return
     m.surface = "visual"
+    if m.collides == "visual":  # the simulator collides with the surface itself: no gap
+        return
     gap = surface_gap(desc)
     med = float(np.median(list(gap.values()))) if gap else 0.0
     if med <= SURFACE_GAP_M:
@@ -614,8 +616,9 @@ def derive_surface(m: HandManifest, desc: RobotDescription) -> None:
     m.notes.append(
         f"the collision geometry differs from the visual surface (median gap {med * 1000:.1f} mm over {len(gap)} "
         f"links; largest {', '.join(f'{k} {v * 1000:.1f} mm' for k, v in worst)}); the simulator touches with "
-        "the collision geometry and the hand's surface is the visual one (add again with --surface collision, "
-        "or set surface: collision, to make the collision geometry the surface)"
+        "the collision geometry and the hand's surface is the visual one (add again with --collides visual, or "
+        "set collides: visual, to simulate the visual meshes; or with --surface collision, or surface: "
+        "collision, to make the collision geometry the surface)"
     )
 
 

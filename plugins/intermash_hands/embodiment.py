@@ -371,8 +371,9 @@ class Embodiment(HandEmbodiment):
 
     @cached_property
     def collision_meshes(self) -> dict:
-        """Collision meshes per link (lists of trimesh): collision geometry, falling back to visual."""
-        return link_meshes(self.description, "collision")
+        """Collision meshes per link (lists of trimesh), what a simulator collides with: the collision
+        geometry, falling back to visual (``collides: visual``: the visual meshes, falling back to collision)."""
+        return link_meshes(self.description, "surface" if self.manifest.collides == "visual" else "collision")
 
     @cached_property
     def kinematic_tree(self) -> KinematicTree:
@@ -504,6 +505,7 @@ class Embodiment(HandEmbodiment):
             "files": {"manifest": str(m.manifest_path), "model": str(m.model_path), "format": m.format},
             "mirror": m.mirror,
             "surface": m.surface or "visual",
+            "collides": m.collides or "collision",
             "base_link": self.base_link,
             "dof": self.num_dof,
             "num_joints": self.num_joints,

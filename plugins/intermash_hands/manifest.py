@@ -31,6 +31,7 @@ __all__ = [
 MANIFEST_NAME = "hand.yaml"
 MANIFEST_VERSION = 1
 SURFACES = ("visual", "collision")  # the values of a manifest's ``surface`` field
+COLLIDES = ("collision", "visual")  # the values of a manifest's ``collides`` field
 FINGERS = FINGER_NAMES  # semantic finger names, thumb first (defined in the core)
 
 
@@ -67,6 +68,10 @@ class HandManifest:
     # which geometry is the hand's surface (representation, contact candidates, self-collision proxies,
     # penetration): "visual" (the default when absent) or "collision" (what the simulator touches with)
     surface: str | None = None
+    # which geometry the simulator collides with: "collision" (the default when absent: the description's
+    # collision elements, falling back to visual ones) or "visual" (the visual meshes, for a description whose
+    # collision elements are a simplified stand-in for its surface)
+    collides: str | None = None
     notes: list[str] = dataclasses.field(default_factory=list)
 
     @property
@@ -102,6 +107,8 @@ class HandManifest:
             d["palm_normal"] = [float(v) for v in self.palm_normal]
         if self.surface is not None:
             d["surface"] = self.surface
+        if self.collides is not None:
+            d["collides"] = self.collides
         d["contact_candidates"] = self.contact_candidates
         d["collision_proxies"] = self.collision_proxies
         if self.notes:
@@ -134,7 +141,7 @@ def _opt(d: dict, key: str, types, where: str, default):
 _KNOWN = {
     "schema_version", "name", "description", "model", "format", "mjcf_root_body", "mirror", "base_link",
     "joint_names", "mimic", "fingers", "keypoints", "representation_links", "template_q",
-    "contact_candidates", "collision_proxies", "palm_normal", "surface", "notes",
+    "contact_candidates", "collision_proxies", "palm_normal", "surface", "collides", "notes",
 }  # fmt: skip
 
 
@@ -187,6 +194,12 @@ def load_manifest(path: str | Path) -> HandManifest:
             f"{where}: surface {surface!r} must be one of {', '.join(SURFACES)} (the geometry the hand's surface "
             "is taken from: its visual elements, or the collision elements the simulator touches with)"
         )
+    collides = d.get("collides")
+    if collides not in (None, *COLLIDES):
+        raise HandAssetError(
+            f"{where}: collides {collides!r} must be one of {', '.join(COLLIDES)} (the geometry the simulator "
+            "collides with: the description's collision elements, or its visual meshes)"
+        )
     return HandManifest(
         name=name,
         model=model,
@@ -206,6 +219,7 @@ def load_manifest(path: str | Path) -> HandManifest:
         collision_proxies=_opt(d, "collision_proxies", list, where, []),
         palm_normal=d.get("palm_normal"),
         surface=surface,
+        collides=collides,
         notes=[str(n) for n in _opt(d, "notes", list, where, [])],
     )
 

@@ -1,4 +1,6 @@
-"""A hand's surface geometry: visual by default, the collision elements with ``surface: collision``.
+"""A hand's surface geometry: visual by default, the collision elements with ``surface: collision``; and the
+geometry the simulator collides with: the collision elements by default, the visual ones with
+``collides: visual``.
 
 The URDF below has fingers whose visual element is a sphere of radius ``R`` and whose collision element is a
 concentric sphere of radius ``r``, so every expected value is a radius read off the URDF text.
@@ -79,7 +81,7 @@ def test_the_gap_is_noted_only_where_it_is_large(urdf, tmp_path, fresh_registry)
     _, emb = add_hand(urdf, "spheres_note", out=tmp_path / "hands")
     notes = [n for n in emb.manifest.notes if "collision geometry differs" in n]
     assert len(notes) == 1 and f"median gap {(R - r) * 1000:.1f} mm" in notes[0], emb.manifest.notes
-    assert "--surface collision" in notes[0]
+    assert "--surface collision" in notes[0] and "--collides visual" in notes[0]
     same = tmp_path / "same.urdf"
     same.write_text(URDF.replace(f'radius="{r}"', f'radius="{R}"'))
     _, emb2 = add_hand(same, "spheres_same", out=tmp_path / "hands")
@@ -95,3 +97,35 @@ def test_a_bad_surface_value_names_the_file_and_the_field(urdf, tmp_path, fresh_
     with pytest.raises(HandAssetError) as e:
         load_manifest(mp)
     assert str(mp) in str(e.value) and "surface 'mesh'" in str(e.value) and "collision" in str(e.value)
+
+
+@pytest.mark.parametrize("collides, radius", [(None, r), ("collision", r), ("visual", R)])
+def test_the_simulator_collides_with_the_chosen_geometry(urdf, tmp_path, fresh_registry, collides, radius):
+    from intermash_hands.cli import add_hand
+    from intermash_hands.manifest import load_manifest
+    from intermash_sapien.scene import HandPhysics
+
+    mp, emb = add_hand(urdf, f"spheres_c_{collides}", out=tmp_path / "hands", collides=collides)
+    assert emb.info()["collides"] == (collides or "collision")
+    assert load_manifest(mp).collides == collides
+    hp = HandPhysics.from_embodiment(emb)  # the convex hulls SAPIEN simulates
+    for ln in ("f1", "f2", "t1"):
+        (hull,) = hp.hulls[ln]
+        d = np.linalg.norm(hull - CENTRE, axis=1)  # hull vertices lie on the chosen sphere
+        assert np.all(np.abs(d - radius) < TOL + 1e-6), (ln, d.min(), d.max())
+        assert emb.kinematic_tree.collision_meshes[ln][0].extents.max() == pytest.approx(2 * radius, abs=2 * TOL)
+    # the surface stays visual either way; the gap note only where the simulator uses the other geometry
+    assert emb.manifest.surface == "visual"
+    noted = [n for n in emb.manifest.notes if "collision geometry differs" in n]
+    assert bool(noted) == (collides != "visual")
+
+
+def test_a_bad_collides_value_names_the_file_and_the_field(urdf, tmp_path, fresh_registry):
+    from intermash_hands.cli import add_hand
+    from intermash_hands.manifest import load_manifest
+
+    mp, _ = add_hand(urdf, "spheres_bad_c", out=tmp_path / "hands", collides="visual")
+    mp.write_text(mp.read_text().replace("collides: visual", "collides: boxes"))
+    with pytest.raises(HandAssetError) as e:
+        load_manifest(mp)
+    assert str(mp) in str(e.value) and "collides 'boxes'" in str(e.value) and "visual" in str(e.value)
