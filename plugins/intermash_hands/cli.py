@@ -161,7 +161,14 @@ def _cmd_add(args) -> int:
     from intermash_core.cli import console
 
     mp, emb = add_hand(
-        args.path, args.name, args.out, args.mirror, args.base_link, args.mjcf_root_body, args.force, args.surface,
+        args.path,
+        args.name,
+        args.out,
+        args.mirror,
+        args.base_link,
+        args.mjcf_root_body,
+        args.force,
+        args.surface,
         args.collides,
     )
     info = emb.info()

@@ -34,7 +34,9 @@ def test_copies_are_seeded_at_their_scales_inside_the_limits_with_mimic_joints_f
     assert ang.mean() == pytest.approx(0.02 * np.sqrt(2 / np.pi), rel=0.05)
     lo, hi = hand.lower.numpy(), hand.upper.numpy()
     assert (p.joints >= lo - 1e-12).all() and (p.joints <= hi + 1e-12).all()
-    assert np.abs(hand.mimic_residual(torch.as_tensor(p.joints)).numpy()).sum() < 1e-9  # (barrett's 4 mimic joints)
+    assert (
+        np.abs(hand.mimic_residual(torch.as_tensor(p.joints)).numpy()).sum() < 1e-9
+    )  # (barrett's 4 mimic joints)
     inner = (g.joints[src] > lo + 0.3) & (g.joints[src] < hi - 0.3)  # far from the limits: not clamped
     dof = np.isin(np.arange(len(hand.joint_names)), [hand.joint_names.index(n) for n in hand.dof_names])
     d = (p.joints - g.joints[src])[:, dof][inner[:, dof]]

@@ -67,7 +67,9 @@ def test_the_grasps_and_seeds_to_detect_give_80_percent_power():
 
     for p1, p2 in [(0.30, 0.20), (0.05, 0.02), (0.64, 0.58)]:
         n = stats.grasps_to_detect(p1, p2)
-        assert power(abs(p1 - p2), math.sqrt((p1 * (1 - p1) + p2 * (1 - p2)) / n)) == pytest.approx(0.8, abs=2e-3)
+        assert power(abs(p1 - p2), math.sqrt((p1 * (1 - p1) + p2 * (1 - p2)) / n)) == pytest.approx(
+            0.8, abs=2e-3
+        )
     assert stats.grasps_to_detect(0.3, 0.3) == math.inf
     a, b, d = [0.10, 0.14, 0.12], [0.05, 0.09, 0.04], 0.03
     n = stats.seeds_to_detect(a, b, d)

@@ -45,7 +45,9 @@ def test_point_triangle_distance_up_to_a_bound_is_exact_within_it_and_inf_beyond
     near, far = ref <= bound - 1e-9, ref > bound + 1e-9
     assert near.sum() > 100 and far.sum() > 100
     np.testing.assert_allclose(d.numpy()[near], ref[near], rtol=0, atol=1e-9)
-    assert torch.equal(d[near], d0[near]) and torch.equal(c[near], c0[near]) and torch.equal(f[near], f0[near])
+    assert (
+        torch.equal(d[near], d0[near]) and torch.equal(c[near], c0[near]) and torch.equal(f[near], f0[near])
+    )
     assert torch.isinf(d[far]).all() and torch.isnan(c[far]).all() and (f[far] == -1).all()
     # a 1 m box beside the sphere: its 12 triangles have the smallest bounds for every point, so with k=2 the
     # first pass tests only the box and the sphere's triangles come from the re-test, which the bound may cut
@@ -53,7 +55,9 @@ def test_point_triangle_distance_up_to_a_bound_is_exact_within_it_and_inf_beyond
     both = torch.as_tensor(np.concatenate([np.array(m.triangles), np.array(big.triangles)]))
     ref2 = _brute_force(pt, both)[0].numpy()
     d2, _, _ = point_triangle_distance(pt, both, k=2, max_distance=bound)
-    np.testing.assert_allclose(d2.numpy()[ref2 <= bound - 1e-9], ref2[ref2 <= bound - 1e-9], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        d2.numpy()[ref2 <= bound - 1e-9], ref2[ref2 <= bound - 1e-9], rtol=0, atol=1e-12
+    )
     assert torch.isinf(d2[torch.as_tensor(ref2 > bound + 1e-9)]).all()
     q = MeshQuery(m.vertices, m.faces)
     dq, _, nq = q.closest(p, max_distance=bound)

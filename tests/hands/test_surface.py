@@ -26,12 +26,16 @@ def _finger(name: str) -> str:
 
 BOX = '<geometry><box size="0.05 0.05 0.02"/></geometry>'
 # the three-joint hand of test_descriptions, its links replaced by the spheres above
-URDF = GOOD.split("\n", 1)[0].replace('"two"', '"two_spheres"') + f"""
+URDF = (
+    GOOD.split("\n", 1)[0].replace('"two"', '"two_spheres"')
+    + f"""
   <link name="base"><visual>{BOX}</visual><collision>{BOX}</collision></link>
   {_finger("f1")}
   {_finger("f2")}
   {_finger("t1")}
-""" + GOOD[GOOD.index("  <joint") :]
+"""
+    + GOOD[GOOD.index("  <joint") :]
+)
 # an icosphere of 3 subdivisions lies within 0.5 % of its radius
 TOL = 0.005 * R
 
@@ -113,7 +117,9 @@ def test_the_simulator_collides_with_the_chosen_geometry(urdf, tmp_path, fresh_r
         (hull,) = hp.hulls[ln]
         d = np.linalg.norm(hull - CENTRE, axis=1)  # hull vertices lie on the chosen sphere
         assert np.all(np.abs(d - radius) < TOL + 1e-6), (ln, d.min(), d.max())
-        assert emb.kinematic_tree.collision_meshes[ln][0].extents.max() == pytest.approx(2 * radius, abs=2 * TOL)
+        assert emb.kinematic_tree.collision_meshes[ln][0].extents.max() == pytest.approx(
+            2 * radius, abs=2 * TOL
+        )
     # the surface stays visual either way; the gap note only where the simulator uses the other geometry
     assert emb.manifest.surface == "visual"
     noted = [n for n in emb.manifest.notes if "collision geometry differs" in n]

@@ -196,7 +196,9 @@ def test_a_warm_start_begins_at_the_given_pose():
     still = PatchIK(h64, rep, IKConfig(iterations=0, dtype="float64")).solve(
         enc.tokens, init_root=g.root_pose, init_joints=g.joints
     )
-    assert np.allclose(still.joints, g.joints, atol=1e-6) and np.allclose(still.root_pose, g.root_pose, atol=1e-9)
+    assert np.allclose(still.joints, g.joints, atol=1e-6) and np.allclose(
+        still.root_pose, g.root_pose, atol=1e-9
+    )
     ik = PatchIK(h64, rep, IKConfig(dtype="float64"))
     warm = ik.solve(enc.tokens, init_root=g.root_pose, init_joints=g.joints)
     cold = ik.solve(enc.tokens)

@@ -148,7 +148,9 @@ def test_seeds_give_per_seed_rows_intervals_and_differences_and_a_rerun_keeps_fi
                           ("barrett", "shadow+barrett+allegro")}  # fmt: skip
     for d in diffs.values():
         claimed = d["arm"] == "shadow+barrett" and d["hand"] == "shadow"  # the paper's difference (CLAIMS)
-        verdicts = ("reproduced", "opposite", "inconclusive") if claimed else ("higher", "lower", "inconclusive")
+        verdicts = (
+            ("reproduced", "opposite", "inconclusive") if claimed else ("higher", "lower", "inconclusive")
+        )
         assert d["verdict"] in verdicts and d["detectable"] > 0 and ("paper_difference" in d) == claimed
     md = (tmp_path / "table.md").read_text()
     assert "2 seeds" in md and "| seed |" in md and "95 % interval" in md
