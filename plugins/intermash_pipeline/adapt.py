@@ -192,9 +192,8 @@ def _identity(cfg: AdaptConfig) -> dict:
 
     d = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in RESUMABLE}
     d["ckpt"] = sha256_file(cfg.ckpt)
-    if (
-        not cfg.robust_copies
-    ):  # off (robust_copies=0): the identity of the runs made before the robust filter existed
+    # off (robust_copies=0): the identity of the runs made before the robust filter existed
+    if not cfg.robust_copies:
         d = {k: v for k, v in d.items() if not k.startswith("robust_")}
     return d
 
