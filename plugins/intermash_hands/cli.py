@@ -10,7 +10,7 @@ from intermash_core.errors import HandAssetError, UnknownComponentError, UsageEr
 from intermash_core.interfaces.embodiment import KEYPOINT_NAMES
 from intermash_core.registry import get_registry, reset_registry
 
-from .manifest import MANIFEST_NAME, HandManifest, load_manifest, save_manifest
+from .manifest import COLLIDES, MANIFEST_NAME, SURFACES, HandManifest, load_manifest, save_manifest
 from .registry import add_hand_dir, scan, user_hands_dir
 
 __all__ = ["add_commands"]
@@ -40,14 +40,14 @@ def add_commands(subparsers) -> None:
     p.add_argument("--force", action="store_true", help="overwrite an existing manifest of that name")
     p.add_argument(
         "--surface",
-        choices=("visual", "collision"),
+        choices=SURFACES,
         default=None,
         help="the geometry that is the hand's surface (representation, contacts, penetration); default: "
         "visual (a note gives the gap where the collision elements lie > 2 mm from the visual meshes)",
     )
     p.add_argument(
         "--collides",
-        choices=("collision", "visual"),
+        choices=COLLIDES,
         default=None,
         help="the geometry the simulator collides with; default: collision (the description's collision "
         "elements); visual: its visual meshes (convex hulls), for collision elements that are a simplified "
