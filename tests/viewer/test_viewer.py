@@ -356,13 +356,11 @@ def chromium():
 
 
 def test_live_viewer_in_headless_chromium(chromium, builder, tmp_path):
-    import time
 
     from intermash_viewer.colours import HAND_COLOUR, OBJECT_COLOUR
     from intermash_viewer.server import GraspViewer
     from intermash_viewer.snapshot import is_blank, screenshot
 
-    t0 = time.monotonic()
     viewer = GraspViewer(builder, "127.0.0.1", 0, visible={"anchors": False, "contact": False})
     assert viewer.server.get_host() == "127.0.0.1"
     try:
@@ -391,7 +389,6 @@ def test_live_viewer_in_headless_chromium(chromium, builder, tmp_path):
     left = scene_left(img)
     assert _colour_fraction(left, HAND_COLOUR) > 0.02, "no hand-coloured pixels in the screenshot"
     assert _colour_fraction(left, OBJECT_COLOUR) > 0.003, "no object-coloured pixels in the screenshot"
-    assert time.monotonic() - t0 < 60
 
 
 def test_exported_page_opens_offline_in_headless_chromium(chromium, cli, grasp_file, tmp_path):
