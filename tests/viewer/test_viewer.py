@@ -356,7 +356,6 @@ def chromium():
 
 
 def test_live_viewer_in_headless_chromium(chromium, builder, tmp_path):
-
     from intermash_viewer.colours import HAND_COLOUR, OBJECT_COLOUR
     from intermash_viewer.server import GraspViewer
     from intermash_viewer.snapshot import is_blank, screenshot
