@@ -18,7 +18,7 @@ import math
 from pathlib import Path
 
 from intermash_core.files import atomic_write_json
-from intermash_pipeline.experiments import CLAIMS, differences
+from intermash_pipeline.experiments import CLAIMS, CONTROLS, differences
 
 
 def verdicts(path: Path) -> list[dict]:
@@ -27,7 +27,8 @@ def verdicts(path: Path) -> list[dict]:
     name, rows = doc["experiment"], doc["rows"]
     seeds = max(1, len({r.get("seed", 0) for r in rows}))
     return [
-        {"table": path.name, "experiment": name, "seeds": seeds, **x} for x in differences(rows, CLAIMS[name])
+        {"table": path.name, "experiment": name, "seeds": seeds, **x}
+        for x in differences(rows, CLAIMS[name], CONTROLS.get(name, ()))
     ]
 
 

@@ -35,6 +35,7 @@ __all__ = [
     "check_experiment_folder",
     "PAPER",
     "CLAIMS",
+    "CONTROLS",
     "Claim",
 ]
 
@@ -97,6 +98,10 @@ EXPERIMENTS: dict[str, tuple[str, list[Arm], float]] = {
                 ("shadow", "barrett"),
                 steps_factor=3.0,
             ),
+            # equal compute: Shadow alone for the joint arms' steps, so that "more steps" and "more hands"
+            # can be told apart (CONTROLS); last, so a folder made before they existed resumes and adds them
+            Arm("shadow, 2x steps", ("shadow",), ("shadow",), steps_factor=2.0),
+            Arm("shadow, 3x steps", ("shadow",), ("shadow",), steps_factor=3.0),
         ],  # fmt: skip
         # equal exposure: a joint arm mixes its hands 1:1, so it trains 2x / 3x the steps to see as many Shadow
         # grasps as Shadow alone (300, 600 and 900 steps at the cpu preset)
@@ -222,6 +227,15 @@ CLAIMS: dict[str, tuple[Claim, ...]] = {
         for h, d in zip(("barrett", "shadow"), ds)
     ),
     "zero-shot": (),
+}
+
+#: each design's equal-compute controls: (hand, arm, control) pairs reported beside the claims (an arm that
+#: trains longer than the baseline, against the baseline's hands trained as long)
+CONTROLS: dict[str, tuple[tuple[str, str, str], ...]] = {
+    "cross-embodiment": (
+        ("shadow", "shadow+barrett", "shadow, 2x steps"),
+        ("shadow", "shadow+barrett+allegro", "shadow, 3x steps"),
+    ),
 }
 
 
@@ -427,12 +441,18 @@ def experiment_identity(name: str, preset_name: str, dataset, ik: dict) -> dict:
     return json.loads(json.dumps(ident))  # as experiment.json reads back (tuples become lists)
 
 
-def check_experiment_folder(out: Path, ident: dict) -> None:
+def check_experiment_folder(out: Path, ident: dict) -> bool:
     """Refuse an experiment folder that holds another run (reads only).
 
-    The folder's ``experiment.json`` must equal ``ident``. A folder written before identities were recorded is
-    compared by its ``table.json`` (design and preset); one with results but neither file cannot be attributed
-    and is refused too.
+    The folder's ``experiment.json`` must equal ``ident``, except that the design may have gained arms after the
+    folder's (its arms a prefix of ``ident``'s: the run resumes, keeps the finished arms and adds the new ones).
+    A folder written before identities were recorded is compared by its ``table.json`` (design and preset); one
+    with results but neither file cannot be attributed and is refused too.
+
+    Returns
+    -------
+    bool
+        True when the folder's identity is to be rewritten as ``ident`` (the design gained arms).
 
     Raises
     ------
@@ -462,9 +482,15 @@ def check_experiment_folder(out: Path, ident: dict) -> None:
             f"run; {fix}"
         )
     else:
-        return
+        return False
     diff = [k for k in sorted(set(old) | set(ident)) if old.get(k) != ident.get(k)]
-    if diff:
+    grown = (
+        diff == ["arms"]
+        and isinstance(old.get("arms"), list)
+        and len(old["arms"]) < len(ident["arms"])
+        and ident["arms"][: len(old["arms"])] == old["arms"]
+    )
+    if diff and not grown:
 
         def show(k):
             a, b = old.get(k), ident.get(k)
@@ -475,6 +501,7 @@ def check_experiment_folder(out: Path, ident: dict) -> None:
         raise UsageError(
             f"experiment: {out} holds another run ({where}): {', '.join(show(k) for k in diff)} differ; {fix}"
         )
+    return grown
 
 
 #: designs whose table also reports the DexGrasp-Anything push test (``dga``: Suc.6 / Suc.1 on the same samples),
@@ -538,9 +565,9 @@ def run_experiment(
     out = check_output_folder(Path(out), "--out")  # a file or an unwritable place: before any work
     dataset = open_dataset(default_dataset())
     ident = experiment_identity(name, preset_name, dataset, dict(ik or {}))
-    check_experiment_folder(out, ident)  # before anything is written: another run's folder is refused
+    grown = check_experiment_folder(out, ident)  # before anything is written: another run's folder is refused
     out.mkdir(parents=True, exist_ok=True)
-    if not (out / IDENTITY_FILE).is_file():
+    if grown or not (out / IDENTITY_FILE).is_file():
         atomic_write_json(out / IDENTITY_FILE, ident)
     if name == "zero-shot":
         _extra_hands(out)
@@ -555,7 +582,8 @@ def run_experiment(
             )
     doc = {"experiment": name, "preset": preset_name, "what": what, "paper": PAPER[name],
            "preset_sizes": dataclasses.asdict(preset), "seeds": seeds, "rows": rows,
-           "summary": summarize_rows(rows), "differences": differences(rows, CLAIMS[name])}  # fmt: skip
+           "summary": summarize_rows(rows),
+           "differences": differences(rows, CLAIMS[name], CONTROLS.get(name, ()))}  # fmt: skip
     atomic_write_json(out / "table.json", doc)
     atomic_write_text(out / "table.md", table_markdown(doc))
     return rows
@@ -645,9 +673,12 @@ def summarize_rows(rows: list[dict]) -> list[dict]:
     return out
 
 
-def differences(rows: list[dict], claims: tuple[Claim, ...] = ()) -> list[dict]:
+def differences(
+    rows: list[dict], claims: tuple[Claim, ...] = (), controls: tuple[tuple[str, str, str], ...] = ()
+) -> list[dict]:
     """Per hand, each arm against the first arm evaluated on that hand (the design's baseline), plus every pair of
-    ``claims`` (the paper's differences): the difference of mean success with its 95 % Welch interval over seeds
+    ``claims`` (the paper's differences) and of ``controls`` (``(hand, arm, control)``: an arm against its
+    equal-compute control, marked ``"control": True``): the difference of mean success with its 95 % Welch interval over seeds
     (two or more per arm), the pooled two-proportion test's p-value, and the smallest difference that test
     detects with 80 % power at these counts (``detectable``).
 
@@ -671,7 +702,9 @@ def differences(rows: list[dict], claims: tuple[Claim, ...] = ()) -> list[dict]:
         arms = [a for (a, h) in groups if h == hand]
         pairs += [(hand, arm, arms[0]) for arm in arms[1:]]
     claim_of = {(c.hand, c.arm, c.baseline): c for c in claims}
-    pairs += [k for k in claim_of if k not in pairs and (k[1], k[0]) in groups and (k[2], k[0]) in groups]
+    for k in [*claim_of, *controls]:
+        if k not in pairs and (k[1], k[0]) in groups and (k[2], k[0]) in groups:
+            pairs.append(k)
     out = []
     for hand, arm, base in pairs:
         A, B = groups[(arm, hand)], groups[(base, hand)]
@@ -694,6 +727,8 @@ def differences(rows: list[dict], claims: tuple[Claim, ...] = ()) -> list[dict]:
             "seeds_needed": seeds_to_detect(a, b, d),
             "verdict": ("higher" if d > 0 else "lower") if decided else "inconclusive",
         }
+        if (hand, arm, base) in controls:
+            x["control"] = True
         c = claim_of.get((hand, arm, base))
         if c is not None:
             x["paper_difference"] = c.difference

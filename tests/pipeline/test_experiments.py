@@ -211,6 +211,12 @@ def test_claimed_differences_get_reproduced_opposite_or_inconclusive_and_the_siz
     s = got[("same", "b")]
     assert s["grasps_needed"] > 3 * 352 and s["seeds_needed"] > 3  # the observed 0.01 needs far more of both
     assert s["grasps_needed_paper"] < s["grasps_needed"]  # the paper's 5 points are easier to see
+    # an equal-compute control pair is reported beside the claims, judged higher / lower / inconclusive
+    ctl = {(x["arm"], x["baseline"]): x for x in differences(data, claims, (("shadow", "down", "same"),))}
+    c = ctl[("down", "same")]
+    assert c["control"] is True and "paper_difference" not in c and c["verdict"] == "lower"
+    assert c["difference"] == pytest.approx(sum(down) / 3 - sum(same) / 3, abs=1e-12)
+    assert not any(x.get("control") for k, x in ctl.items() if k != ("down", "same"))
     # every design's claims name its own arms and hands
     from intermash_pipeline.experiments import EXPERIMENTS
 
@@ -219,3 +225,10 @@ def test_claimed_differences_get_reproduced_opposite_or_inconclusive_and_the_siz
         by = {a.name: a for a in arms}
         for c in cs:
             assert c.hand in by[c.arm].eval_hands and c.hand in by[c.baseline].eval_hands, (name, c)
+    from intermash_pipeline.experiments import CONTROLS
+
+    for name, pairs in CONTROLS.items():  # each control trains the judged hand as long as its arm
+        by = {a.name: a for a in EXPERIMENTS[name][1]}
+        for hand, arm, control in pairs:
+            assert hand in by[arm].eval_hands and hand in by[control].eval_hands, (name, arm, control)
+            assert by[control].steps_factor == by[arm].steps_factor and set(by[control].hands) == {hand}

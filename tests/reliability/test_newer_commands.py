@@ -187,6 +187,40 @@ def test_experiment_folder_without_identity_is_judged_by_its_table_or_refused(tm
     }
 
 
+def test_a_design_that_gained_arms_resumes_its_folder_and_any_other_arm_change_is_refused(tmp_path):
+    """cross-embodiment gained its equal-compute controls after folders of its first three arms existed: such a
+    folder (arms a prefix of the design's) is accepted and its identity is to be rewritten; a folder whose arms
+    differ otherwise (one arm's steps changed, or more arms than the design) is refused, naming the arms."""
+    import json
+
+    from intermash_core.dataset import default_dataset, open_dataset
+    from intermash_core.errors import UsageError
+    from intermash_pipeline.experiments import IDENTITY_FILE, check_experiment_folder, experiment_identity
+
+    ident = experiment_identity("cross-embodiment", "tiny", open_dataset(default_dataset()), {})
+    assert len(ident["arms"]) == 5 and ident["arms"][3]["name"] == "shadow, 2x steps"
+
+    def folder(name, arms):
+        d = tmp_path / name
+        d.mkdir()
+        (d / IDENTITY_FILE).write_text(json.dumps({**ident, "arms": arms}))
+        return d
+
+    assert check_experiment_folder(folder("prefix", ident["arms"][:3]), ident) is True
+    assert check_experiment_folder(folder("same", ident["arms"]), ident) is False
+    changed = [dict(a) for a in ident["arms"][:3]]
+    changed[1]["steps_factor"] = 1.0
+    for name, arms in (("changed", changed), ("longer", [*ident["arms"], ident["arms"][0]])):
+        with pytest.raises(UsageError, match=r"holds another run .*arms differ"):
+            check_experiment_folder(folder(name, arms), ident)
+    other = {**ident, "arms": ident["arms"][:3], "preset": "cpu"}  # a prefix, but another preset too
+    d = tmp_path / "preset"
+    d.mkdir()
+    (d / IDENTITY_FILE).write_text(json.dumps(other))
+    with pytest.raises(UsageError, match="arms, preset"):
+        check_experiment_folder(d, ident)
+
+
 # ------------------------------------------------- silent wrong results: results beside the wrong grasps
 
 
