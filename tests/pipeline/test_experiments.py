@@ -120,7 +120,7 @@ def test_a_shared_token_folder_is_keyed_by_what_the_tokens_are_made_from(tmp_pat
     assert k[0] == k[1] != k[2]
 
 
-@pytest.mark.slow  # about 3 minutes: two seeds of a two-arm design (trained, sampled, simulated), then a third
+@pytest.mark.slow  # about 5 minutes: two seeds of a five-arm design (trained, sampled, simulated), then a third
 @pytest.mark.sapien
 def test_seeds_give_per_seed_rows_intervals_and_differences_and_a_rerun_keeps_finished_seeds(tmp_path):
     from intermash_core.stats import mean_interval
@@ -143,11 +143,15 @@ def test_seeds_give_per_seed_rows_intervals_and_differences_and_a_rerun_keeps_fi
         m, lo, hi = mean_interval(vals)
         assert x["success_mean"] == pytest.approx(sum(vals) / 2)
         assert x["ci95"] == pytest.approx([max(0.0, lo), min(1.0, hi)]) and x["ci_method"] == "t over seeds"
-    diffs = {(d["hand"], d["arm"]): d for d in doc["differences"]}
-    assert set(diffs) == {("shadow", "shadow+barrett"), ("shadow", "shadow+barrett+allegro"),
-                          ("barrett", "shadow+barrett+allegro")}  # fmt: skip
+    diffs = {(d["hand"], d["arm"], d["baseline"]): d for d in doc["differences"]}
+    sb, sba = "shadow+barrett", "shadow+barrett+allegro"
+    controls = {("shadow", sb, "shadow, 2x steps"), ("shadow", sba, "shadow, 3x steps")}  # CONTROLS
+    assert set(diffs) == {("shadow", sb, "shadow"), ("shadow", sba, "shadow"), ("barrett", sba, sb),
+                          ("shadow", "shadow, 2x steps", "shadow"), ("shadow", "shadow, 3x steps", "shadow"),
+                          *controls}  # fmt: skip
+    assert {k for k, d in diffs.items() if d.get("control")} == controls
     for d in diffs.values():
-        claimed = d["arm"] == "shadow+barrett" and d["hand"] == "shadow"  # the paper's difference (CLAIMS)
+        claimed = (d["hand"], d["arm"], d["baseline"]) == ("shadow", sb, "shadow")  # the paper's (CLAIMS)
         verdicts = (
             ("reproduced", "opposite", "inconclusive") if claimed else ("higher", "lower", "inconclusive")
         )
