@@ -157,21 +157,10 @@ def _retrieval_row(hand, folder, objects, test_ids, n, out_dir, workers, ik):
 
 def _bank_row(gen, hand, objects, test_ids, n, seed, sampling_over, out_dir, workers, ik):
     """The memoriser of retrieval-seeded sampling: the very grasps ``sampling.init=retrieval`` starts from (the
-    checkpoint's bank, the same per-object generators as :func:`sample_grasps`), not denoised, on the test
-    objects' condition channels, solved by the same IK."""
-
-    s = gen.sampling.replace(dict(sampling_over or {}))
-    rep = gen.representation
-    out, ids, nearest = [], [], {}
-    for k, o in enumerate(test_ids):
-        cond = rep.condition_tokens(objects[o], 1.0).float()  # (n, Dc)
-        g = torch.Generator().manual_seed(int(np.random.SeedSequence([seed, k]).generate_state(1)[0]))
-        start, nearest[o] = gen.bank.draw(hand, cond, n, s.init_neighbours, g)  # (n, n_tok, Dg)
-        x = gen.codec.encode_gen(start)
-        out.append(gen.codec.decode(x, cond.expand(n, -1, -1)))
-        ids += [o] * n
-    print(json.dumps({"hand": hand, "bank_nearest": nearest}), flush=True)
-    return _tokens_row(hand, torch.cat(out), ids, objects, out_dir, workers, ik)
+    checkpoint's bank, the same per-object generators), not denoised, on the test objects' condition channels,
+    solved by the same IK: ``intermash sample --sampling init=bank``."""
+    over = {**dict(sampling_over or {}), "init": "bank"}
+    return _generator_row(gen, hand, objects, test_ids, n, seed, False, out_dir, workers, 0, ik, over)
 
 
 def _recipe_synthesis(hand) -> dict:

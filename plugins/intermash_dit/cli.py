@@ -251,7 +251,7 @@ def _cmd_sample(args) -> int:
         "objects": len(ids),
         "hand": args.hand,
         "zero_shot": res.zero_shot,
-        "init": res.init,  # noise, or retrieval (the nearest training objects' grasps, SDEdit)
+        "init": res.init,  # noise, retrieval (the nearest training objects' grasps, SDEdit) or bank (those grasps)
         "trained_hands": gen.hands,
         "seconds": res.seconds,
         "ik_residual_mm_mean": float(res.grasps.extras["ik_residual_m"].mean() * 1000),

@@ -78,8 +78,9 @@ class SamplingConfig:
         1.0  # classifier-free guidance weight on the object (1: conditional only; 0: no object)
     )
     guidance_weights: dict = dataclasses.field(default_factory=dict)  # PhysicsConfig overrides for guidance
-    # retrieval: start from the nearest training objects' grasps (SDEdit)
-    init: Literal["noise", "retrieval"] = "noise"
+    # retrieval: start from the nearest training objects' grasps (SDEdit); bank: return those very grasps, not
+    # denoised (the floor retrieval-seeded sampling must beat; no network call)
+    init: Literal["noise", "retrieval", "bank"] = "noise"
     init_t: int = 300  # retrieval: the timestep the retrieved grasps are noised to
     init_neighbours: int = 3  # retrieval: how many nearest training objects the grasps are drawn from
 
@@ -430,8 +431,20 @@ class DiTGenerator(Generator):
 
         ``init`` (B, S, n, Dg) raw generated channels (:attr:`TokenCodec.gen`; e.g. a
         :class:`~.retrieval.RetrievalBank` draw): each sample starts from these, noised to ``sampling.init_t``
-        (SDEdit, :func:`~.diffusion.sample`)."""
+        (SDEdit, :func:`~.diffusion.sample`). With ``sampling.init = "bank"`` the samples are ``init`` itself, on
+        ``condition``'s channels: no noise, no network call (the floor retrieval-seeded sampling must beat)."""
         s = sampling or self.sampling
+        if s.init == "bank":
+            if init is None:
+                raise ValueError("sampling.init = 'bank' needs init (the retrieval bank's draw)")
+            B, n = condition.shape[:2]
+            if tuple(init.shape[:3]) != (B, num_samples, n):
+                raise ValueError(
+                    f"init has shape {tuple(init.shape)}; expected ({B}, {num_samples}, {n}, Dg)"
+                )
+            x = self.codec.encode_gen(init.to(self.device, torch.float32).reshape(B * num_samples, n, -1))
+            cond_rep = condition.to(self.device, torch.float32).repeat_interleave(num_samples, dim=0)
+            return self.codec.decode(x, cond_rep).reshape(B, num_samples, n, self.layout.dim)  # (B, S, n, D)
         gen = generator if generator is not None else torch.Generator().manual_seed(0)
         dev = self.device
         cond_raw = condition.to(dev, torch.float32)  # (B, n, Dc)

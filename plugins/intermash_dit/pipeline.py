@@ -127,10 +127,15 @@ def sample_grasps(
 def _initialisation(gen: DiTGenerator, hand_name: str, s: SamplingConfig) -> str:
     """The start the samples take: ``s.init``, except ``noise`` for a hand the retrieval bank has no grasps of;
     a usage error for ``retrieval`` with a checkpoint that has no bank."""
-    if s.init == "retrieval" and gen.bank is None:
+    if s.init in ("retrieval", "bank") and gen.bank is None:
         raise UsageError(
-            "sampling.init=retrieval: this checkpoint has no retrieval bank (add one with `intermash "
+            f"sampling.init={s.init}: this checkpoint has no retrieval bank (add one with `intermash "
             "retrieval-bank`, or sample with --sampling init=noise)"
+        )
+    if s.init == "bank" and hand_name not in gen.bank.hands:
+        raise UsageError(
+            f"sampling.init=bank: the checkpoint's retrieval bank has no grasps of {hand_name!r} (it holds "
+            f"{sorted(gen.bank.hands)}); the bank floor exists only for a hand trained on"
         )
     if s.init == "retrieval" and hand_name not in gen.bank.hands:
         return "noise"  # a zero-shot hand: no training grasps to start from
@@ -164,13 +169,13 @@ def _sample_tokens(
 ):
     """``(tokens (K num, n, D) raw, neighbours {oid: training objects drawn from})``: ``num`` samples per object,
     object ``k`` from its own generator seeded with ``(seed, k)``; progress after every ``batch_objects``."""
-    guidance = _physics_guidance(gen, s, objects, object_ids, tpl)
+    guidance = None if s.init == "bank" else _physics_guidance(gen, s, objects, object_ids, tpl)
     toks, neighbours = [], {}
     for a in range(0, len(object_ids), batch_objects):
         for k, oid in enumerate(object_ids[a : a + batch_objects]):
             g = torch.Generator().manual_seed(int(np.random.SeedSequence([seed, a + k]).generate_state(1)[0]))
             start = None
-            if init == "retrieval":
+            if init in ("retrieval", "bank"):
                 start, neighbours[oid] = gen.bank.draw(hand_name, conds[a + k], num, s.init_neighbours, g)
                 start = start[None]  # (1, num, n, Dg)
             loss = None if guidance is None else guidance(oid, num)

@@ -39,6 +39,7 @@ def _cmd_experiment(args) -> int:
         tokens=tokens,
         ik=ik,
         seeds=args.seeds,
+        floor=args.floor,
     )
     print((out / "table.md").read_text())
     print(f"table: {out / 'table.md'} ({len(rows)} rows), {out / 'table.json'}")
@@ -91,6 +92,12 @@ def add_commands(subparsers) -> None:
         type=int,
         default=1,
         help="train and sample every arm with seeds 0..N-1 (a rerun with more seeds keeps the finished ones)",
+    )
+    p.add_argument(
+        "--floor",
+        action="store_true",
+        help="also simulate each hand's bank floor per seed (the training grasps the sampler starts from, "
+        "not denoised: `intermash sample --sampling init=bank`) and report every arm against it",
     )
     add_ik_option(
         p,

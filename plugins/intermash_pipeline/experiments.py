@@ -387,7 +387,18 @@ def _train(
 def _evaluate(
     arm: Arm, hand: str, ck: Path, preset: Preset, out: Path, test_ids_arg: list[str], ik: dict, seed: int = 0
 ) -> dict:
-    res_dir = _arm_dir(out, arm, seed) / "eval"
+    """``intermash sample ... --eval dro`` of the arm's checkpoint on ``hand`` (resumes; returns its report)."""
+    return _sample_and_evaluate(
+        _arm_dir(out, arm, seed) / "eval", hand, ck, preset, test_ids_arg, ik, seed, arm.guidance
+    )
+
+
+def _sample_and_evaluate(
+    res_dir: Path, hand: str, ck: Path, preset: Preset, test_ids_arg: list[str], ik: dict, seed: int,
+    guidance: bool, sampling: tuple[str, ...] = (),
+) -> dict:  # fmt: skip
+    """Sample ``hand`` from ``ck`` into ``res_dir/HAND.grasps.safetensors`` and simulate them under ``dro``;
+    the report is ``res_dir/HAND.json`` (a finished one is reused when its IK options are the requested)."""
     grasps = res_dir / f"{hand}.grasps.safetensors"
     report = res_dir / f"{hand}.json"
     if report.is_file():
@@ -400,9 +411,9 @@ def _evaluate(
         return res
     argv = [
         "sample", "--ckpt", str(ck), "--hand", hand, "--num", str(preset.samples), "--out", str(grasps),
-        "--eval", "dro", "--workers", str(preset.eval_workers), "--guidance", "on" if arm.guidance else "off",
+        "--eval", "dro", "--workers", str(preset.eval_workers), "--guidance", "on" if guidance else "off",
         "--steps", str(preset.sample_steps), "--seed", str(seed), *test_ids_arg,
-        *(f"--ik={k}={v}" for k, v in ik.items()),
+        *(f"--sampling={s}" for s in sampling), *(f"--ik={k}={v}" for k, v in ik.items()),
     ]  # fmt: skip
     t = time.perf_counter()
     printed = run_command(argv)
@@ -411,6 +422,25 @@ def _evaluate(
     res["ik_requested"] = ik  # what --ik asked for (merged by `intermash sample` over its defaults)
     atomic_write_json(report, res)
     return res
+
+
+def _floor_dir(out: Path, folder: Path, rep: str, seed: int) -> Path:
+    """Where the bank floor of one token folder and seed lives: ``OUT/floors/REP/<folder name>/seed<k>``."""
+    return out / "floors" / rep / folder.name / f"seed{seed}"
+
+
+def _evaluate_floor(
+    arm: Arm, hand: str, folder: Path, ck: Path, preset: Preset, out: Path, test_ids_arg: list[str], ik: dict,
+    seed: int,
+) -> dict:  # fmt: skip
+    """The bank floor of ``hand`` at ``seed``: the training grasps retrieval-seeded sampling starts from, not
+    denoised (``intermash sample --sampling init=bank``), solved by the same IK and simulated under ``dro`` on the
+    same test objects. It depends on the hand's training grasps (``folder``) and the seed, not on the weights,
+    so arms trained on the same folder share one (computed with the first such arm's checkpoint)."""
+    return _sample_and_evaluate(
+        _floor_dir(out, folder, arm.representation, seed), hand, ck, preset, test_ids_arg, ik, seed, False,
+        ("init=bank",),
+    )  # fmt: skip
 
 
 #: the file of an experiment folder that records its run identity (:func:`experiment_identity`)
@@ -533,6 +563,7 @@ def run_experiment(
     tokens: Path | None = None,
     ik: dict | None = None,
     seeds: int = 1,
+    floor: bool = False,
 ) -> list[dict]:
     """Run (or resume) an experiment; returns its table rows (also ``out/table.json`` and ``out/table.md``).
 
@@ -543,7 +574,9 @@ def run_experiment(
     ``tokens``: a token folder shared between experiments (each hand and representation encoded once, keyed by
     what it is made from); default ``out/tokens``. ``ik``: patch-IK options for sampling, passed to
     ``intermash sample --ik`` (merged there over its defaults; ``{"penetration": 0}``: the plain fit, as the
-    designs run before 2026-12-18 used). ``progress(message)`` hears a line per arm and step (``intermash
+    designs run before 2026-12-18 used). ``floor``: each row also gets ``floor_success``, the bank floor of its
+    hand and seed (:func:`_evaluate_floor`: the training grasps the sampler starts from, not denoised), or None
+    where the arm sampled from noise (a zero-shot hand). ``progress(message)`` hears a line per arm and step (``intermash
     experiment`` prints them); default: silent.
     """
     from intermash_core.dataset import default_dataset, open_dataset
@@ -578,7 +611,19 @@ def run_experiment(
     for seed in range(seeds):
         for arm in arms:
             rows += _run_arm(
-                name, arm, seed, preset, factor, dataset, out, tokens, ckpts, test_ids_arg, ik, progress
+                name,
+                arm,
+                seed,
+                preset,
+                factor,
+                dataset,
+                out,
+                tokens,
+                ckpts,
+                test_ids_arg,
+                ik,
+                progress,
+                floor,
             )
     doc = {"experiment": name, "preset": preset_name, "what": what, "paper": PAPER[name],
            "preset_sizes": dataclasses.asdict(preset), "seeds": seeds, "rows": rows,
@@ -590,7 +635,7 @@ def run_experiment(
 
 
 def _run_arm(
-    name, arm, seed, preset, factor, dataset, out, tokens, ckpts, test_ids_arg, ik, progress
+    name, arm, seed, preset, factor, dataset, out, tokens, ckpts, test_ids_arg, ik, progress, floor=False
 ) -> list[dict]:
     """Train (or resume) one arm for one seed and evaluate it on its hands; returns its table rows. ``ckpts``
     maps ``(arm name, seed)`` to the checkpoints made so far (a fine-tuning arm starts from its seed's)."""
@@ -629,6 +674,15 @@ def _run_arm(
         if name in DGA_COLUMNS:
             d = _evaluate_dga(arm, h, preset, out, seed)
             rows[-1].update({"dga_suc6": d["suc6"], "dga_suc1": d["suc1"]})
+        if floor:
+            rows[-1]["floor_success"] = None  # sampled from noise (a zero-shot hand): no bank to start from
+            if r.get("init") == "retrieval" and h in arm.hands:
+                progress(f"{tag}: the bank floor of {h}")
+                f = _evaluate_floor(
+                    arm, h, folders[arm.hands.index(h)], ck, preset, out, test_ids_arg, dict(ik or {}), seed
+                )
+                if f.get("init") == "bank":
+                    rows[-1]["floor_success"] = f["eval"]["success_rate"]
     return rows
 
 
@@ -641,8 +695,10 @@ def _groups(rows: list[dict]) -> dict[tuple[str, str], list[dict]]:
 
 def summarize_rows(rows: list[dict]) -> list[dict]:
     """Per arm and hand over its seeds: the mean success, the per-seed values and a 95 % interval (a t-interval
-    over the seeds with two or more; the Wilson interval of the pooled grasps with one), and the pooled counts."""
-    from intermash_core.stats import mean_interval, wilson
+    over the seeds with two or more; the Wilson interval of the pooled grasps with one), and the pooled counts.
+    Rows with a bank floor (``floor_success``, every seed) add ``floor_mean``, ``floor_per_seed`` and
+    ``vs_floor`` (mean success minus the floor's, with its 95 % Welch interval over seeds)."""
+    from intermash_core.stats import mean_interval, welch_interval, wilson
 
     out = []
     for (arm, hand), rs in _groups(rows).items():
@@ -670,6 +726,13 @@ def summarize_rows(rows: list[dict]) -> list[dict]:
                 "suc1_mean": float(np.mean([r["suc1"] for r in rs])),
             }
         )
+        floors = [r.get("floor_success") for r in rs]
+        if all(f is not None for f in floors):
+            d, lo, hi = welch_interval(vals, floors)
+            out[-1].update(
+                {"floor_mean": float(np.mean(floors)), "floor_per_seed": floors, "vs_floor": d,
+                 "vs_floor_ci95": [lo, hi]}
+            )  # fmt: skip
     return out
 
 
@@ -786,6 +849,20 @@ def table_markdown(doc: dict) -> str:
                  f"{_pct(x['ci95'][0])}-{_pct(x['ci95'][1])}", ", ".join(_pct(v) for v in x["per_seed"]),
                  f"{x['successes']} / {x['grasps']}"]
                 for x in doc["summary"]
+            ],
+        )  # fmt: skip
+    floors = [x for x in doc.get("summary", []) if "floor_mean" in x]
+    if floors:
+        lines += _md_table(
+            "Against the bank floor (the training grasps the sampler starts from, not denoised: `intermash sample "
+            "--sampling init=bank`, same seeds, IK and `dro`; success in %, difference in points with its Welch "
+            "interval over seeds):",
+            ["arm", "hand", "mean", "bank floor", "per seed (floor)", "arm - floor", "95 % interval"],
+            [
+                [x["arm"], x["hand"], _pct(x["success_mean"]), _pct(x["floor_mean"]),
+                 ", ".join(_pct(v) for v in x["floor_per_seed"]), _pct(x["vs_floor"]),
+                 f"{_pct(x['vs_floor_ci95'][0])} to {_pct(x['vs_floor_ci95'][1])}"]
+                for x in floors
             ],
         )  # fmt: skip
     if doc.get("differences"):

@@ -348,6 +348,50 @@ def test_retrieval_init_starts_from_the_nearest_training_objects_grasps(token_fo
     assert zs.zero_shot and zs.init == "noise" and zs.grasps.meta["init"] == "noise"
 
 
+def test_bank_init_returns_the_banks_grasps_on_the_objects_channels_without_calling_the_network(token_folder):
+    """``sampling.init=bank`` (the floor of retrieval-seeded sampling): each sample's generated channels are one of
+    the dataset's own grasps of the nearest training object, within the bank's half quantisation step, its
+    condition channels are the asked object's condition tokens, the draws are those ``init=retrieval`` starts
+    from (same seed), the network is never called, and a hand the bank lacks is a usage error."""
+    from intermash_core.errors import UsageError
+    from intermash_core.token_data import TokenDataset
+    from intermash_dit.pipeline import sample_grasps
+    from intermash_dit.retrieval import bank_from_dataset
+
+    gen = _generator(token_folder, sampling={"steps": 50})
+    objects = create("object_sets", "primitives")
+    ds = TokenDataset([token_folder], holdout=0, normalize=False)
+    gen.bank = bank_from_dataset(gen.codec, ds)
+    oid = ds.object_ids[0]
+    own = ds.raw[[i for i, o in enumerate(ds.object_ids) if o == oid]].double()  # (k, n, D) raw
+    g_idx, c_idx = gen.codec.gen, gen.codec.cond
+
+    def no_network(*a, **k):
+        raise AssertionError("init=bank called the network")
+
+    gen.model.forward = no_network
+    gen.model.encode_condition = no_network
+    s = gen.sampling.replace({"init": "bank", "init_neighbours": 1})
+    res = sample_grasps(gen, "allegro", objects, [oid], 4, seed=1, sampling=s)
+    assert res.init == "bank" and res.grasps.meta["init"] == "bank" and res.neighbours == {oid: [oid]}
+    tok = res.tokens.double()  # (4, n, D)
+    half_step = gen.bank.hands["allegro"].max_error().double()  # (Dg,)
+    err = (tok[:, None][..., g_idx] - own[None][..., g_idx]).abs()  # (4, k, n, Dg)
+    within = (err <= half_step * 1.001 + 1e-5).all(dim=(2, 3))  # (4, k): sample i is grasp j
+    assert within.any(1).all(), err.amax(dim=(2, 3)).min(1).values
+    assert len({int(w.nonzero()[0]) for w in within}) == 4  # four different grasps of the object
+    cond = gen.representation.condition_tokens(objects[oid], 1.0).double()  # (n, Dc) independent of the bank
+    torch.testing.assert_close(tok[..., c_idx], cond[None].expand(4, -1, -1), atol=1e-5, rtol=0)
+    # the draw init=retrieval starts from: object k of a seed draws from the generator seeded with (seed, k)
+    import numpy as np
+
+    g = torch.Generator().manual_seed(int(np.random.SeedSequence([1, 0]).generate_state(1)[0]))
+    start, _ = gen.bank.draw("allegro", cond.float(), 4, 1, g)  # (4, n, Dg)
+    torch.testing.assert_close(tok[..., g_idx], start.double(), atol=1e-5, rtol=0)
+    with pytest.raises(UsageError, match="init=bank.*no grasps of 'barrett'"):
+        sample_grasps(gen, "barrett", objects, [oid], 2, seed=1, sampling=s)
+
+
 def test_train_stores_a_retrieval_bank_of_every_grasp_of_its_data(token_folder, tmp_path):
     """``intermash train`` writes the bank of its data into ``model.ckpt``: every grasp of the folder (the 32 here,
     holdout included), dequantised within half a step of the raw tokens; ``retrieval_bank: false`` writes none."""
