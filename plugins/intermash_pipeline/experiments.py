@@ -575,8 +575,8 @@ def run_experiment(
     what it is made from); default ``out/tokens``. ``ik``: patch-IK options for sampling, passed to
     ``intermash sample --ik`` (merged there over its defaults; ``{"penetration": 0}``: the plain fit, as the
     designs run before 2026-12-18 used). ``floor``: each row also gets ``floor_success``, the bank floor of its
-    hand and seed (:func:`_evaluate_floor`: the training grasps the sampler starts from, not denoised), or None
-    where the arm sampled from noise (a zero-shot hand). ``progress(message)`` hears a line per arm and step (``intermash
+    hand and seed (:func:`_evaluate_floor`: the training grasps retrieval-seeded sampling starts from, not
+    denoised; for an arm that samples from noise, the memoriser it must beat), or None for a zero-shot hand. ``progress(message)`` hears a line per arm and step (``intermash
     experiment`` prints them); default: silent.
     """
     from intermash_core.dataset import default_dataset, open_dataset
@@ -675,8 +675,8 @@ def _run_arm(
             d = _evaluate_dga(arm, h, preset, out, seed)
             rows[-1].update({"dga_suc6": d["suc6"], "dga_suc1": d["suc1"]})
         if floor:
-            rows[-1]["floor_success"] = None  # sampled from noise (a zero-shot hand): no bank to start from
-            if r.get("init") == "retrieval" and h in arm.hands:
+            rows[-1]["floor_success"] = None  # a zero-shot hand: no training grasps of it in the bank
+            if not r["zero_shot"] and h in arm.hands:
                 progress(f"{tag}: the bank floor of {h}")
                 f = _evaluate_floor(
                     arm, h, folders[arm.hands.index(h)], ck, preset, out, test_ids_arg, dict(ik or {}), seed
