@@ -240,7 +240,9 @@ def test_claimed_differences_get_reproduced_opposite_or_inconclusive_and_the_siz
 
 @pytest.mark.slow  # about 3 minutes: the tiny human-prior design (three arms on Shadow) and one floor
 @pytest.mark.sapien
-def test_the_bank_floor_is_one_evaluation_per_hand_folder_and_seed_and_every_arm_is_reported_against_it(tmp_path):
+def test_the_bank_floor_is_one_evaluation_per_hand_folder_and_seed_and_every_arm_is_reported_against_it(
+    tmp_path,
+):
     """``floor=True``: the three human-prior arms train on the same Shadow grasps, so they share one floor, the
     ``dro`` evaluation of ``init=bank`` samples (the bank's grasps, not denoised) of the same seed and objects."""
     from intermash_core import load_grasps
