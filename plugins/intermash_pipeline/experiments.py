@@ -121,8 +121,13 @@ EXPERIMENTS: dict[str, tuple[str, list[Arm], float]] = {
                 steps_factor=1.0,  # equal exposure: at 1:1 it sees as many Shadow grasps as the control's 0.5
             ),
             Arm("shadow fine-tune (control)", ("shadow",), ("shadow",), init_from="shadow", steps_factor=0.5),
+            # equal compute: the robot-only fine-tune as long as the 1:1 arm (CONTROLS); last, so a folder made
+            # before it existed resumes and adds it
+            Arm("shadow fine-tune, 2x steps", ("shadow",), ("shadow",), init_from="shadow", steps_factor=1.0),
         ],  # fmt: skip
-        0.2,  # 300 steps, then fine-tunes of that model: 300 steps at 1:1 and the 150-step control (cpu preset)
+        # 300 steps, then fine-tunes of that model: 300 steps at 1:1, the 150-step control (equal exposure) and
+        # the 300-step control (equal compute) at the cpu preset
+        0.2,
     ),
     "representation": (
         "InterMASH vs BPS vs VAE tokens at 128 anchors, same model and budget (no physics, no NEA)",
@@ -236,6 +241,7 @@ CONTROLS: dict[str, tuple[tuple[str, str, str], ...]] = {
         ("shadow", "shadow+barrett", "shadow, 2x steps"),
         ("shadow", "shadow+barrett+allegro", "shadow, 3x steps"),
     ),
+    "human-prior": (("shadow", "shadow+human 1:1 fine-tune", "shadow fine-tune, 2x steps"),),
 }
 
 

@@ -238,12 +238,12 @@ def test_claimed_differences_get_reproduced_opposite_or_inconclusive_and_the_siz
             assert by[control].steps_factor == by[arm].steps_factor and set(by[control].hands) == {hand}
 
 
-@pytest.mark.slow  # about 3 minutes: the tiny human-prior design (three arms on Shadow) and one floor
+@pytest.mark.slow  # about 3 minutes: the tiny human-prior design (four arms on Shadow) and one floor
 @pytest.mark.sapien
 def test_the_bank_floor_is_one_evaluation_per_hand_folder_and_seed_and_every_arm_is_reported_against_it(
     tmp_path,
 ):
-    """``floor=True``: the three human-prior arms train on the same Shadow grasps, so they share one floor, the
+    """``floor=True``: the four human-prior arms train on the same Shadow grasps, so they share one floor, the
     ``dro`` evaluation of ``init=bank`` samples (the bank's grasps, not denoised) of the same seed and objects."""
     from intermash_core import load_grasps
     from intermash_pipeline.experiments import PRESETS, run_experiment
@@ -256,7 +256,7 @@ def test_the_bank_floor_is_one_evaluation_per_hand_folder_and_seed_and_every_arm
     assert floor["init"] == "bank" and floor["grasps"] == p.samples * p.test_objects
     g = load_grasps(reports[0].parent / "shadow.grasps.safetensors")
     assert g.meta["init"] == "bank" and g.meta["sampling"]["init"] == "bank"
-    assert len(rows) == 3 and all(r["floor_success"] == floor["eval"]["success_rate"] for r in rows)
+    assert len(rows) == 4 and all(r["floor_success"] == floor["eval"]["success_rate"] for r in rows)
     doc = json.loads((tmp_path / "table.json").read_text())
     for x in doc["summary"]:
         succ = [r["success"] for r in rows if r["arm"] == x["arm"]]
