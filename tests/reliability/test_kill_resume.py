@@ -4,7 +4,7 @@ then run to the end; the final outputs must equal an uninterrupted run, with no 
 
 The kill times are drawn from a seeded generator over the span of the uninterrupted run, so some kills land in
 start-up, some while a row or shard is being written and some between two of them. The default suite kills eval twice
-(once per signal) and synth once (Ctrl-C); the ``slow`` variants kill six times, and encode too.
+(once per signal); the ``slow`` variants kill six times, and synth and encode too.
 """
 
 from __future__ import annotations
@@ -256,8 +256,11 @@ def synth_case(tmp_path_factory):
 
 
 @pytest.mark.sapien
-# the default suite: one Ctrl-C mid-run; SIGKILLs of synth are in the slow variant (eval's default test SIGKILLs)
-@pytest.mark.parametrize("kills", [1, pytest.param(6, marks=pytest.mark.slow)])
+# slow (both sizes, ~25 s and more): the default suite covers synth's resume in tests/data/test_synthesis.py
+# (test_synth_job_filters_and_resumes) and Ctrl-C / SIGKILL of a command in eval's default test above
+@pytest.mark.parametrize(
+    "kills", [pytest.param(1, marks=pytest.mark.slow), pytest.param(6, marks=pytest.mark.slow)]
+)
 def test_synth_killed_repeatedly_equals_an_uninterrupted_run(synth_case, tmp_path, kills):
     cmd, reference, span = synth_case
     out = tmp_path / "synth"
