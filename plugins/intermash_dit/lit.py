@@ -199,9 +199,15 @@ class GraspDataModule(_lightning().LightningDataModule):
 
     def train_dataloader(self):
         n = max(len(self.train_set), self.cfg.batch_size)
-        sampler = torch.utils.data.WeightedRandomSampler(
-            self.sample_weights(), n, replacement=True, generator=torch.Generator().manual_seed(self.cfg.seed)
-        )
+        sampler = _ResumableSampler(self.sample_weights(), n, self.cfg.seed)
+        trainer = self.trainer
+        if trainer is not None and trainer.world_size == 1:
+            # a resumed run: the loops are restored before the loader is asked for, so the batches already
+            # trained are known; the sampler replays its stream to there (DDP wraps the sampler in Lightning's
+            # distributed wrapper, whose per-rank order this cannot replay: there a resumed run restarts it)
+            done = int(trainer.fit_loop.epoch_loop.batch_progress.total.processed)
+            per_epoch = math.ceil(n / self.cfg.batch_size)
+            sampler.fast_forward(done // per_epoch, (done % per_epoch) * self.cfg.batch_size)
         return torch.utils.data.DataLoader(
             self.train_set, batch_size=self.cfg.batch_size, sampler=sampler, num_workers=self.cfg.num_workers
         )
@@ -210,6 +216,43 @@ class GraspDataModule(_lightning().LightningDataModule):
         return torch.utils.data.DataLoader(
             self.val_set, batch_size=self.cfg.batch_size, shuffle=False, num_workers=self.cfg.num_workers
         )
+
+
+class _ResumableSampler(torch.utils.data.WeightedRandomSampler):
+    """``WeightedRandomSampler`` (with replacement, one seeded generator for the whole run, each epoch the next
+    ``num_samples`` draws of it) that a resumed run fast-forwards to where the stopped run was, so that a run
+    stopped and resumed trains on the same grasps in the same order as one never stopped.
+
+    Parameters
+    ----------
+    weights : torch.Tensor
+        (N,) sampling weight of each training item.
+    num_samples : int
+        Draws per epoch.
+    seed : int
+        The generator's seed.
+    """
+
+    def __init__(self, weights: torch.Tensor, num_samples: int, seed: int):
+        super().__init__(
+            weights, num_samples, replacement=True, generator=torch.Generator().manual_seed(seed)
+        )
+        self._skip_epochs = self._skip_draws = 0
+
+    def fast_forward(self, epochs: int, draws: int) -> None:
+        """The next iteration starts after ``epochs`` whole epochs and ``draws`` draws of the one after them."""
+        self._skip_epochs, self._skip_draws = int(epochs), int(draws)
+
+    def __iter__(self):
+        for _ in range(self._skip_epochs):  # the same generator calls the skipped epochs made
+            torch.multinomial(self.weights, self.num_samples, self.replacement, generator=self.generator)
+        skip, self._skip_epochs, self._skip_draws = self._skip_draws, 0, 0
+        for i, index in enumerate(super().__iter__()):
+            if i >= skip:
+                yield index
+
+    def __len__(self) -> int:
+        return self.num_samples
 
 
 def _is_muon_param(name: str, p: torch.Tensor) -> bool:
@@ -302,7 +345,8 @@ class GraspDiffusionModule(_lightning().LightningModule):
 
     # -- training ------------------------------------------------------------------------------------------
     def on_fit_start(self):
-        self._noise = torch.Generator().manual_seed(int(self.cfg.seed) * 1009 + int(self.global_rank))
+        if self._noise is None:  # not restored from last.ckpt by on_load_checkpoint (which runs first)
+            self._noise = torch.Generator().manual_seed(int(self.cfg.seed) * 1009 + int(self.global_rank))
         dm = self.trainer.datamodule
         if self.cfg.physics_train and self._fields is None:
             self._fields = _sdf_bank(dm.train_set, self.cfg.physics.sdf_resolution)

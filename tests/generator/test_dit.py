@@ -306,6 +306,33 @@ def test_a_resumed_run_keeps_the_csv_rows_logged_before_it(token_folder, tmp_pat
     assert second and min(second) >= 20, second
 
 
+@pytest.mark.parametrize(
+    "stop", [4, 6]
+)  # 32 grasps in batches of 8: step 4 ends an epoch, step 6 is mid-epoch
+def test_a_run_stopped_and_resumed_ends_with_the_uninterrupted_runs_weights(token_folder, tmp_path, stop):
+    """Resuming from ``last.ckpt`` continues the same run: the sampler's grasp order (mid-epoch too) and the
+    diffusion noise and condition-dropout stream go on where they stopped, so the resumed run's final weights
+    equal those of a run that was never stopped (same seed, data and schedule), bit for bit on one machine."""
+    from intermash_dit.generator import read_checkpoint
+    from intermash_dit.lit import TrainConfig, train
+
+    common = dict(
+        data=[str(token_folder)], preset="tiny", batch_size=8, max_steps=10, warmup_steps=2, holdout=0,
+        checkpoint_every=2, val_every=10_000, progress=False, threads=1, cond_dropout=0.25,
+        model={"null_object": True},
+    )  # fmt: skip
+    whole = train(TrainConfig(out=str(tmp_path / "whole"), **common))
+    part = TrainConfig(out=str(tmp_path / "part"), **common)
+    assert train(TrainConfig(out=part.out, stop_at_step=stop, **common))["steps"] == stop
+    assert train(part)["steps"] == whole["steps"] == 10
+    a, b = (
+        read_checkpoint(whole["checkpoint"])["weights"],
+        read_checkpoint(tmp_path / "part" / "model.ckpt")["weights"],
+    )
+    for k, v in a.items():
+        torch.testing.assert_close(b[k], v, rtol=0, atol=0, msg=k)
+
+
 def test_retrieval_init_starts_from_the_nearest_training_objects_grasps(token_folder):
     """``sampling.init=retrieval``: an untrained DiT (which predicts eps = 0) started at t = 19 returns its
     start plus noise of std sqrt((1 - abar) / abar) < 0.05 (normalised units), so the samples sit on the bank's
