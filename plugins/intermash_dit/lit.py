@@ -30,6 +30,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import datetime
+import itertools
 import math
 from pathlib import Path
 from typing import Literal
@@ -199,60 +200,75 @@ class GraspDataModule(_lightning().LightningDataModule):
 
     def train_dataloader(self):
         n = max(len(self.train_set), self.cfg.batch_size)
-        sampler = _ResumableSampler(self.sample_weights(), n, self.cfg.seed)
         trainer = self.trainer
-        if trainer is not None and trainer.world_size == 1:
-            # a resumed run: the loops are restored before the loader is asked for, so the batches already
-            # trained are known; the sampler replays its stream to there (DDP wraps the sampler in Lightning's
-            # distributed wrapper, whose per-rank order this cannot replay: there a resumed run restarts it)
+        rank, world = (trainer.global_rank, trainer.world_size) if trainer is not None else (0, 1)
+        sampler = _ResumableSampler(self.sample_weights(), n, self.cfg.seed, rank, world)
+        if trainer is not None:
+            # a resumed run: the loops are restored before the loader is asked for, so the batches this rank
+            # has trained are known; the sampler replays its stream to there
             done = int(trainer.fit_loop.epoch_loop.batch_progress.total.processed)
-            per_epoch = math.ceil(n / self.cfg.batch_size)
+            per_epoch = math.ceil(len(sampler) / self.cfg.batch_size)
             sampler.fast_forward(done // per_epoch, (done % per_epoch) * self.cfg.batch_size)
         return torch.utils.data.DataLoader(
             self.train_set, batch_size=self.cfg.batch_size, sampler=sampler, num_workers=self.cfg.num_workers
         )
 
     def val_dataloader(self):
+        trainer = self.trainer
+        sampler = None
+        if (
+            trainer is not None and trainer.world_size > 1
+        ):  # each rank its share (the Trainer adds no sampler)
+            sampler = torch.utils.data.DistributedSampler(
+                self.val_set, trainer.world_size, trainer.global_rank, shuffle=False
+            )
         return torch.utils.data.DataLoader(
-            self.val_set, batch_size=self.cfg.batch_size, shuffle=False, num_workers=self.cfg.num_workers
+            self.val_set, batch_size=self.cfg.batch_size, sampler=sampler, num_workers=self.cfg.num_workers
         )
 
 
 class _ResumableSampler(torch.utils.data.WeightedRandomSampler):
-    """``WeightedRandomSampler`` (with replacement, one seeded generator for the whole run, each epoch the next
-    ``num_samples`` draws of it) that a resumed run fast-forwards to where the stopped run was, so that a run
-    stopped and resumed trains on the same grasps in the same order as one never stopped.
+    """Weighted draws with replacement from one seeded generator for the whole run, each epoch the next
+    ``world * ceil(num_samples / world)`` draws of it, of which rank ``r`` takes every ``world``-th from ``r``.
+    A resumed run fast-forwards it to where the stopped run was, so that a run stopped and resumed trains on the
+    same grasps in the same order as one never stopped (on one process the stream is ``WeightedRandomSampler``'s).
 
     Parameters
     ----------
     weights : torch.Tensor
         (N,) sampling weight of each training item.
     num_samples : int
-        Draws per epoch.
+        Draws per epoch over all ranks (rounded up to a multiple of ``world``).
     seed : int
-        The generator's seed.
+        The generator's seed (the same on every rank).
+    rank, world : int
+        This process's rank and the number of processes.
     """
 
-    def __init__(self, weights: torch.Tensor, num_samples: int, seed: int):
+    def __init__(self, weights: torch.Tensor, num_samples: int, seed: int, rank: int = 0, world: int = 1):
+        self.rank, self.world, self.per_rank = int(rank), int(world), math.ceil(num_samples / world)
         super().__init__(
-            weights, num_samples, replacement=True, generator=torch.Generator().manual_seed(seed)
+            weights,
+            self.per_rank * self.world,
+            replacement=True,
+            generator=torch.Generator().manual_seed(seed),
         )
         self._skip_epochs = self._skip_draws = 0
 
     def fast_forward(self, epochs: int, draws: int) -> None:
-        """The next iteration starts after ``epochs`` whole epochs and ``draws`` draws of the one after them."""
+        """The next iteration starts after ``epochs`` whole epochs and ``draws`` of this rank's draws of the
+        epoch after them."""
         self._skip_epochs, self._skip_draws = int(epochs), int(draws)
 
     def __iter__(self):
         for _ in range(self._skip_epochs):  # the same generator calls the skipped epochs made
             torch.multinomial(self.weights, self.num_samples, self.replacement, generator=self.generator)
         skip, self._skip_epochs, self._skip_draws = self._skip_draws, 0, 0
-        for i, index in enumerate(super().__iter__()):
-            if i >= skip:
-                yield index
+        mine = itertools.islice(super().__iter__(), self.rank, None, self.world)
+        yield from itertools.islice(mine, skip, None)
 
     def __len__(self) -> int:
-        return self.num_samples
+        return self.per_rank
 
 
 def _is_muon_param(name: str, p: torch.Tensor) -> bool:
@@ -599,15 +615,25 @@ class GraspDiffusionModule(_lightning().LightningModule):
     def on_save_checkpoint(self, checkpoint):
         checkpoint["intermash"] = self.generator_state()
         if self._noise is not None:
-            checkpoint["intermash_noise_state"] = self._noise.get_state()
+            state = self._noise.get_state()  # (S,) uint8
+            if self.trainer.world_size > 1:  # every rank runs this hook; rank 0 writes the file
+                states = self.trainer.strategy.all_gather(state.to(self.device)).cpu()  # (W, S)
+            else:
+                states = state[None]  # (1, S)
+            checkpoint["intermash_noise_states"] = states
         if self._best is not None:
             checkpoint["intermash_best"] = list(self._best)
 
     def on_load_checkpoint(self, checkpoint):
-        state = checkpoint.get("intermash_noise_state")
-        if state is not None:
+        # each rank its own stream; a checkpoint of another world size (or from before the per-rank states, which
+        # kept rank 0's only) restores it on one process only, else on_fit_start seeds the ranks afresh
+        states = checkpoint.get("intermash_noise_states")
+        if states is None and checkpoint.get("intermash_noise_state") is not None:
+            states = checkpoint["intermash_noise_state"][None]
+        world = self.trainer.world_size if self._trainer is not None else 1
+        if states is not None and len(states) == world:
             self._noise = torch.Generator()
-            self._noise.set_state(state)
+            self._noise.set_state(states[self.global_rank].clone())
         best = checkpoint.get("intermash_best")
         if best is not None:
             self._best = (float(best[0]), int(best[1]))
@@ -783,6 +809,7 @@ def _trainer(L, cfg: TrainConfig, out: Path, has_val: bool):
         devices=cfg.devices,
         num_nodes=cfg.num_nodes,
         strategy=strategy,
+        use_distributed_sampler=False,  # the loaders split the data over ranks themselves (resumable)
         logger=[CSVLogger(out, name="logs", version=""), TensorBoardLogger(out, name="tb", version="")],
         callbacks=[ckpt, _ExportCallback(out, cfg.checkpoint_every, cfg.keep_steps, cfg.stop_at_step)],
         enable_progress_bar=cfg.progress,

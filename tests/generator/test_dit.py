@@ -167,6 +167,29 @@ def test_ddp_two_cpu_processes_end_with_identical_weights(token_folder, tmp_path
     assert ranks[0]["weights_sha256"] == ranks[1]["weights_sha256"]
 
 
+@pytest.mark.slow  # about a minute: three two-process trainings
+def test_ddp_stopped_and_resumed_mid_epoch_ends_with_the_uninterrupted_runs_weights(token_folder, tmp_path):
+    """Two gloo processes: each rank's share of the grasps and its own noise stream (all ranks' states are in
+    ``last.ckpt``) go on where they stopped, so a DDP run stopped mid-epoch (step 3 of 2 batches per epoch per
+    rank) and resumed ends with the weights of one never stopped."""
+    cmd = [
+        sys.executable, "-m", "intermash_core.cli", "train", "tiny", f"data=[{token_folder}]", "devices=2",
+        "accelerator=cpu", "max_steps=8", "batch_size=8", "holdout=0", "checkpoint_every=1", "progress=false",
+        "threads=1", "cond_dropout=0.25", "model.null_object=true", "val_every=10000",
+    ]  # fmt: skip
+
+    def run(out, *extra):
+        r = subprocess.run([*cmd, f"out={out}", *extra], capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stderr[-3000:]
+        return [json.loads((out / "ranks" / f"rank{k}.json").read_text()) for k in (0, 1)]
+
+    whole = run(tmp_path / "whole")
+    assert run(tmp_path / "part", "stop_at_step=3")[0]["step"] == 3
+    resumed = run(tmp_path / "part")
+    assert [r["step"] for r in resumed] == [8, 8]
+    assert resumed[0]["weights_sha256"] == resumed[1]["weights_sha256"] == whole[0]["weights_sha256"]
+
+
 def pushed_into_box():
     """``(representation, (1, n, D) tokens, box mesh)``: an allegro grasp-like pose moved 1.4 cm into box_02."""
     from ..representation.conftest import grasp_like
