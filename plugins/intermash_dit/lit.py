@@ -216,9 +216,8 @@ class GraspDataModule(_lightning().LightningDataModule):
     def val_dataloader(self):
         trainer = self.trainer
         sampler = None
-        if (
-            trainer is not None and trainer.world_size > 1
-        ):  # each rank its share (the Trainer adds no sampler)
+        # under DDP each rank evaluates its share (the Trainer adds no distributed sampler: see _trainer)
+        if trainer is not None and trainer.world_size > 1:
             sampler = torch.utils.data.DistributedSampler(
                 self.val_set, trainer.world_size, trainer.global_rank, shuffle=False
             )
