@@ -20,6 +20,12 @@ def add_commands(subparsers) -> None:
     p.add_argument(
         "overrides", nargs="*", help="key=value overrides (e.g. data=[tokens/allegro] max_steps=500)"
     )
+    p.add_argument(
+        "--identity",
+        action="store_true",
+        help="print the run's result identity (what its weights depend on: settings, data and init_from by "
+        "content) as JSON and stop, without training",
+    )
     p.set_defaults(func=_cmd_train)
 
     p = subparsers.add_parser(
@@ -203,6 +209,12 @@ def _cmd_train(args) -> int:
         else:
             files = [p]
     cfg, resolved = load_config(TrainConfig, files, args.overrides)
+    if args.identity:
+        from .lit import result_identity
+
+        cfg.validate()
+        print(json.dumps({"identity": result_identity(cfg)}, indent=2, default=str))
+        return 0
     if cfg.out:
         from intermash_core.files import check_output_folder
 

@@ -846,6 +846,20 @@ def run_identity(cfg: TrainConfig) -> dict:
     return ident
 
 
+#: resumable settings that cannot change a finished run's weights: where it is written, how it is shown, how fast
+#: the data is read (the data's content is in :func:`run_identity`)
+NOT_RESULT = {"out", "data", "progress", "threads", "num_workers"}
+
+
+def result_identity(cfg: TrainConfig) -> dict:
+    """What a finished run's weights are a function of: :func:`run_identity` and every resumable setting that can
+    change them (the schedule length and stopping, validation and checkpoint selection, the exported sampling
+    options, the devices). Two runs with equal result identities, each trained uninterrupted on one machine, end
+    with the same weights; ``intermash train ... --identity`` prints it without training."""
+    d = _plain(cfg)
+    return {**run_identity(cfg), **{k: d[k] for k in sorted(RESUMABLE - NOT_RESULT)}}
+
+
 def _check_run_folder(cfg: TrainConfig, out: Path) -> None:
     """Refuse, before anything is written, to continue a run folder of another run or a broken ``last.ckpt``."""
     import json

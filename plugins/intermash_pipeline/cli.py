@@ -40,6 +40,7 @@ def _cmd_experiment(args) -> int:
         ik=ik,
         seeds=args.seeds,
         floor=args.floor,
+        reuse=[Path(d) for d in args.reuse],
     )
     print((out / "table.md").read_text())
     print(f"table: {out / 'table.md'} ({len(rows)} rows), {out / 'table.json'}")
@@ -98,6 +99,14 @@ def add_commands(subparsers) -> None:
         action="store_true",
         help="also simulate each hand's bank floor per seed (the training grasps the sampler starts from, "
         "not denoised: `intermash sample --sampling init=bank`) and report every arm against it",
+    )
+    p.add_argument(
+        "--reuse",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="another experiment folder (repeatable): its finished arms, evaluations and floors are copied where "
+        "they are this run's own (same training result identity, same checkpoint bytes and sampling request)",
     )
     add_ik_option(
         p,

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 import time
 from pathlib import Path
 
@@ -361,12 +362,39 @@ def _arm_steps(preset: Preset, factor: float, arm: Arm) -> int:
 
 
 def _train(
-    arm: Arm, preset: Preset, steps: int, folders: list[Path], out: Path, init: Path | None, seed: int = 0
-) -> Path:
+    arm: Arm, preset: Preset, steps: int, folders: list[Path], out: Path, init: Path | None, seed: int = 0,
+    reuse: tuple[Path, ...] = (),
+) -> Path:  # fmt: skip
+    """Train (or resume) one arm for one seed; with ``reuse``, copy a finished run of another experiment folder
+    whose result identity is this run's instead (:func:`_reusable_run`; ``done.json`` records ``reused_from``)."""
     run = _arm_dir(out, arm, seed) / "train"
     ck = run / "model.ckpt"
     if ck.is_file() and (run / "done.json").is_file():
         return ck
+    argv = _train_argv(arm, preset, steps, folders, run, init, seed)
+    src = _reusable_run(argv, steps, reuse) if reuse else None
+    if src is not None:
+        run.mkdir(parents=True, exist_ok=True)
+        # model.ckpt last, done.json after it: a copy cut short is made again
+        for name in ("config.yaml", "run.json", "best.json", "model_best.ckpt", "model.ckpt"):
+            if (src / name).is_file():
+                shutil.copy2(src / name, run / name)
+        done = json.loads((src / "done.json").read_text())
+        atomic_write_json(run / "done.json", {**done, "steps": steps, "reused_from": str(src)})
+        return ck
+    t = time.perf_counter()
+    printed = run_command(argv)
+    res = json.loads(printed[printed.index("{") :])
+    atomic_write_json(
+        run / "done.json", {"seconds": time.perf_counter() - t, "steps": steps, "steps_reached": res["steps"]}
+    )
+    return ck
+
+
+def _train_argv(
+    arm: Arm, preset: Preset, steps: int, folders: list[Path], run: Path, init: Path | None, seed: int
+) -> list[str]:
+    """The ``intermash train`` command line of one arm and seed, written to ``run``."""
     ov = [
         f"data=[{','.join(str(f) for f in folders)}]",
         f"out={run}",
@@ -384,27 +412,81 @@ def _train(
     if init is not None:
         ov.append(f"init_from={init}")
     ov += [f"{k}={v}" for k, v in arm.train]
-    t = time.perf_counter()
-    run_command(["train", preset.model, *ov])
-    atomic_write_json(run / "done.json", {"seconds": time.perf_counter() - t, "steps": steps})
-    return ck
+    return ["train", preset.model, *ov]
+
+
+def _reusable_run(argv: list[str], steps: int, reuse: tuple[Path, ...]) -> Path | None:
+    """A finished arm training in the experiment folders ``reuse`` that is the run ``argv`` would make: the same
+    result identity (``intermash train --identity``: every setting that can change the weights, the data and the
+    ``init_from`` checkpoint by content), trained uninterrupted to its last step. ``None`` when there is none.
+
+    Training is deterministic on one machine, so such a run's weights are the ones training would produce. A run
+    that was ever resumed (``logs/metrics.part*.csv``) is not taken: before 2026-12-21 a resumed run did not end
+    where the uninterrupted one does (docs/generator.md)."""
+    from intermash_core.errors import IntermashError
+
+    mine = json.loads(run_command([*argv, "--identity"]))["identity"]
+    for d in reuse:
+        for cfg in sorted(Path(d).glob("arms/**/train/config.yaml")):
+            src = cfg.parent
+            if not ((src / "done.json").is_file() and (src / "model.ckpt").is_file()):
+                continue
+            done = json.loads((src / "done.json").read_text())
+            if done.get("reused_from") or done.get("steps_reached", steps) != steps:
+                continue  # a copy (take its source) or a run stopped before its last step
+            if any((src / "logs").glob("metrics.part*.csv")):
+                continue
+            try:
+                theirs = json.loads(run_command(["train", str(cfg), "--identity"]))["identity"]
+            except IntermashError:
+                continue  # its data or init_from checkpoint is gone, or its config no longer loads
+            if theirs == mine:
+                return src
+    return None
 
 
 def _evaluate(
-    arm: Arm, hand: str, ck: Path, preset: Preset, out: Path, test_ids_arg: list[str], ik: dict, seed: int = 0
-) -> dict:
+    arm: Arm, hand: str, ck: Path, preset: Preset, out: Path, test_ids_arg: list[str], ik: dict, seed: int = 0,
+    sources: tuple[Path, ...] = (),
+) -> dict:  # fmt: skip
     """``intermash sample ... --eval dro`` of the arm's checkpoint on ``hand`` (resumes; returns its report)."""
     return _sample_and_evaluate(
-        _arm_dir(out, arm, seed) / "eval", hand, ck, preset, test_ids_arg, ik, seed, arm.guidance
-    )
+        _arm_dir(out, arm, seed) / "eval", hand, ck, preset, test_ids_arg, ik, seed, arm.guidance,
+        sources=sources,
+    )  # fmt: skip
+
+
+def _evaluation_files(res_dir: Path, hand: str) -> list[Path]:
+    """An evaluation's files in ``res_dir``: the samples, their ``dro`` results and (single-hand) ``dga`` ones."""
+    return [res_dir / f"{hand}.grasps.safetensors", res_dir / f"{hand}.eval_dro", res_dir / f"{hand}.dga"]
+
+
+def _seed_evaluation(src: Path, res_dir: Path, hand: str) -> bool:
+    """Copy another folder's finished evaluation of ``hand`` (samples and simulation results) into ``res_dir``;
+    ``intermash sample`` then accepts it only for the same request and the same samples (below)."""
+    if not ((src / f"{hand}.json").is_file() and (src / f"{hand}.eval_dro" / "summary.json").is_file()):
+        return False
+    res_dir.mkdir(parents=True, exist_ok=True)
+    for a, b in zip(_evaluation_files(src, hand), _evaluation_files(res_dir, hand)):
+        if a.is_dir():
+            shutil.copytree(a, b)
+        elif a.is_file():
+            shutil.copy2(a, b)
+    return True
 
 
 def _sample_and_evaluate(
     res_dir: Path, hand: str, ck: Path, preset: Preset, test_ids_arg: list[str], ik: dict, seed: int,
-    guidance: bool, sampling: tuple[str, ...] = (),
+    guidance: bool, sampling: tuple[str, ...] = (), sources: tuple[Path, ...] = (),
 ) -> dict:  # fmt: skip
     """Sample ``hand`` from ``ck`` into ``res_dir/HAND.grasps.safetensors`` and simulate them under ``dro``;
-    the report is ``res_dir/HAND.json`` (a finished one is reused when its IK options are the requested)."""
+    the report is ``res_dir/HAND.json`` (a finished one is reused when its IK options are the requested).
+
+    ``sources``: folders of other experiments' evaluations of the same checkpoint bytes. The first with a
+    finished evaluation of ``hand`` is copied in before sampling: ``intermash sample`` keeps its simulation
+    results only when its grasps were sampled with this very request (checkpoint hash, hand, objects, counts,
+    seed, sampling and IK options) and the samples drawn now are the same to the bit; else the copy is removed
+    and the hand is simulated afresh. The report then records ``reused_from``."""
     grasps = res_dir / f"{hand}.grasps.safetensors"
     report = res_dir / f"{hand}.json"
     if report.is_file():
@@ -422,10 +504,23 @@ def _sample_and_evaluate(
         *(f"--sampling={s}" for s in sampling), *(f"--ik={k}={v}" for k, v in ik.items()),
     ]  # fmt: skip
     t = time.perf_counter()
-    printed = run_command(argv)
+    printed, reused = None, None
+    for src in sources:
+        if not _seed_evaluation(src, res_dir, hand):
+            continue
+        try:
+            printed, reused = run_command(argv), src
+            break
+        except UsageError:  # other settings or other samples: not this evaluation
+            for f in _evaluation_files(res_dir, hand):
+                shutil.rmtree(f) if f.is_dir() else f.unlink(missing_ok=True)
+    if printed is None:
+        printed = run_command(argv)
     res = json.loads(printed[printed.index("{") :])
     res["wall_s"] = time.perf_counter() - t
     res["ik_requested"] = ik  # what --ik asked for (merged by `intermash sample` over its defaults)
+    if reused is not None:
+        res["reused_from"] = str(reused)
     atomic_write_json(report, res)
     return res
 
@@ -437,7 +532,7 @@ def _floor_dir(out: Path, folder: Path, rep: str, seed: int) -> Path:
 
 def _evaluate_floor(
     arm: Arm, hand: str, folder: Path, ck: Path, preset: Preset, out: Path, test_ids_arg: list[str], ik: dict,
-    seed: int,
+    seed: int, reuse: tuple[Path, ...] = (),
 ) -> dict:  # fmt: skip
     """The bank floor of ``hand`` at ``seed``: the training grasps retrieval-seeded sampling starts from, not
     denoised (``intermash sample --sampling init=bank``), solved by the same IK and simulated under ``dro`` on the
@@ -445,7 +540,7 @@ def _evaluate_floor(
     so arms trained on the same folder share one (computed with the first such arm's checkpoint)."""
     return _sample_and_evaluate(
         _floor_dir(out, folder, arm.representation, seed), hand, ck, preset, test_ids_arg, ik, seed, False,
-        ("init=bank",),
+        ("init=bank",), tuple(_floor_dir(Path(d), folder, arm.representation, seed) for d in reuse),
     )  # fmt: skip
 
 
@@ -570,6 +665,7 @@ def run_experiment(
     ik: dict | None = None,
     seeds: int = 1,
     floor: bool = False,
+    reuse: tuple[Path, ...] | list[Path] = (),
 ) -> list[dict]:
     """Run (or resume) an experiment; returns its table rows (also ``out/table.json`` and ``out/table.md``).
 
@@ -582,8 +678,12 @@ def run_experiment(
     ``intermash sample --ik`` (merged there over its defaults; ``{"penetration": 0}``: the plain fit, as the
     designs run before 2026-12-18 used). ``floor``: each row also gets ``floor_success``, the bank floor of its
     hand and seed (:func:`_evaluate_floor`: the training grasps retrieval-seeded sampling starts from, not
-    denoised; for an arm that samples from noise, the memoriser it must beat), or None for a zero-shot hand. ``progress(message)`` hears a line per arm and step (``intermash
-    experiment`` prints them); default: silent.
+    denoised; for an arm that samples from noise, the memoriser it must beat), or None for a zero-shot hand.
+    ``reuse``: other experiment folders whose finished arms, evaluations and floors are copied where they are this
+    run's own (the same result identity of the training, the same checkpoint bytes and sampling request of an
+    evaluation; :func:`_reusable_run`, :func:`_sample_and_evaluate`); designs share arms (single-hand's Shadow
+    arm is cross-embodiment's). ``progress(message)`` hears a line per arm and step (``intermash experiment``
+    prints them); default: silent.
     """
     from intermash_core.dataset import default_dataset, open_dataset
 
@@ -630,6 +730,7 @@ def run_experiment(
                 ik,
                 progress,
                 floor,
+                tuple(Path(d) for d in reuse),
             )
     doc = {"experiment": name, "preset": preset_name, "what": what, "paper": PAPER[name],
            "preset_sizes": dataclasses.asdict(preset), "seeds": seeds, "rows": rows,
@@ -641,8 +742,9 @@ def run_experiment(
 
 
 def _run_arm(
-    name, arm, seed, preset, factor, dataset, out, tokens, ckpts, test_ids_arg, ik, progress, floor=False
-) -> list[dict]:
+    name, arm, seed, preset, factor, dataset, out, tokens, ckpts, test_ids_arg, ik, progress, floor=False,
+    reuse: tuple[Path, ...] = (),
+) -> list[dict]:  # fmt: skip
     """Train (or resume) one arm for one seed and evaluate it on its hands; returns its table rows. ``ckpts``
     maps ``(arm name, seed)`` to the checkpoints made so far (a fine-tuning arm starts from its seed's)."""
     rep_opts = []
@@ -653,12 +755,16 @@ def _run_arm(
     init = ckpts.get((arm.init_from, seed))
     tag = f"[{name}] arm {arm.name}" + (f" seed {seed}" if seed else "")
     progress(f"{tag}: {steps} steps on {', '.join(arm.hands)}")
-    ck = _train(arm, preset, steps, folders, out, init, seed) if steps else init
+    ck = _train(arm, preset, steps, folders, out, init, seed, reuse) if steps else init
     ckpts[(arm.name, seed)] = ck
+    src = json.loads((ck.parent / "done.json").read_text()).get("reused_from") if steps else None
+    if src:
+        progress(f"{tag}: reused {src}")
+    sources = (Path(src).parent / "eval",) if src else ()  # the source arm's evaluations of the same bytes
     rows = []
     for h in arm.eval_hands:
         progress(f"{tag}: evaluating {h}")
-        r = _evaluate(arm, h, ck, preset, out, test_ids_arg, dict(ik or {}), seed)
+        r = _evaluate(arm, h, ck, preset, out, test_ids_arg, dict(ik or {}), seed, sources)
         e = r["eval"]
         rows.append(
             {
@@ -685,8 +791,9 @@ def _run_arm(
             if not r["zero_shot"] and h in arm.hands:
                 progress(f"{tag}: the bank floor of {h}")
                 f = _evaluate_floor(
-                    arm, h, folders[arm.hands.index(h)], ck, preset, out, test_ids_arg, dict(ik or {}), seed
-                )
+                    arm, h, folders[arm.hands.index(h)], ck, preset, out, test_ids_arg, dict(ik or {}), seed,
+                    reuse,
+                )  # fmt: skip
                 if f.get("init") == "bank":
                     rows[-1]["floor_success"] = f["eval"]["success_rate"]
     return rows

@@ -463,3 +463,32 @@ def test_train_stores_a_retrieval_bank_of_every_grasp_of_its_data(token_folder, 
     assert (err <= hb.max_error() * 1.001 + 1e-6).all(), err
     train(TrainConfig(out=str(tmp_path / "b"), retrieval_bank=False, **common))
     assert DiTGenerator.from_checkpoint(tmp_path / "b" / "model.ckpt").bank is None
+
+
+def test_the_result_identity_holds_what_can_change_the_weights_and_not_where_or_how_fast(
+    token_folder, tmp_path, capsys
+):
+    """``intermash train ... --identity`` prints what a finished run's weights depend on, without training: the
+    output folder, progress display, threads and loader workers are not part of it, nor the data folder's path
+    (a copy of it is the same data); the schedule length, the seed, a model or sampling setting are."""
+    import shutil
+
+    from intermash_core.cli import main
+
+    def ident(data, *over):
+        capsys.readouterr()
+        assert main(["train", "tiny", f"data=[{data}]", *over, "--identity"]) == 0
+        return json.loads(capsys.readouterr().out)["identity"]
+
+    base = ident(token_folder, f"out={tmp_path / 'a'}")
+    moved = tmp_path / "moved"
+    shutil.copytree(token_folder, moved)
+    same = [
+        (token_folder, f"out={tmp_path / 'b'}", "progress=false", "threads=1", "num_workers=0"),
+        (moved, f"out={tmp_path / 'a'}"),
+    ]
+    for data, *over in same:
+        assert ident(data, *over) == base, over
+    for over in ("max_steps=7", "seed=3", "sampling.steps=5", "val_every=3", "model.nea=false", "lr=0.5"):
+        assert ident(token_folder, f"out={tmp_path / 'a'}", over) != base, over
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()  # nothing trained or written

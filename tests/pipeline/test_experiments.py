@@ -263,3 +263,81 @@ def test_the_bank_floor_is_one_evaluation_per_hand_folder_and_seed_and_every_arm
         assert x["floor_per_seed"] == [floor["eval"]["success_rate"]]
         assert x["vs_floor"] == pytest.approx(succ[0] - floor["eval"]["success_rate"])
     assert "bank floor" in (tmp_path / "table.md").read_text()
+
+
+def test_an_arm_is_reused_only_from_a_finished_uninterrupted_run_with_the_same_result_identity(tmp_path):
+    """``reuse``: an arm's training is copied from another experiment folder only when that run is the one this
+    arm would train (same steps, seed and settings, the same data by content), ran to its last step and was never
+    resumed; a copy is not itself a source."""
+    from intermash_core.cli import run_command
+    from intermash_core.dataset import open_dataset
+    from intermash_pipeline.experiments import PRESETS, Arm, _data_subset, _reusable_run, _train, _train_argv
+
+    data = _data_subset(open_dataset(default_dataset()), "allegro", 16, tmp_path / "src")
+    tok = tmp_path / "tok"
+    run_command(["encode", "--data", str(data), "--out", str(tok)])
+    tiny, arm = PRESETS["tiny"], Arm("allegro", ("allegro",), ("allegro",))
+    a, b = tmp_path / "A", tmp_path / "B"
+    ck = _train(arm, tiny, 2, [tok], a, None)  # trained: 2 steps
+    ck_b = _train(arm, tiny, 2, [tok], b, None, reuse=(a,))
+    assert json.loads((ck_b.parent / "done.json").read_text())["reused_from"] == str(ck.parent)
+    assert ck_b.read_bytes() == ck.read_bytes()
+
+    def found(steps=2, seed=0, arm=arm, reuse=(a,)):
+        run = tmp_path / "C" / "arms" / "x" / "train"
+        return _reusable_run(_train_argv(arm, tiny, steps, [tok], run, None, seed), steps, reuse)
+
+    assert found() == ck.parent
+    assert found(steps=3) is None and found(seed=1) is None
+    assert found(arm=Arm("allegro", ("allegro",), ("allegro",), train=(("model.nea", "false"),))) is None
+    assert found(reuse=(b,)) is None  # B's arm is a copy: its source is the one to name
+    done = ck.parent / "done.json"
+    d = json.loads(done.read_text())
+    done.write_text(json.dumps({**d, "steps_reached": 1}))  # stopped before its last step
+    assert found() is None
+    done.write_text(json.dumps(d))
+    (ck.parent / "logs" / "metrics.part01.csv").write_text("step\n")  # resumed once
+    assert found() is None
+
+
+@pytest.mark.slow  # about 3.5 minutes: the tiny human-prior design with its floor, then again reusing it
+@pytest.mark.sapien
+def test_a_design_run_again_with_reuse_copies_every_arm_evaluation_and_floor_and_gives_the_same_table(
+    tmp_path,
+):
+    """A second folder of the same design with ``reuse=[first]`` trains nothing and simulates nothing: every
+    arm (fine-tunes too: their init checkpoint is the same bytes) is copied, every evaluation and the floor are
+    accepted by ``intermash sample`` (same request, the same samples to the bit), and the table's rows are the
+    first's; an arm whose source was resumed is trained again, to the same weights."""
+    import numpy as np
+
+    from intermash_core import load_grasps
+    from intermash_dit.generator import read_checkpoint
+    from intermash_pipeline.experiments import EXPERIMENTS, _slug, run_experiment
+
+    a, b = tmp_path / "A", tmp_path / "B"
+    rows_a = run_experiment("human-prior", "tiny", a, progress=lambda m: None, floor=True)
+    control = a / "arms" / "shadow_fine-tune__control_" / "train"
+    (control / "logs" / "metrics.part01.csv").write_text("step\n")  # as if resumed: not a source
+    rows_b = run_experiment("human-prior", "tiny", b, progress=lambda m: None, floor=True, reuse=[a])
+
+    def same(x):
+        return {k: v for k, v in x.items() if k not in ("seconds_per_grasp", "diversity")}
+
+    assert [same(r) for r in rows_b] == [same(r) for r in rows_a]
+    for arm in EXPERIMENTS["human-prior"][1]:
+        src, dst = a / "arms" / _slug(arm.name), b / "arms" / _slug(arm.name)
+        done = json.loads((dst / "train" / "done.json").read_text())
+        rep = json.loads((dst / "eval" / "shadow.json").read_text())
+        if src / "train" == control:  # trained and simulated again ...
+            assert "reused_from" not in done and "reused_from" not in rep
+        else:
+            assert done["reused_from"] == str(src / "train")
+            assert rep["reused_from"] == str(src / "eval")
+        # ... to the weights and samples of the first folder
+        w = [read_checkpoint(x / "train" / "model.ckpt")["weights_sha256"] for x in (src, dst)]
+        assert w[0] == w[1], arm.name
+        ga, gb = (load_grasps(x / "eval" / "shadow.grasps.safetensors") for x in (src, dst))
+        assert np.array_equal(ga.joints, gb.joints) and np.array_equal(ga.root_pose, gb.root_pose)
+    floor = json.loads(next((b / "floors").rglob("shadow.json")).read_text())
+    assert floor["reused_from"].startswith(str(a / "floors"))
