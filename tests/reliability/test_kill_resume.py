@@ -329,9 +329,10 @@ def _train_step(run: Path) -> int:
         return -1
 
 
-def test_train_killed_mid_run_resumes_to_the_same_step_count_with_finite_weights(train_case, tmp_path):
+def test_train_killed_mid_run_resumes_to_the_uninterrupted_runs_weights(train_case, tmp_path):
     """SIGKILL once a checkpoint exists (mid-run, mid-epoch), then Ctrl-C later: the rerun resumes from last.ckpt
-    (not from step 0) and ends at max_steps with a readable, finite model.ckpt whose step is max_steps."""
+    (not from step 0) and ends at max_steps with a readable, finite model.ckpt whose step is max_steps and whose
+    weights are those of the same run never interrupted, to the bit (one machine, one thread)."""
     import torch
 
     from intermash_dit.generator import read_checkpoint
@@ -353,6 +354,8 @@ def test_train_killed_mid_run_resumes_to_the_same_step_count_with_finite_weights
     assert all(bool(torch.isfinite(v).all()) for v in ck["weights"].values())
     metrics = (run / "logs" / "metrics.csv").read_text().splitlines()
     assert len(metrics) > 1
+    _run(train_case + [f"out={tmp_path / 'whole'}"])
+    assert ck["weights_sha256"] == read_checkpoint(tmp_path / "whole" / "model.ckpt")["weights_sha256"]
 
 
 # --------------------------------------------------------------------------------------------------- refine
