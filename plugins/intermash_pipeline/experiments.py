@@ -702,6 +702,15 @@ def run_experiment(
     from intermash_core.files import check_output_folder
 
     out = check_output_folder(Path(out), "--out")  # a file or an unwritable place: before any work
+    reuse = tuple(Path(d) for d in reuse)
+    for d in reuse:
+        if not (d / IDENTITY_FILE).is_file():
+            raise UsageError(
+                f"--reuse {d}: not an experiment folder (it has no {IDENTITY_FILE}); name a folder that "
+                "`intermash experiment` wrote"
+            )
+        if d.resolve() == out.resolve():
+            raise UsageError(f"--reuse {d} is the --out folder itself; name another experiment's folder")
     dataset = open_dataset(default_dataset())
     ident = experiment_identity(name, preset_name, dataset, dict(ik or {}))
     grown = check_experiment_folder(out, ident)  # before anything is written: another run's folder is refused
@@ -730,7 +739,7 @@ def run_experiment(
                 ik,
                 progress,
                 floor,
-                tuple(Path(d) for d in reuse),
+                reuse,
             )
     doc = {"experiment": name, "preset": preset_name, "what": what, "paper": PAPER[name],
            "preset_sizes": dataclasses.asdict(preset), "seeds": seeds, "rows": rows,

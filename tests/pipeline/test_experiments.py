@@ -90,6 +90,23 @@ def test_unknown_design_or_preset_lists_the_known_ones(tmp_path, capsys):
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()  # nothing written
 
 
+def test_reuse_names_experiment_folders_other_than_out(tmp_path):
+    """``--reuse DIR`` must be a folder an experiment wrote (its ``experiment.json``), not ``--out`` itself;
+    refused before anything is written."""
+    from intermash_core.errors import UsageError
+    from intermash_pipeline.experiments import IDENTITY_FILE, run_experiment
+
+    (tmp_path / "other").mkdir()
+    with pytest.raises(UsageError, match=rf"--reuse {tmp_path / 'other'}: not an experiment folder"):
+        run_experiment("single-hand", "tiny", tmp_path / "out", reuse=[tmp_path / "other"])
+    (tmp_path / "other" / IDENTITY_FILE).write_text("{}")
+    with pytest.raises(UsageError, match="is the --out folder itself"):
+        run_experiment("single-hand", "tiny", tmp_path / "other", reuse=[tmp_path / "other"])
+    assert not (tmp_path / "out").exists() and sorted(p.name for p in (tmp_path / "other").iterdir()) == [
+        IDENTITY_FILE
+    ]
+
+
 def test_a_shared_token_folder_is_keyed_by_what_the_tokens_are_made_from(tmp_path):
     """Experiments share `--tokens DIR`: the same grasps and options map to the same folder, anything that changes
     the tokens (grasp bytes, representation, an option, a VAE weights file's bytes, not its path) to another."""
