@@ -468,10 +468,15 @@ def _seed_evaluation(src: Path, res_dir: Path, hand: str) -> bool:
         return False
     res_dir.mkdir(parents=True, exist_ok=True)
     for a, b in zip(_evaluation_files(src, hand), _evaluation_files(res_dir, hand)):
-        if a.is_dir():
-            shutil.copytree(a, b)
-        elif a.is_file():
-            shutil.copy2(a, b)
+        if not a.exists():
+            continue
+        # copied beside its place, then moved over whatever is there (a copy cut short, or this folder's own
+        # unfinished evaluation), so a kill mid-copy leaves no half-copied file to be taken for a whole one
+        tmp = b.with_name(f".{b.name}.copying")
+        shutil.rmtree(tmp) if tmp.is_dir() else tmp.unlink(missing_ok=True)
+        shutil.copytree(a, tmp) if a.is_dir() else shutil.copy2(a, tmp)
+        shutil.rmtree(b) if b.is_dir() else b.unlink(missing_ok=True)
+        tmp.rename(b)
     return True
 
 

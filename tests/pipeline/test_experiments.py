@@ -317,6 +317,40 @@ def test_an_arm_is_reused_only_from_a_finished_uninterrupted_run_with_the_same_r
     assert found() is None
 
 
+def test_an_evaluation_copy_cut_short_is_made_again_whole_when_the_experiment_resumes(tmp_path):
+    """A kill while another folder's evaluation is being copied in leaves part of it behind (seen 2026-12-22: the
+    resumed single-hand run stopped on the half-copied ``shadow.eval_dro``). The copy made on resume replaces what
+    is there, byte for byte, and leaves no temporary file."""
+    from intermash_pipeline.experiments import _evaluation_files, _seed_evaluation
+
+    src, dst = tmp_path / "src", tmp_path / "dst"
+    (src / "shadow.eval_dro").mkdir(parents=True)
+    rows = "".join(json.dumps({"i": i, "success": i % 3 == 0}) + "\n" for i in range(50))
+    (src / "shadow.eval_dro" / "results.jsonl").write_text(rows)
+    (src / "shadow.eval_dro" / "summary.json").write_text('{"success": 0.34}')
+    (src / "shadow.json").write_text("{}")
+    (src / "shadow.grasps.safetensors").write_bytes(bytes(range(256)) * 4)
+    # the state a kill mid-copy left: the samples and part of the results, no summary
+    (dst / "shadow.eval_dro").mkdir(parents=True)
+    (dst / "shadow.eval_dro" / "results.jsonl").write_text(rows[:777])
+    (dst / "shadow.grasps.safetensors").write_bytes(bytes(range(256)) * 4)
+    (dst / ".shadow.eval_dro.copying").mkdir()  # the temporary of a copy killed before its move
+    (dst / ".shadow.eval_dro.copying" / "results.jsonl").write_text(rows[:99])
+    assert _seed_evaluation(src, dst, "shadow")
+    assert _seed_evaluation(src, dst, "shadow")  # and again over a whole copy
+
+    def tree(root):
+        return {
+            p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()
+        }
+
+    want = {k: v for k, v in tree(src).items() if k != "shadow.json"}  # the report is written by the caller
+    assert tree(dst) == want
+    assert [f.name for f in _evaluation_files(dst, "shadow") if f.exists()] == [
+        "shadow.grasps.safetensors", "shadow.eval_dro"
+    ]  # fmt: skip
+
+
 @pytest.mark.slow  # about 3.5 minutes: the tiny human-prior design with its floor, then again reusing it
 @pytest.mark.sapien
 def test_a_design_run_again_with_reuse_copies_every_arm_evaluation_and_floor_and_gives_the_same_table(
