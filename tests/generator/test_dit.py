@@ -150,8 +150,10 @@ def test_tiny_preset_overfits_32_grasps(token_folder, tmp_path):
     bound it did not meet on this machine. Per timestep the fall is 1.3x at t = 20, 4.5x at 200, 12x at 400 and
     690x at 900: at small t the epsilon error is sqrt(abar / (1 - abar)) times the error of the
     implied clean tokens (13 at t = 20), which are 106 496 values for 150 846 weights, and only 4 distinct objects
-    condition the 32 grasps, so a 10x fall would need them memorised to a few % of their spread. Training that does not
-    work falls less: 4.6x with the Muon step skipped (docs/test-mutations.md)."""
+    condition the 32 grasps, so a 10x fall would need them memorised to a few % of their spread. (The exact
+    memoriser, the posterior mean over each object's 8 grasps, scores 3e-5 on such a set: the tiny model closes 86 %
+    of the gap from an untrained one in 4000 steps.) Training that does not work falls less: 4.6x with the Muon
+    step skipped (docs/test-mutations.md)."""
     before, after = _overfit(token_folder, tmp_path, 4000)
     assert after < before / 5, (before, after)
 
