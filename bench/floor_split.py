@@ -27,19 +27,18 @@ from pathlib import Path
 import numpy as np
 from common import print_table, write_json  # the script's folder is on sys.path
 
+from intermash_core import load_grasps
 from intermash_core.errors import UsageError
 from intermash_pipeline.experiments import EXPERIMENTS, IDENTITY_FILE, _arm_dir
 
 
 def _stats(res_dir: Path, hand: str) -> dict | None:
     """IK residual, valid fraction, held-among-valid and success of one evaluation folder (``None``: missing)."""
-    from safetensors.numpy import load_file
-
     grasps, results = res_dir / f"{hand}.grasps.safetensors", res_dir / f"{hand}.eval_dro" / "results.jsonl"
     if not (grasps.is_file() and results.is_file() and (res_dir / f"{hand}.json").is_file()):
         return None
-    t = load_file(str(grasps))
-    if "extras.ik_residual_m" not in t:
+    extras = load_grasps(grasps).extras
+    if "ik_residual_m" not in extras:
         raise UsageError(
             f"{grasps}: no 'extras.ik_residual_m' (written by `intermash sample` since 2026-12-18)"
         )
@@ -48,7 +47,7 @@ def _stats(res_dir: Path, hand: str) -> dict | None:
     ok = np.array([bool(r["success"]) for r in rows])
     return {
         "grasps": len(rows),
-        "ik_residual_mm": float(np.mean(t["extras.ik_residual_m"]) * 1000.0),
+        "ik_residual_mm": float(np.mean(extras["ik_residual_m"]) * 1000.0),
         "valid": float(valid.mean()),
         "held": float(ok[valid].mean()) if valid.any() else float("nan"),
         "success": float(ok.mean()),
