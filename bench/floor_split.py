@@ -29,6 +29,7 @@ from common import print_table, write_json  # the script's folder is on sys.path
 
 from intermash_core import load_grasps
 from intermash_core.errors import UsageError
+from intermash_core.files import read_jsonl
 from intermash_pipeline.experiments import EXPERIMENTS, IDENTITY_FILE, _arm_dir
 
 
@@ -42,7 +43,7 @@ def _stats(res_dir: Path, hand: str) -> dict | None:
         raise UsageError(
             f"{grasps}: no 'extras.ik_residual_m' (written by `intermash sample` since 2026-12-18)"
         )
-    rows = [json.loads(line) for line in results.read_text().splitlines() if line.strip()]
+    rows = list(read_jsonl(results))
     valid = np.array([r["metrics"].get("penetration_valid", 1.0) > 0.5 for r in rows])
     ok = np.array([bool(r["success"]) for r in rows])
     return {

@@ -23,7 +23,7 @@ import numpy as np
 
 from intermash_core.cli import run_command
 from intermash_core.errors import UnknownComponentError, UsageError
-from intermash_core.files import atomic_write_json, atomic_write_text
+from intermash_core.files import atomic_write_json, atomic_write_text, replace_folder
 
 __all__ = [
     "Preset",
@@ -474,9 +474,12 @@ def _seed_evaluation(src: Path, res_dir: Path, hand: str) -> bool:
         # unfinished evaluation), so a kill mid-copy leaves no half-copied file to be taken for a whole one
         tmp = b.with_name(f".{b.name}.copying")
         shutil.rmtree(tmp) if tmp.is_dir() else tmp.unlink(missing_ok=True)
-        shutil.copytree(a, tmp) if a.is_dir() else shutil.copy2(a, tmp)
-        shutil.rmtree(b) if b.is_dir() else b.unlink(missing_ok=True)
-        tmp.rename(b)
+        if a.is_dir():
+            shutil.copytree(a, tmp)
+            replace_folder(b, tmp)
+        else:
+            shutil.copy2(a, tmp)
+            tmp.replace(b)
     return True
 
 
