@@ -4,7 +4,7 @@ from .embodiment import HandEmbodiment, SurfaceSamples
 from .evaluator import EvalReport, Evaluator
 from .generator import Generator
 from .ik import IKSolver, solve_token_shards
-from .kinematics import KinematicTree, TreeJoint
+from .kinematics import KinematicTree, LinkInertial, TreeJoint
 from .needs import provides, require
 from .objects import GraspFormat, ObjectSet, object_set_reference, resolve_object_set
 from .patches import HandPatches, PatchRepresentation
@@ -28,6 +28,7 @@ __all__ = [
     "resolve_object_set",
     "object_set_reference",
     "KinematicTree",
+    "LinkInertial",
     "TreeJoint",
     "PatchRepresentation",
     "HandPatches",

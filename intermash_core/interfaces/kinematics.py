@@ -13,7 +13,7 @@ import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ["TreeJoint", "KinematicTree"]
+__all__ = ["TreeJoint", "LinkInertial", "KinematicTree"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,6 +51,26 @@ class TreeJoint:
 
 
 @dataclasses.dataclass(frozen=True)
+class LinkInertial:
+    """A link's mass properties as its hand description declares them (URDF ``<inertial>``, MJCF ``<inertial>``
+    or what MuJoCo compiles from the body's geoms).
+
+    Attributes
+    ----------
+    mass : float
+        kg, > 0.
+    frame : ndarray
+        (4, 4) the principal-axes frame at the centre of mass, in the link frame.
+    principal : ndarray
+        (3,) the principal moments of inertia about ``frame``'s axes, kg m^2, each >= 0.
+    """
+
+    mass: float
+    frame: Any
+    principal: Any
+
+
+@dataclasses.dataclass(frozen=True)
 class KinematicTree:
     """A hand as a tree of rigid links with collision geometry, plus which links make up each finger.
 
@@ -70,6 +90,9 @@ class KinematicTree:
         distal, the fingertip link last.
     mimic : mapping of str to tuple
         mimic joint -> ``(source joint, multiplier, offset)``.
+    inertials : mapping of str to LinkInertial
+        link -> its declared mass properties; links the description gives none (or a zero mass) are absent, and
+        a simulator computes theirs from the collision geometry.
     """
 
     root: str
@@ -78,6 +101,7 @@ class KinematicTree:
     collision_meshes: Mapping[str, list]
     fingers: Mapping[str, tuple[str, ...]]
     mimic: Mapping[str, tuple[str, float, float]] = dataclasses.field(default_factory=dict)
+    inertials: Mapping[str, LinkInertial] = dataclasses.field(default_factory=dict)
 
     def parent_joint(self, link: str) -> TreeJoint | None:
         """The joint leading to ``link`` (``None`` for the root)."""

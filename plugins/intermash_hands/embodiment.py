@@ -394,8 +394,9 @@ class Embodiment(HandEmbodiment):
             n: (md["source"], float(md["multiplier"]), float(md.get("offset", 0.0)))
             for n, md in m.mimic.items()
         }
+        inertials = {n: lk.inertial for n, lk in desc.links.items() if lk.inertial is not None}
         return KinematicTree(
-            desc.root, tuple(desc.dfs_links()), joints, self.collision_meshes, fingers, mimic
+            desc.root, tuple(desc.dfs_links()), joints, self.collision_meshes, fingers, mimic, inertials
         )
 
     def source_files(self) -> tuple[str, ...]:

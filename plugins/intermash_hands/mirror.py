@@ -34,7 +34,13 @@ def mirror_description(desc: RobotDescription, axis: str = "y") -> RobotDescript
         return g2
 
     links = {
-        n: Link(n, [mg(g) for g in lk.visuals], [mg(g) for g in lk.collisions])
+        n: Link(
+            n,
+            [mg(g) for g in lk.visuals],
+            [mg(g) for g in lk.collisions],
+            # S F S is a proper rotation again, and S I S its tensor: the principal moments stay
+            None if lk.inertial is None else dataclasses.replace(lk.inertial, frame=mt(lk.inertial.frame)),
+        )
         for n, lk in desc.links.items()
     }
     # a rotation axis is a pseudo-vector (-S a keeps the joint angle's meaning); a sliding axis is a vector (S a)

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from intermash_core.errors import HandAssetError, MissingDependencyError
+from intermash_core.interfaces.kinematics import LinkInertial
 
 from .frames import make_pose, quat_wxyz_to_matrix
 from .robot_model import Geometry, Joint, Link, RobotDescription, assemble_description
@@ -234,6 +235,12 @@ def _body_link(m, i: int, gtype, notes: list[str]) -> Link:
         # MuJoCo convention: contype/conaffinity 0 and group 1-2 are visual-only; everything else collides
         visual_only = m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0 and m.geom_group[g] in (1, 2)
         (link.visuals if visual_only else link.collisions).append(geom)
+    # mass properties as MuJoCo compiled them (the body's <inertial>, or inferred from its geoms)
+    if float(m.body_mass[i]) > 0:
+        frame = make_pose(m.body_ipos[i], quat_wxyz_to_matrix(m.body_iquat[i]))
+        link.inertial = LinkInertial(
+            float(m.body_mass[i]), frame, np.array(m.body_inertia[i], dtype=np.float64)
+        )
     return link
 
 

@@ -13,8 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from intermash_core.errors import HandAssetError
+from intermash_core.interfaces.kinematics import LinkInertial
 
-__all__ = ["Geometry", "Link", "Joint", "RobotDescription", "assemble_description"]
+__all__ = ["Geometry", "Link", "Joint", "RobotDescription", "assemble_description", "principal_inertial"]
 
 
 @dataclasses.dataclass
@@ -38,13 +39,27 @@ class Geometry:
     source: str = ""  # e.g. 'package://foo/bar.stl' as written in the file
 
 
+def principal_inertial(mass: float, origin: np.ndarray, tensor: np.ndarray) -> LinkInertial:
+    """The :class:`LinkInertial` of a mass ``mass`` whose (3, 3) inertia ``tensor`` is given about the centre of
+    mass in the frame ``origin`` (4, 4, link frame): the tensor's eigenvectors (a right-handed frame) become
+    the principal axes. Moments within round-off of zero are clamped to zero."""
+    tensor = 0.5 * (np.asarray(tensor, dtype=np.float64) + np.asarray(tensor, dtype=np.float64).T)
+    w, V = np.linalg.eigh(tensor)  # tensor = V diag(w) V^T
+    if np.linalg.det(V) < 0:
+        V[:, 2] = -V[:, 2]
+    frame = np.asarray(origin, dtype=np.float64).copy()
+    frame[:3, :3] = frame[:3, :3] @ V
+    return LinkInertial(float(mass), frame, np.clip(w, 0.0, None))
+
+
 @dataclasses.dataclass
 class Link:
-    """A link and its geometry (link frame)."""
+    """A link, its geometry (link frame) and, where the file declares them, its mass properties."""
 
     name: str
     visuals: list[Geometry] = dataclasses.field(default_factory=list)
     collisions: list[Geometry] = dataclasses.field(default_factory=list)
+    inertial: LinkInertial | None = None
 
 
 @dataclasses.dataclass

@@ -14,7 +14,7 @@ import numpy as np
 from intermash_core.errors import HandAssetError
 
 from .frames import make_pose, rpy_to_matrix
-from .robot_model import Geometry, Joint, Link, RobotDescription, assemble_description
+from .robot_model import Geometry, Joint, Link, RobotDescription, assemble_description, principal_inertial
 
 __all__ = ["parse_urdf", "package_candidates", "resolve_mesh"]
 
@@ -162,6 +162,38 @@ def _mesh_geometry(shape: ET.Element, origin: np.ndarray, what: str, file: Path)
     return Geometry("mesh", origin, path=path, scale=scale, source=fn)
 
 
+def _inertial(el: ET.Element, name: str, path: Path, notes: list[str]):
+    """The ``<inertial>`` of link ``name`` as a :class:`LinkInertial`; ``None`` (with a note) where it has none, a
+    zero mass, or a tensor that is not positive semi-definite (a simulator then uses the collision geometry)."""
+    ie = el.find("inertial")
+    if ie is None:
+        return None
+    what = f"link {name!r} <inertial>"
+    m_el = ie.find("mass")
+    mass = 0.0 if m_el is None else _float_attr(m_el, "value", f"{what} <mass>", path, 0.0)
+    if mass < 0:
+        raise HandAssetError(f"{path}: {what} <mass value={mass}> is negative; give a mass >= 0 in kg")
+    if mass == 0:
+        return None
+    i_el = ie.find("inertia")
+    keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+    v = {k: 0.0 if i_el is None else _float_attr(i_el, k, f"{what} <inertia>", path, 0.0) for k in keys}
+    tensor = np.array(
+        [[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]]
+    )
+    inertial = principal_inertial(mass, _origin(ie.find("origin"), what, path), tensor)
+    if (
+        np.linalg.eigvalsh(tensor).min() < -1e-9 * max(1.0, float(np.abs(tensor).max()))
+        or not (inertial.principal > 0).any()
+    ):
+        notes.append(
+            f"link {name!r}: <inertial> tensor is not positive semi-definite (or zero); simulators compute this "
+            f"link's mass properties from its collision geometry instead"
+        )
+        return None
+    return inertial
+
+
 def _parse_links(path: Path, root_el: ET.Element, notes: list[str]) -> dict[str, Link]:
     links: dict[str, Link] = {}
     for el in root_el.findall("link"):
@@ -178,6 +210,7 @@ def _parse_links(path: Path, root_el: ET.Element, notes: list[str]) -> dict[str,
                 notes.extend(probs)
                 if geom is not None:
                     store.append(geom)
+        link.inertial = _inertial(el, name, path, notes)
         links[name] = link
     if not links:
         raise HandAssetError(f"{path}: the <robot> has no <link> elements")

@@ -62,6 +62,8 @@ class HandPhysics:
     movable: list[str]  # manifest joint order (J)
     base_link: str
     efforts: dict[str, float]  # movable joint -> force/torque limit of its drive
+    # link -> (mass kg, (4, 4) principal frame at the centre of mass, (3,) principal moments): the description's
+    inertials: dict[str, tuple[float, np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict)
 
     @staticmethod
     def from_embodiment(hand) -> HandPhysics:
@@ -111,6 +113,14 @@ class HandPhysics:
         given = {n: tree.joint(n).effort for n in hand.joint_names if tree.joint(n).effort}
         fallback = float(np.median(list(given.values()))) if given else float("inf")
         efforts = {n: float(given.get(n, fallback)) for n in hand.joint_names}
+        inertials = {
+            ln: (
+                float(i.mass),
+                np.asarray(i.frame, dtype=np.float64),
+                np.asarray(i.principal, dtype=np.float64),
+            )
+            for ln, i in tree.inertials.items()
+        }
         return HandPhysics(
             hand.name,
             order,
@@ -124,6 +134,7 @@ class HandPhysics:
             list(hand.joint_names),
             hand.base_link,
             efforts,
+            inertials,
         )
 
 
@@ -157,7 +168,9 @@ def build_scene(
     scene.set_timestep(float(ph["timestep"]))
     mu = float(ph["friction"])
     mat = physx.PhysxMaterial(mu, mu, 0.0)
-    comps = _add_hand(sapien, physx, scene, hp, root_pose, mat, float(ph["hand_density"]))
+    comps = _add_hand(
+        sapien, physx, scene, hp, root_pose, mat, float(ph["hand_density"]), ph.get("hand_inertia", "density")
+    )
     art = comps[0].articulation
     joints = {j.name: j for j in art.get_active_joints()}
     ob = _add_object(sapien, physx, scene, object_parts, object_pose, mat, ph)
@@ -178,9 +191,25 @@ def _configure_physx(physx, ph: dict) -> None:
     )
 
 
-def _add_hand(sapien, physx, scene, hp: HandPhysics, root_pose: np.ndarray, mat, density: float) -> list:
+def _add_hand(
+    sapien,
+    physx,
+    scene,
+    hp: HandPhysics,
+    root_pose: np.ndarray,
+    mat,
+    density: float,
+    inertia: str = "density",
+) -> list:
     """Add the hand's articulation, its root link fixed at ``root_pose`` (4, 4); returns its link components in
-    ``hp.links`` order."""
+    ``hp.links`` order.
+
+    ``inertia``: ``"density"`` gives every link the mass properties of its collision hulls at ``density``;
+    ``"description"`` gives a link the mass, centre of mass and principal inertia its hand description declares
+    (as Isaac Gym and MuJoCo load a URDF/MJCF), and ``density`` only to the links that declare none.
+    """
+    if inertia not in ("density", "description"):
+        raise ValueError(f"physics.hand_inertia must be 'density' or 'description', not {inertia!r}")
     ones = np.ones(3, dtype=np.float32)
     comps, entities = [], []
     for i, ln in enumerate(hp.links):
@@ -192,7 +221,13 @@ def _add_hand(sapien, physx, scene, hp: HandPhysics, root_pose: np.ndarray, mat,
             s.set_density(density)
             s.set_collision_groups(HAND_GROUPS)  # the hand collides with the object, not with itself
             c.attach(s)
-        if not hulls:
+        declared = hp.inertials.get(ln) if inertia == "description" else None
+        if declared is not None:
+            mass, frame, principal = declared
+            c.mass = float(mass)
+            c.inertia = np.maximum(np.asarray(principal, dtype=np.float32), np.float32(1e-9))
+            c.cmass_local_pose = sapien.Pose(np.asarray(frame, dtype=np.float64))
+        elif not hulls:
             c.mass, c.inertia = 1e-3, np.full(3, 1e-8, dtype=np.float32)
         c.disable_gravity = True
         c.name = ln

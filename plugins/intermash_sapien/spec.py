@@ -5,7 +5,7 @@ per section) and
 checked before anything runs: an unknown key, a value of the wrong type or out of its range is a
 :class:`~intermash_core.errors.ConfigError` naming the file and the key. The protocol code reads the plain dict
 form (:func:`load_spec`), converted back from the typed config: exactly the keys and values of the file, so the
-built-in specs' hashes do not change. Optional keys (``physics.gravity``, ``grasp.closing_rule`` and the
+built-in specs' hashes do not change. Optional keys (``physics.gravity``, ``physics.hand_inertia``, ``grasp.closing_rule`` and the
 alignment of the other rule) are left out of the dict when the file leaves them out.
 """
 
@@ -66,14 +66,23 @@ class _Physics:
     hand_density: float = _f(0.0, 1e5, lo_open=True)
 
 
+def _hand_inertia():
+    """The hand links' mass properties: ``density`` (``hand_density`` over the collision hulls; the default when
+    unset) or ``description`` (the URDF/MJCF's declared inertials where a link has one, ``hand_density``
+    elsewhere)."""
+    return _f(kind=str, choices=("density", "description"), optional=True)
+
+
 @dataclasses.dataclass
 class DroPhysics(_Physics):
     gravity: list | None = _f(kind=_VEC3, optional=True)  # m/s^2, world frame
+    hand_inertia: str | None = _hand_inertia()
 
 
 @dataclasses.dataclass
 class DexGraspNetPhysics(_Physics):
     gravity_magnitude: float = _f(0.0, 1000.0)  # m/s^2, on the object only
+    hand_inertia: str | None = _hand_inertia()
 
 
 @dataclasses.dataclass
@@ -81,6 +90,7 @@ class DgaPhysics(_Physics):
     gravity: list = _f(kind=_VEC3)  # m/s^2, world frame (DGA: the object's gravity is disabled)
     object_linear_damping: float = _f(0.0, 1e6)  # 1/s
     object_angular_damping: float = _f(0.0, 1e6)
+    hand_inertia: str | None = _hand_inertia()
 
 
 @dataclasses.dataclass

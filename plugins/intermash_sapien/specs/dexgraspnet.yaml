@@ -10,7 +10,11 @@ physics:
   gravity_magnitude: 9.8     # m/s^2, applied to the object only (the hand is fixed, without gravity)
   friction: 3.0
   object_density: 500.0
-  hand_density: 1000.0
+  hand_density: 1000.0       # kg/m^3, for links whose description declares no inertial
+  # Isaac Gym loads the hand's URDF/MJCF with its declared link masses and inertias; so does this spec (a link
+  # without an <inertial> gets hand_density over its collision hulls). On DexGraspNet's released grasps this
+  # is worth +10.1 points (docs/evaluation.md, "The hand's declared inertials").
+  hand_inertia: description
 drive:
   force_limit: effort        # each joint's effort from the hand description (URDF <limit effort>, MJCF forcerange)
   stiffness: 1000.0
