@@ -163,8 +163,8 @@ def _mesh_geometry(shape: ET.Element, origin: np.ndarray, what: str, file: Path)
 
 
 def _inertial(el: ET.Element, name: str, path: Path, notes: list[str]):
-    """The ``<inertial>`` of link ``name`` as a :class:`LinkInertial`; ``None`` (with a note) where it has none, a
-    zero mass, or a tensor that is not positive semi-definite (a simulator then uses the collision geometry)."""
+    """The ``<inertial>`` of link ``name`` as a :class:`LinkInertial`; ``None`` where it has none or a zero mass, and
+    (with a note) where its tensor is not positive semi-definite: a simulator then uses the collision geometry."""
     ie = el.find("inertial")
     if ie is None:
         return None
@@ -181,17 +181,14 @@ def _inertial(el: ET.Element, name: str, path: Path, notes: list[str]):
     tensor = np.array(
         [[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]]
     )
-    inertial = principal_inertial(mass, _origin(ie.find("origin"), what, path), tensor)
-    if (
-        np.linalg.eigvalsh(tensor).min() < -1e-9 * max(1.0, float(np.abs(tensor).max()))
-        or not (inertial.principal > 0).any()
-    ):
+    if np.linalg.eigvalsh(tensor).min() < -1e-9 * max(1e-15, float(np.abs(tensor).max())):
         notes.append(
-            f"link {name!r}: <inertial> tensor is not positive semi-definite (or zero); simulators compute this "
+            f"link {name!r}: <inertial> tensor is not positive semi-definite; simulators compute this "
             f"link's mass properties from its collision geometry instead"
         )
         return None
-    return inertial
+    # a zero tensor is a point mass (fingertip frames often declare one): kept as declared
+    return principal_inertial(mass, _origin(ie.find("origin"), what, path), tensor)
 
 
 def _parse_links(path: Path, root_el: ET.Element, notes: list[str]) -> dict[str, Link]:

@@ -79,6 +79,14 @@ def test_urdf_tensor_that_is_not_positive_semidefinite_is_noted_and_dropped(tmp_
     d = _load(tmp_path, HAND.format(base="", f1=bad))
     assert d.links["f1"].inertial is None
     assert any("'f1'" in n and "positive semi-definite" in n for n in d.notes)
+    # a zero tensor is a point mass (real hands declare them on fingertip frames): kept, without a note
+    point = INERTIAL.split("<inertia ")[0] + (
+        '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>'
+    )
+    d = _load(tmp_path, HAND.format(base="", f1=point), "point.urdf")
+    assert d.links["f1"].inertial.mass == MASS
+    assert not np.asarray(d.links["f1"].inertial.principal).any()
+    assert not any("semi-definite" in n for n in d.notes)
 
 
 def test_mjcf_inertial_is_the_compiled_one(tmp_path):
