@@ -14,13 +14,14 @@ pytestmark = pytest.mark.sapien
 
 
 # the dexgraspnet protocol's runs are `slow` (make test-all): the default suite checks dro on real data
-PROTOCOLS = [("dro", 0.45), pytest.param(("dexgraspnet", 0.6), marks=pytest.mark.slow)]
+# dexgraspnet's floor: this subset passes 35 of 40 with the hand's declared inertials, 28 with the hulls' masses
+PROTOCOLS = [("dro", 0.45), pytest.param(("dexgraspnet", 0.8), marks=pytest.mark.slow)]
 
 
 @pytest.mark.parametrize("proto_floor", PROTOCOLS, ids=["dro", "dexgraspnet"])
 def test_dexgraspnet_grasps_mostly_pass_both_protocols(dgn_subset, proto_floor):
     hand, grasps, objects = dgn_subset
-    proto, floor = proto_floor  # full set: 55 % and 70 % (docs/evaluation.md)
+    proto, floor = proto_floor  # full set: 55 % and 81 % (docs/evaluation.md)
     rep = create("evaluators", "sapien", {"protocol": proto, "workers": 0}).evaluate(hand, grasps, objects)
     s = rep.summary
     assert s.errors == 0 and s.n == len(grasps)
