@@ -40,6 +40,7 @@ def _cmd_experiment(args) -> int:
         ik=ik,
         seeds=args.seeds,
         floor=args.floor,
+        first_seed=args.first_seed,
         reuse=[Path(d) for d in args.reuse],
     )
     print((out / "table.md").read_text())
@@ -93,6 +94,13 @@ def add_commands(subparsers) -> None:
         type=int,
         default=1,
         help="train and sample every arm with seeds 0..N-1 (a rerun with more seeds keeps the finished ones)",
+    )
+    p.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        help="run only seeds K..N-1 (seeds of one design in several processes at once; a full run with "
+        "--reuse DIR of those folders then copies them and writes the whole table)",
     )
     p.add_argument(
         "--floor",

@@ -674,12 +674,16 @@ def run_experiment(
     seeds: int = 1,
     floor: bool = False,
     reuse: tuple[Path, ...] | list[Path] = (),
+    first_seed: int = 0,
 ) -> list[dict]:
     """Run (or resume) an experiment; returns its table rows (also ``out/table.json`` and ``out/table.md``).
 
     ``seeds``: each arm is trained and sampled with seeds 0..seeds-1 (seed 0 in ``arms/<arm>``, seed k in
     ``arms/<arm>/seed<k>``); finished seeds are kept, so a rerun with more seeds adds only the new ones, and the
     table gives per arm the mean, the per-seed values, a 95 % interval and each arm's difference from the baseline.
+    ``first_seed``: run only seeds first_seed..seeds-1 (their folders as in a full run), so the seeds of one design
+    can run in several processes or on several machines at once; a run of all seeds with ``reuse`` naming those
+    folders then copies their finished seeds and writes the whole table.
 
     ``tokens``: a token folder shared between experiments (each hand and representation encoded once, keyed by
     what it is made from); default ``out/tokens``. ``ik``: patch-IK options for sampling, passed to
@@ -706,6 +710,11 @@ def run_experiment(
     if int(seeds) < 1:
         raise UsageError(f"experiment: --seeds must be >= 1, got {seeds}")
     seeds = int(seeds)
+    if not 0 <= int(first_seed) < seeds:
+        raise UsageError(
+            f"experiment: --first-seed must be in 0..{seeds - 1} (below --seeds {seeds}), got {first_seed}"
+        )
+    first_seed = int(first_seed)
     what, arms, factor = EXPERIMENTS[name]
     from intermash_core.files import check_output_folder
 
@@ -731,7 +740,7 @@ def run_experiment(
     if preset.test_objects:
         test_ids_arg = ["--max-objects", str(preset.test_objects)]
     rows, ckpts = [], {}
-    for seed in range(seeds):
+    for seed in range(first_seed, seeds):
         for arm in arms:
             rows += _run_arm(
                 name,
@@ -750,7 +759,8 @@ def run_experiment(
                 reuse,
             )
     doc = {"experiment": name, "preset": preset_name, "what": what, "paper": PAPER[name],
-           "preset_sizes": dataclasses.asdict(preset), "seeds": seeds, "rows": rows,
+           "preset_sizes": dataclasses.asdict(preset), "seeds": seeds - first_seed, "first_seed": first_seed,
+           "rows": rows,
            "summary": summarize_rows(rows),
            "differences": differences(rows, CLAIMS[name], CONTROLS.get(name, ()))}  # fmt: skip
     atomic_write_json(out / "table.json", doc)

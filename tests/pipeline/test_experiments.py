@@ -190,6 +190,42 @@ def test_seeds_below_one_are_refused(tmp_path):
     with pytest.raises(UsageError, match="--seeds must be >= 1"):
         run_experiment("zero-shot", "tiny", tmp_path / "x", seeds=0)
     assert not (tmp_path / "x").exists()
+    for first in (-1, 2, 3):
+        with pytest.raises(UsageError, match=r"--first-seed must be in 0..1"):
+            run_experiment("zero-shot", "tiny", tmp_path / "x", seeds=2, first_seed=first)
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.slow  # about 4 minutes: seed 1 of the tiny single-hand design alone, then both seeds reusing it
+@pytest.mark.sapien
+def test_a_seed_run_apart_with_first_seed_is_copied_into_the_full_run_and_gives_its_rows(tmp_path):
+    """``first_seed=1`` trains and simulates seed 1 only, in seed 1's folders; the full run (``seeds=2``,
+    ``reuse=[that folder]``) copies it instead of training it again, runs seed 0 itself, and its seed-1 rows
+    are the apart run's."""
+    from intermash_pipeline.experiments import EXPERIMENTS, _slug, run_experiment
+
+    name = "single-hand"
+    a, b = tmp_path / "full", tmp_path / "seed1"
+    rows_b = run_experiment(name, "tiny", b, progress=lambda m: None, seeds=2, first_seed=1)
+    assert rows_b and {r["seed"] for r in rows_b} == {1}
+    doc = json.loads((b / "table.json").read_text())
+    assert doc["first_seed"] == 1 and doc["seeds"] == 1
+    for arm in EXPERIMENTS[name][1]:
+        d = b / "arms" / _slug(arm.name)
+        assert (d / "seed1" / "train" / "done.json").is_file() and not (d / "train").exists()
+    rows_a = run_experiment(name, "tiny", a, progress=lambda m: None, seeds=2, reuse=[b])
+    assert {r["seed"] for r in rows_a} == {0, 1}
+
+    def same(x):
+        return {k: v for k, v in x.items() if k not in ("seconds_per_grasp", "diversity")}
+
+    assert [same(r) for r in rows_a if r["seed"] == 1] == [same(r) for r in rows_b]
+    for arm in EXPERIMENTS[name][1]:
+        done = json.loads((a / "arms" / _slug(arm.name) / "seed1" / "train" / "done.json").read_text())
+        assert done["reused_from"] == str(b / "arms" / _slug(arm.name) / "seed1" / "train")
+        assert "reused_from" not in json.loads(
+            (a / "arms" / _slug(arm.name) / "train" / "done.json").read_text()
+        )
 
 
 def test_every_experiment_preset_names_a_train_preset_and_a_model_preset():
