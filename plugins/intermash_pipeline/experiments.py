@@ -955,6 +955,14 @@ def _pct(v) -> str:
     return "nan" if v is None or not np.isfinite(v) else f"{100 * v:.1f}"
 
 
+def _interval(ci) -> str:
+    """A 95 % interval in points, or ``- (1 seed)`` where it is undefined (a Welch interval over one seed)."""
+    lo, hi = ci
+    if lo is None or hi is None or not (np.isfinite(lo) and np.isfinite(hi)):
+        return "- (1 seed)"
+    return f"{_pct(lo)} to {_pct(hi)}"
+
+
 def _md_table(caption: str, header: list[str], rows: list[list]) -> list[str]:
     """A markdown table (lines) after a blank line and its caption."""
     out = ["", caption, "", "| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
@@ -1001,7 +1009,7 @@ def table_markdown(doc: dict) -> str:
             [
                 [x["arm"], x["hand"], _pct(x["success_mean"]), _pct(x["floor_mean"]),
                  ", ".join(_pct(v) for v in x["floor_per_seed"]), _pct(x["vs_floor"]),
-                 f"{_pct(x['vs_floor_ci95'][0])} to {_pct(x['vs_floor_ci95'][1])}"]
+                 _interval(x["vs_floor_ci95"])]
                 for x in floors
             ],
         )  # fmt: skip
@@ -1022,7 +1030,7 @@ def table_markdown(doc: dict) -> str:
              "grasps needed", "seeds needed", "verdict"],
             [
                 [x["hand"], f"{x['arm']} - {x['baseline']}", _pct(x["difference"]),
-                 f"{_pct(x['ci95'][0])} to {_pct(x['ci95'][1])}", _fmt(x["p_two_proportion"]),
+                 _interval(x["ci95"]), _fmt(x["p_two_proportion"]),
                  _pct(x["detectable"]), paper(x), size(x.get("grasps_needed")), size(x.get("seeds_needed")),
                  x["verdict"]]
                 for x in doc["differences"]
