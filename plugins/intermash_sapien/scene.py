@@ -13,6 +13,7 @@ import dataclasses
 import numpy as np
 
 from intermash_core.interfaces import require
+from intermash_core.interfaces.kinematics import LinkInertial
 
 __all__ = ["HandPhysics", "build_scene", "SceneHandles", "import_sapien"]
 
@@ -62,8 +63,7 @@ class HandPhysics:
     movable: list[str]  # manifest joint order (J)
     base_link: str
     efforts: dict[str, float]  # movable joint -> force/torque limit of its drive
-    # link -> (mass kg, (4, 4) principal frame at the centre of mass, (3,) principal moments): the description's
-    inertials: dict[str, tuple[float, np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict)
+    inertials: dict[str, LinkInertial] = dataclasses.field(default_factory=dict)  # link -> the description's
 
     @staticmethod
     def from_embodiment(hand) -> HandPhysics:
@@ -113,14 +113,6 @@ class HandPhysics:
         given = {n: tree.joint(n).effort for n in hand.joint_names if tree.joint(n).effort}
         fallback = float(np.median(list(given.values()))) if given else float("inf")
         efforts = {n: float(given.get(n, fallback)) for n in hand.joint_names}
-        inertials = {
-            ln: (
-                float(i.mass),
-                np.asarray(i.frame, dtype=np.float64),
-                np.asarray(i.principal, dtype=np.float64),
-            )
-            for ln, i in tree.inertials.items()
-        }
         return HandPhysics(
             hand.name,
             order,
@@ -134,7 +126,7 @@ class HandPhysics:
             list(hand.joint_names),
             hand.base_link,
             efforts,
-            inertials,
+            dict(tree.inertials),
         )
 
 
@@ -223,10 +215,9 @@ def _add_hand(
             c.attach(s)
         declared = hp.inertials.get(ln) if inertia == "description" else None
         if declared is not None:
-            mass, frame, principal = declared
-            c.mass = float(mass)
-            c.inertia = np.maximum(np.asarray(principal, dtype=np.float32), np.float32(1e-9))
-            c.cmass_local_pose = sapien.Pose(np.asarray(frame, dtype=np.float64))
+            c.mass = float(declared.mass)
+            c.inertia = np.maximum(np.asarray(declared.principal, dtype=np.float32), np.float32(1e-9))
+            c.cmass_local_pose = sapien.Pose(np.asarray(declared.frame, dtype=np.float64))
         elif not hulls:
             c.mass, c.inertia = 1e-3, np.full(3, 1e-8, dtype=np.float32)
         c.disable_gravity = True
