@@ -236,7 +236,51 @@ def model_config(cfg: dict) -> DiTConfig:
     bad = sorted(set(over) - known)
     if bad:
         raise DataFormatError(f"model: unknown keys {bad}; known: {sorted(known)}")
-    return dataclasses.replace(PRESETS[preset], **over)
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:  # typed: omegaconf converts "4" to 4 and refuses "two" for an int field
+        out = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(PRESETS[preset]), over))
+    except OmegaConfBaseException as exc:
+        key = getattr(exc, "full_key", None) or getattr(exc, "key", None) or "?"
+        msg = (getattr(exc, "msg", None) or str(exc)).splitlines()[0]
+        raise DataFormatError(f"model.{key}: {msg}") from None
+    problems = model_problems(out)
+    if problems:
+        raise DataFormatError(f"model (preset {preset!r} with {over}): {'; '.join(problems)}")
+    return out
+
+
+def model_problems(c: DiTConfig) -> list[str]:
+    """What makes ``c`` unbuildable, one ``"key ... got value"`` string each (empty: none).
+
+    The sizes :class:`GraspDiT` needs, checked before training starts so that a bad value is a config error
+    naming the key, not a traceback from the network's constructor.
+    """
+    out = [
+        f"{key} {why}, got {getattr(c, key)!r}"
+        for key, ok, why in (
+            ("hidden", c.hidden >= 1, "must be >= 1"),
+            ("depth", c.depth >= 1, "must be >= 1"),
+            ("heads", c.heads >= 1, "must be >= 1"),
+            ("mlp_ratio", c.mlp_ratio > 0, "must be > 0"),
+            ("cond_layers", c.cond_layers >= 0, "must be >= 0 (0: no condition encoder)"),
+            ("dropout", 0 <= c.dropout < 1, "must be in [0, 1)"),
+            ("rope_scale", c.rope_scale > 0, "must be > 0"),
+            ("rope_base", c.rope_base > 1, "must be > 1"),
+            ("nea_k", c.nea_k >= 1, "must be >= 1"),
+            ("nea_graphs", c.nea_graphs >= 1, "must be >= 1"),
+        )
+        if not ok
+    ]
+    if not out and c.hidden % c.heads:
+        out.append(f"hidden = {c.hidden} is not divisible by heads = {c.heads}")
+    elif not out and c.rope and (c.hidden // c.heads) % 6:
+        out.append(
+            f"rope needs hidden / heads divisible by 6 (3 axes x rotary pairs); hidden = {c.hidden}, "
+            f"heads = {c.heads} give {c.hidden // c.heads}"
+        )
+    return out
 
 
 def centres(rep, tokens: torch.Tensor, side: str, resolution: int = 16) -> torch.Tensor:

@@ -126,7 +126,31 @@ class TrainConfig:
                 not self.ratios or len(self.ratios) == len(self.data),
                 "needs one ratio per data folder",
             ),
+            (
+                "ratios",
+                not self.ratios
+                or all(float(r) >= 0 for r in self.ratios)
+                and sum(map(float, self.ratios)) > 0,
+                "must be >= 0 with a positive sum",
+            ),
             ("batch_size", self.batch_size >= 1, "must be >= 1"),
+            ("lr", self.lr > 0, "must be > 0"),
+            ("muon_lr", self.muon_lr > 0, "must be > 0"),
+            ("weight_decay", self.weight_decay >= 0, "must be >= 0"),
+            ("warmup_steps", self.warmup_steps >= 0, "must be >= 0"),
+            ("grad_clip", self.grad_clip >= 0, "must be >= 0 (0: no clipping)"),
+            ("seed", self.seed >= 0, "must be >= 0"),
+            ("holdout", self.holdout >= 0, "must be >= 0 (0: no held-out objects)"),
+            ("val_every", self.val_every >= 1, "must be >= 1"),
+            ("checkpoint_every", self.checkpoint_every >= 0, "must be >= 0 (0: last.ckpt only)"),
+            ("devices", self.devices >= 1, "must be >= 1"),
+            ("num_nodes", self.num_nodes >= 1, "must be >= 1"),
+            ("num_workers", self.num_workers >= 0, "must be >= 0"),
+            ("threads", self.threads >= 0, "must be >= 0 (0: torch's default)"),
+            ("physics_weight", self.physics_weight >= 0, "must be >= 0"),
+            ("physics_t_max", self.physics_t_max >= 0, "must be >= 0"),
+            ("geometry_t_max", self.geometry_t_max >= 0, "must be >= 0"),
+            ("geometry_scale", self.geometry_scale > 0, "must be > 0 (a length in m)"),
             ("max_steps", self.max_steps >= 1, "must be >= 1"),
             ("max_minutes", self.max_minutes >= 0, "must be >= 0 (0: no time limit)"),
             ("stop_at_step", self.stop_at_step >= 0, "must be >= 0 (0: off)"),
@@ -144,7 +168,8 @@ class TrainConfig:
         ]
         for key, ok, why in checks:
             if not ok:
-                raise ConfigError(f"train: {key} {why}")
+                got = "" if key == "data" else f", got {getattr(self, key)!r}"
+                raise ConfigError(f"train: {key} {why}{got}")
         try:
             mcfg = model_config({"preset": self.preset, "model": dict(self.model)})
         except DataFormatError as exc:

@@ -165,6 +165,33 @@ def test_unknown_model_key_and_bad_sampling_values_are_errors(tokens, tmp_path, 
         assert named in capsys.readouterr().err, extra
 
 
+def test_model_values_of_the_wrong_type_or_size_and_bad_optimiser_values_are_errors_naming_the_key(
+    tokens, tmp_path, capsys
+):
+    """Before: ``model.depth=two`` and ``model.heads=5`` were tracebacks from the network's constructor and
+    ``lr=-1`` one from torch's optimiser, after the run folder was written; now each is refused up front."""
+    run = tmp_path / "r"
+    for extra, named in (
+        (["model.depth=two"], "model.depth"),
+        (["model.nea=maybe"], "model.nea"),
+        (["model.heads=5"], "not divisible by heads = 5"),
+        (["model.heads=2", "model.hidden=16"], "divisible by 6"),
+        (["model.dropout=1.5"], "dropout must be in [0, 1)"),
+        (["model.depth=0"], "depth must be >= 1"),
+        (["lr=-1"], "lr must be > 0, got -1.0"),
+        (["muon_lr=0"], "muon_lr must be > 0"),
+        (["val_every=0"], "val_every must be >= 1"),
+        (["ratios=[0]"], "ratios must be >= 0 with a positive sum"),
+        (["devices=0"], "devices must be >= 1"),
+    ):
+        assert main(["train", "tiny", f"data=[{tokens / 'tok_a'}]", f"out={run}", *extra]) == 2, extra
+        err = capsys.readouterr().err
+        assert named in err and "Traceback" not in err, (extra, err)
+        assert not run.exists(), extra  # refused before anything is written
+    ok = main(["train", "tiny", f"data=[{tokens / 'tok_a'}]", f"out={run}", "model.depth=3", "--identity"])
+    assert ok == 0 and json.loads(capsys.readouterr().out)["identity"]["model"] == {"depth": 3}
+
+
 def test_sample_checks_its_outputs_before_sampling(tokens, tmp_path, capsys):
     """Before: an --out or --tokens under a path that cannot be a folder failed after the sampling work."""
     blocker = tmp_path / "a_file"
