@@ -72,7 +72,7 @@ def _omega_error(
     exc: Exception, source: str, schema_name: str, valid: Sequence[str] | None = None
 ) -> ConfigError:
     key = getattr(exc, "full_key", None) or getattr(exc, "key", None) or "?"
-    msg = getattr(exc, "msg", None) or str(exc).splitlines()[0]
+    msg = (getattr(exc, "msg", None) or str(exc)).splitlines()[0]
     kind = type(exc).__name__
     if (
         "ConfigKeyError" in kind

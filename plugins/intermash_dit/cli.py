@@ -43,7 +43,7 @@ def add_commands(subparsers) -> None:
     )
     p.add_argument("--num", type=int, default=16, help="grasps per object")
     p.add_argument(
-        "--max-objects", type=int, default=0, help="at most this many objects, spread over the split"
+        "--max-objects", type=int, default=0, help="at most this many objects, spread over the split (0: all)"
     )
     p.add_argument("--out", type=Path, required=True, help="output .grasps.safetensors")
     p.add_argument("--seed", type=int, default=0)

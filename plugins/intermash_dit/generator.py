@@ -120,11 +120,21 @@ class SamplingConfig:
         bad = sorted(set(overrides) - set(known))
         if bad:
             raise ConfigError(f"{where}: unknown keys {bad}; known: {known}")
-        try:
-            out = dataclasses.replace(self, **overrides)
-            return out.validate(where)
-        except TypeError as exc:
-            raise ConfigError(f"{where}: {exc}") from None
+        from omegaconf import OmegaConf
+        from omegaconf.errors import OmegaConfBaseException
+
+        weights = overrides.pop("guidance_weights", self.guidance_weights)
+        if not isinstance(weights, dict):
+            raise ConfigError(
+                f"{where}.guidance_weights must be a mapping of loss names to weights, got {weights!r}"
+            )
+        try:  # typed: "5" becomes 5, "abc" for an int field is refused naming it
+            out = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(self), overrides))
+        except OmegaConfBaseException as exc:
+            key = getattr(exc, "full_key", None) or getattr(exc, "key", None) or "?"
+            msg = (getattr(exc, "msg", None) or str(exc)).splitlines()[0]
+            raise ConfigError(f"{where}.{key}: {msg}") from None
+        return dataclasses.replace(out, guidance_weights=dict(weights)).validate(where)
 
 
 def denoiser(model: GraspDiT, context: Context, null_context: Context | None = None, cfg_scale: float = 1.0):
@@ -536,6 +546,9 @@ class DiTGenerator(Generator):
                 )
             x_start = self.codec.encode_gen(init.to(dev, torch.float32).reshape(shape))  # (B S, n, Dg)
         scheduler = self.scheduler(s)
+        T = self.schedule.num_train_timesteps
+        if init is not None and s.init_t >= T:
+            raise ConfigError(f"sampling.init_t = {s.init_t} must be below the {T} training timesteps")
         if init is not None and int(scheduler.timesteps.min()) > s.init_t:
             raise ConfigError(
                 f"sampling.init_t = {s.init_t} is below every sampling timestep (the lowest of the {s.steps} "

@@ -271,15 +271,29 @@ class PatchIKSolver(IKSolver):
     name = "patch"
 
     def __init__(self, cfg: IKConfig | None = None):
-        self.cfg = cfg or IKConfig()
-        if self.cfg.batch_size < 1:
-            from intermash_core.errors import ConfigError
+        from intermash_core.config import check_fields
 
-            raise ConfigError(f"ik: batch_size must be >= 1, got {self.cfg.batch_size}")
-        if self.cfg.iterations < 0:
-            from intermash_core.errors import ConfigError
-
-            raise ConfigError(f"ik: iterations must be >= 0, got {self.cfg.iterations}")
+        self.cfg = c = cfg or IKConfig()
+        check_fields(c, "ik", [
+            ("batch_size", c.batch_size >= 1, "must be >= 1"),
+            ("iterations", c.iterations >= 0, "must be >= 0"),
+            ("lr", c.lr > 0, "must be > 0"),
+            ("lr_decay", 0 < c.lr_decay <= 1, "must be in (0, 1]"),
+            ("template_points", c.template_points >= 1, "must be >= 1"),
+            ("decoded_points", c.decoded_points >= 1, "must be >= 1"),
+            ("reg", c.reg >= 0, "must be >= 0"),
+            ("success_threshold_m", c.success_threshold_m > 0, "must be > 0 (m)"),
+            ("residual_points", c.residual_points >= 1, "must be >= 1"),
+            ("seed", c.seed >= 0, "must be >= 0"),
+            ("patchless_points", c.patchless_points >= 1, "must be >= 1"),
+            ("patchless_rotations", c.patchless_rotations >= 1, "must be >= 1"),
+            ("penetration", c.penetration >= 0, "must be >= 0 (0: off)"),
+            ("contact", c.contact >= 0, "must be >= 0 (0: off)"),
+            ("contact_radius", c.contact_radius > 0, "must be > 0 (m)"),
+            ("physics_iterations", c.physics_iterations >= 0, "must be >= 0"),
+            ("physics_points", c.physics_points >= 1, "must be >= 1"),
+            ("sdf_resolution", c.sdf_resolution >= 2, "must be >= 2"),
+        ])  # fmt: skip
         self._solvers: dict = {}
 
     def _ik(self, hand, representation) -> PatchIK:

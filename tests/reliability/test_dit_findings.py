@@ -192,6 +192,37 @@ def test_model_values_of_the_wrong_type_or_size_and_bad_optimiser_values_are_err
     assert ok == 0 and json.loads(capsys.readouterr().out)["identity"]["model"] == {"depth": 3}
 
 
+def test_sampling_and_ik_values_of_the_wrong_type_or_range_are_errors_naming_the_option(
+    tokens, tmp_path, capsys
+):
+    """Before: ``--sampling steps=abc`` said "'>=' not supported between 'str' and 'int'", ``--sampling
+    init_t=5000`` was a ValueError traceback from the diffusion loop, and ``--ik penetration=-1`` sampled and
+    solved with a weight that pulls the hand into the object."""
+    ck = tokens / "run_a" / "model.ckpt"
+    out = tmp_path / "s.grasps.safetensors"
+    for extra, named in (
+        (["--sampling", "steps=abc"], "sample --sampling.steps: Value 'abc'"),
+        (["--sampling", "guidance_weights=3"], "guidance_weights must be a mapping"),
+        (["--sampling", "init=retrieval", "--sampling", "init_t=5000"], "init_t = 5000 must be below the"),
+        (["--ik", "penetration=-1"], "ik: penetration must be >= 0"),
+        (["--ik", "lr=0"], "ik: lr must be > 0"),
+        (["--ik", "lr=abc"], "could not be converted to Float"),
+    ):
+        assert _sample(ck, out, *extra) == 2, extra
+        err = capsys.readouterr().err
+        assert named in err and "Traceback" not in err and "\n    " not in err, (extra, err)
+        assert not out.exists(), extra
+    # typed, not refused: "7" is read as the integer 7, and one guidance weight keeps the others
+    from intermash_dit.generator import SamplingConfig
+
+    s = SamplingConfig(guidance_weights={"contact": 0.5}).replace(
+        {"steps": "7", "guidance_weights.penetration": 2}
+    )
+    assert (
+        s.steps == 7 and isinstance(s.steps, int) and s.guidance_weights == {"contact": 0.5, "penetration": 2}
+    )
+
+
 def test_sample_checks_its_outputs_before_sampling(tokens, tmp_path, capsys):
     """Before: an --out or --tokens under a path that cannot be a folder failed after the sampling work."""
     blocker = tmp_path / "a_file"
