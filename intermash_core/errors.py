@@ -47,9 +47,13 @@ class UnknownComponentError(UsageError):
         close = _close_matches(name, self.known)
         if close:
             hint = f" Did you mean {', '.join(repr(c) for c in close)}?"
-        super().__init__(
-            f"{kind} {name!r} is not registered; known {kind}s: {', '.join(self.known) or '(none)'}.{hint}"
-        )
+        shown = ", ".join(self.known[:LISTED]) or "(none)"
+        if len(self.known) > LISTED:
+            shown += f" and {len(self.known) - LISTED} more"
+        super().__init__(f"{kind} {name!r} is not registered; known {kind}s: {shown}.{hint}")
+
+
+LISTED = 40  # names an UnknownComponentError lists before "and N more" (a mesh folder may hold thousands)
 
 
 class DuplicateComponentError(IntermashError):

@@ -66,6 +66,16 @@ def test_unknown_name_lists_known(fresh_registry):
     assert "'alegro'" in msg and "allegro" in msg and "shadow" in msg and "Did you mean 'allegro'" in msg
 
 
+def test_a_long_list_of_known_names_is_cut_but_the_close_match_is_still_offered():
+    """A mesh folder of hundreds of files once gave an error line listing every one of them."""
+    known = [f"obj_{i:03d}" for i in range(100)]
+    msg = str(UnknownComponentError("object", "obj_0999", known))
+    listed = msg.split("known objects: ", 1)[1].split(" and ", 1)[0].split(", ")
+    assert listed == known[:40] and "and 60 more." in msg
+    assert "Did you mean 'obj_099'" in msg  # the 100th name, not among those listed
+    assert "and" not in str(UnknownComponentError("object", "x", known[:40])).split("known objects: ")[1]
+
+
 def test_duplicate_name_names_both_sources(fresh_registry):
     pm = _with(_Dup, "dup-plugin")
     try:
