@@ -135,7 +135,8 @@ def test_a_misspelt_ik_method_or_sampler_is_refused_not_run_as_the_other():
     assert create("ik_solvers", "patch", IKConfig(method="global")).cfg.method == "global"
     with pytest.raises(ConfigError) as e:
         SamplingConfig().replace({"sampler": "ddpn"}, where="--sampling")
-    assert str(e.value) == "--sampling: SamplingConfig.sampler = 'ddpn' is not one of 'ddim', 'ddpm'"
+    # typed by omegaconf since 2026-12-24 (the Literal refused there, before check_choices sees it)
+    assert str(e.value) == "--sampling.sampler: Invalid value 'ddpn', expected one of ['ddim', 'ddpm']"
 
 
 def test_the_train_and_synth_choices_are_the_literals():
