@@ -22,7 +22,13 @@ def add_commands(subparsers) -> None:
     p.add_argument("--config", action="append", help="YAML config file(s)")
     p.add_argument("--devices", type=int, default=1, help="processes on this machine (Lightning Fabric DDP)")
     p.add_argument("--num-nodes", type=int, default=1, help="machines (Lightning Fabric; see docs/data.md)")
-    p.add_argument("--accelerator", default="cpu", help="cpu | cuda | auto (each process gets a device)")
+    p.add_argument(
+        "--accelerator",
+        default="cpu",
+        choices=["cpu", "cuda", "gpu", "mps", "auto"],
+        help="Fabric's, with --devices / --num-nodes > 1: each process computes on its own GPU when it gets one "
+        "(one process computes on the config's device=..., e.g. device=cuda)",
+    )
     p.add_argument(
         "overrides", nargs="*", help="key=value overrides (e.g. synthesis.iterations=3000 split=test)"
     )

@@ -31,6 +31,7 @@ from typing import Literal
 import numpy as np
 import torch
 
+from intermash_core.devices import device_kind
 from intermash_core.errors import ConfigError, ObjectAssetError, UsageError
 from intermash_core.files import atomic_write_json
 from intermash_core.types import GraspBatch
@@ -109,6 +110,7 @@ def _identity(cfg: SynthJobConfig, hand, objects_ref: dict) -> dict:
     d = dataclasses.asdict(cfg)
     for k in ("workers", "threads", "recheck", "skip_bad"):
         d.pop(k)
+    d["device"] = device_kind(d["device"])  # the ranks of one job on cuda:0, cuda:1 ...: one identity
     d["objects"] = objects_ref
     d["hand_description"] = _hand_hash(hand)
     d["job_version"] = JOB_VERSION
@@ -403,6 +405,11 @@ def merge_results(cfg: SynthJobConfig, out: Path, recheck: bool = True, skipped:
 
 
 def _fabric_main(fabric, cfg: SynthJobConfig, out: Path):  # pragma: no cover - launched by Fabric
+    from intermash_core.devices import rank_device
+
+    cfg = dataclasses.replace(
+        cfg, device=rank_device(cfg.device, fabric.device)
+    )  # cuda:K: this rank's own GPU
     res = run_synthesis(cfg, out, None, fabric.global_rank, fabric.world_size)
     fabric.barrier()
     if fabric.global_rank == 0:

@@ -19,7 +19,13 @@ def add_commands(subparsers) -> None:
     p.add_argument("--objects", default="", help="object set or mesh folder (default: from each grasp file)")
     p.add_argument("--devices", type=int, default=1, help="processes on this machine (Lightning Fabric DDP)")
     p.add_argument("--num-nodes", type=int, default=1, help="machines (Lightning Fabric; see docs/data.md)")
-    p.add_argument("--accelerator", default="auto")
+    p.add_argument(
+        "--accelerator",
+        default="auto",
+        choices=["cpu", "cuda", "gpu", "mps", "auto"],
+        help="Fabric's, with --devices / --num-nodes > 1: each process computes on its own GPU when it gets one "
+        "(one process computes on the representation's device=..., e.g. device=cuda)",
+    )
     p.add_argument("options", nargs="*", help="representation options key=value (e.g. n_anchors=128)")
     p.set_defaults(func=_cmd_encode)
 

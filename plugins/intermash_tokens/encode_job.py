@@ -143,9 +143,12 @@ def _run_encode(job: EncodeJob, data: Path, out: Path, rank: int, world_size: in
 def _check_identity(job: EncodeJob, files: list[Path], rep_cfg: dict, out: Path, rank: int) -> None:
     """The folder's identity: everything that changes the shards (``job.json``); a rerun with other settings is
     refused, naming what differs. Rank 0 writes it (and the resolved config) into a new folder."""
+    from intermash_core.devices import device_kind
     from intermash_core.errors import UsageError
     from intermash_core.files import sha256_file
 
+    if "device" in rep_cfg:  # the ranks of one job compute on cuda:0, cuda:1 ...: one identity
+        rep_cfg = {**rep_cfg, "device": device_kind(rep_cfg["device"])}
     ident = {
         "representation": job.representation,
         "representation_config": rep_cfg,
@@ -250,8 +253,22 @@ def _index_summary(index: dict) -> dict:
     return {"tokens": index["tokens"], "per_hand": index["per_hand"], "failed_left_out": index["failed"]}
 
 
+def rank_job(job: EncodeJob, fabric_device) -> EncodeJob:
+    """The job as one Fabric rank runs it: on its own accelerator (``cuda:K``) when it has one
+    (:func:`intermash_core.devices.rank_device`); representations without a ``device`` option as they are."""
+    from intermash_core.devices import rank_device
+
+    opts = dict(job.representation_options or {})
+    if "device" not in opts:
+        return job
+    return dataclasses.replace(
+        job, representation_options={**opts, "device": rank_device(opts["device"], fabric_device)}
+    )
+
+
 def _fabric_main(fabric, job: EncodeJob, data: Path, out: Path):  # pragma: no cover - launched by Fabric
     torch.set_num_threads(max(1, torch.get_num_threads() // fabric.world_size))
+    job = rank_job(job, fabric.device)
     res = run_encode(job, data, out, fabric.global_rank, fabric.world_size)
     fabric.barrier()
     if fabric.global_rank == 0:
