@@ -728,6 +728,17 @@ def run_experiment(
             )
         if d.resolve() == out.resolve():
             raise UsageError(f"--reuse {d} is the --out folder itself; name another experiment's folder")
+    if tokens is not None:
+        tokens = check_output_folder(Path(tokens), "--tokens")
+    if ik:  # the IK options' names, types and ranges, before any arm trains (`intermash sample` uses them)
+        from intermash_core import create
+        from intermash_core.config import component_config
+        from intermash_core.registry import get_registry
+
+        options = component_config(
+            get_registry().get("ik_solvers", "patch"), dict(ik), where=lambda k: "--ik"
+        )
+        create("ik_solvers", "patch", options)  # the solver's range checks
     dataset = open_dataset(default_dataset())
     ident = experiment_identity(name, preset_name, dataset, dict(ik or {}))
     grown = check_experiment_folder(out, ident)  # before anything is written: another run's folder is refused

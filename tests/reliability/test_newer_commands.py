@@ -170,6 +170,21 @@ def test_experiment_folder_of_another_preset_or_design_is_refused_before_anythin
     )
 
 
+def test_experiment_ik_options_and_tokens_folder_are_checked_before_anything_is_written(tmp_path, capsys):
+    """Before: `experiment --ik penetration=-1` (or `lr=abc`) trained its first arm and failed at sampling, and an
+    unknown `--ik` key or an unwritable `--tokens` left `experiment.json` and `data/` behind."""
+    out = tmp_path / "exp"
+    for extra, named in (
+        (["--ik", "penetration=-1"], "ik: penetration must be >= 0"),
+        (["--ik", "lr=abc"], "--ik: bad value for key 'lr'"),
+        (["--ik", "iters=3"], "--ik: unknown key 'iters'"),
+        (["--tokens", "/proc/x"], "--tokens /proc/x"),
+    ):
+        rc, msg = _cli(["experiment", "single-hand", "--preset", "tiny", "--out", out, *extra], capsys)
+        assert rc == 2 and named in msg and "Traceback" not in msg, (extra, msg)
+        assert not out.exists(), extra
+
+
 def test_experiment_folder_without_identity_is_judged_by_its_table_or_refused(tmp_path, capsys):
     """A folder written before experiment.json existed: its table.json says design and preset; results without
     either cannot be attributed."""
