@@ -17,6 +17,12 @@ def _cmd_train(args) -> int:
 
     from .representation import VAEConfig, VAERepresentation, collect_patches, train_vae
 
+    from intermash_core.errors import UsageError
+
+    if args.steps < 1:  # Lightning reads max_steps=-1 as "no limit" and 0 as "no training"
+        raise UsageError(f"vae train: --steps must be >= 1, got {args.steps}")
+    if args.max_grasps < 0:
+        raise UsageError(f"vae train: --max-grasps must be >= 0 (0: every grasp), got {args.max_grasps}")
     check_output_file(args.out, "--out", ".safetensors weights file")  # before the patches are collected
     check_output_file(Path(args.out).with_suffix(".json"), "--out (its .json config beside it)", ".json file")
     cfg = VAEConfig(seed=args.seed)
@@ -45,6 +51,6 @@ def add_commands(subparsers) -> None:
     )
     p.add_argument("--out", type=Path, required=True, help="weights file (.safetensors)")
     p.add_argument("--steps", type=int, default=2000)
-    p.add_argument("--max-grasps", type=int, default=0, help="use at most this many grasps per file")
+    p.add_argument("--max-grasps", type=int, default=0, help="use at most this many grasps per file (0: all)")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_cmd_train)

@@ -215,8 +215,14 @@ def train_vae(
     """Train the patch VAE with Lightning on (M, K, 3) anchor-frame patches; saves weights + config to ``out``."""
     import lightning as L
 
+    from intermash_core.errors import ConfigError
+
     from .model import PatchVAEModule, save_vae
 
+    if max_steps < 1:  # Lightning: -1 trains without end, 0 writes the untrained weights
+        raise ConfigError(f"vae train: max_steps must be >= 1, got {max_steps}")
+    if len(patches) == 0:
+        raise ConfigError("vae train: no patches to train on (the grasps gave none)")
     L.seed_everything(cfg.seed, workers=True, verbose=False)
     ds = torch.utils.data.TensorDataset(patches)
     dl = torch.utils.data.DataLoader(

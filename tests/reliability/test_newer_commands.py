@@ -339,3 +339,27 @@ def test_experiment_quickstart_vae_and_train_check_their_output_before_the_work(
             msg,
         )
         assert any(w in msg for w in ("is a file", "not a folder", "is a folder")), msg
+
+
+def test_vae_train_steps_below_one_and_negative_max_grasps_are_refused_before_the_work(tmp_path, capsys):
+    """Before: `vae train --steps -1` trained without end (Lightning's max_steps=-1), `--steps 0` wrote untrained
+    weights as if trained, and `--max-grasps -2` was a ValueError traceback from the data loader."""
+    shipped = DATASET / "allegro" / "grasps.grasps.safetensors"
+    out = tmp_path / "w.safetensors"
+    for extra, named in (
+        (["--steps", "-1"], "--steps must be >= 1, got -1"),
+        (["--steps", "0"], "--steps must be >= 1, got 0"),
+        (["--max-grasps", "-2"], "--max-grasps must be >= 0"),
+    ):
+        rc, msg = _cli(["vae", "train", shipped, "--out", out, *extra], capsys)
+        assert rc == 2 and named in msg and "Traceback" not in msg, (extra, msg)
+        assert not out.exists() and not out.with_suffix(".json").exists(), extra
+    import torch
+
+    from intermash_core.errors import ConfigError
+    from intermash_vae.representation import VAEConfig, train_vae
+
+    with pytest.raises(ConfigError, match="max_steps must be >= 1"):  # the library call, not only the CLI
+        train_vae(torch.zeros(4, 8, 3), out, VAEConfig(), max_steps=0)
+    with pytest.raises(ConfigError, match="no patches"):
+        train_vae(torch.zeros(0, 8, 3), out, VAEConfig(), max_steps=5)
