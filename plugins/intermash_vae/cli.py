@@ -11,13 +11,12 @@ def _cmd_train(args) -> int:
     import numpy as np
 
     from intermash_core import create, load_grasps
+    from intermash_core.errors import UsageError
     from intermash_core.files import check_output_file
     from intermash_core.grasp_file import grasp_files
     from intermash_core.interfaces import resolve_object_set
 
     from .representation import VAEConfig, VAERepresentation, collect_patches, train_vae
-
-    from intermash_core.errors import UsageError
 
     if args.steps < 1:  # Lightning reads max_steps=-1 as "no limit" and 0 as "no training"
         raise UsageError(f"vae train: --steps must be >= 1, got {args.steps}")
