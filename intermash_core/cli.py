@@ -174,6 +174,27 @@ def add_ik_option(parser, note: str) -> None:
     )
 
 
+#: the names a command gives its trailing ``key=value`` positionals (``train CONFIG [overrides ...]``)
+KEY_VALUE_POSITIONALS = ("overrides", "options")
+
+
+def parse_arguments(parser, argv: Sequence[str]):
+    """``parser.parse_args(argv)``, also taking ``key=value`` items placed after an option.
+
+    argparse fills a command's ``[overrides ...]`` positional once, so in ``intermash train tiny --identity
+    max_steps=5`` or ``intermash adapt HAND --out D lr=1e-4`` the items after the option were "unrecognized
+    arguments". Left-over items that all look like ``key=value`` are appended, in order, to the command's
+    ``overrides`` (or ``options``) list; anything else is the usual usage error.
+    """
+    args, rest = parser.parse_known_args(list(argv))
+    if rest:
+        field = next((f for f in KEY_VALUE_POSITIONALS if isinstance(getattr(args, f, None), list)), None)
+        if field is None or not all("=" in a and not a.startswith("-") for a in rest):
+            parser.error(f"unrecognized arguments: {' '.join(rest)}")
+        getattr(args, field).extend(rest)
+    return args
+
+
 def run_command(argv: Sequence[str], quiet: bool = True) -> str:
     """Run an ``intermash`` command in this process (how pipelines compose commands, which are public).
 
@@ -185,7 +206,7 @@ def run_command(argv: Sequence[str], quiet: bool = True) -> str:
 
     parser = build_parser()
     try:
-        args = parser.parse_args(list(argv))
+        args = parse_arguments(parser, list(argv))
     except SystemExit as exc:  # argparse: a usage error
         raise UsageError(f"bad arguments for `intermash {' '.join(argv)}` (exit {exc.code})") from None
     func = getattr(args, "func", None)
@@ -259,7 +280,7 @@ def _ignore_sigint_from_now_on() -> None:
 def _main(argv: list[str]) -> int:
     try:
         parser = build_parser()
-        args = parser.parse_args(argv)
+        args = parse_arguments(parser, argv)
         if args.version:
             from importlib.metadata import version
 

@@ -89,3 +89,23 @@ def test_key_values_reads_yaml_values_and_names_the_flag_on_a_bad_item():
     for bad in ("penetration", "=3"):
         with pytest.raises(UsageError, match=rf"--ik '{bad}': give KEY=VALUE"):
             key_values([bad], "--ik")
+
+
+def test_key_value_overrides_after_an_option_are_taken_in_order():
+    """Before: ``intermash train tiny --identity max_steps=5`` and ``adapt HAND --out D lr=1e-4`` were
+    "unrecognized arguments" (argparse fills ``[overrides ...]`` once); ``data synth --out D k=v`` worked."""
+    from intermash_core.cli import build_parser, parse_arguments
+
+    p = build_parser()
+    a = parse_arguments(p, ["train", "tiny", "lr=1", "--identity", "max_steps=5", "lr=2"])
+    assert (
+        a.identity and a.config == "tiny" and a.overrides == ["lr=1", "max_steps=5", "lr=2"]
+    )  # last wins later
+    a = parse_arguments(p, ["adapt", "allegro_left", "--out", "d", "robust_copies=1"])
+    assert a.hand == "allegro_left" and a.overrides == ["robust_copies=1"]
+    a = parse_arguments(p, ["encode", "--data", "g", "--out", "t", "n_anchors=8"])
+    assert a.options == ["n_anchors=8"]
+    for argv in (["train", "tiny", "--identity", "bogus"], ["hand", "show", "allegro", "x=1"]):
+        with pytest.raises(SystemExit) as e:  # not key=value, or a command without overrides: a usage error
+            parse_arguments(p, argv)
+        assert e.value.code == 2, argv
