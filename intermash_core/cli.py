@@ -159,6 +159,28 @@ def key_values(items: Sequence[str], flag: str) -> dict:
     return out
 
 
+def add_fabric_options(parser, accelerator: str, device_option: str) -> None:
+    """Declare ``--devices``, ``--num-nodes`` and ``--accelerator`` of a command that runs its work in several
+    processes through Lightning Fabric (``intermash encode``, ``intermash data synth``).
+
+    ``accelerator`` is the default of ``--accelerator``; ``device_option`` names the option one process
+    computes on instead (its help says so: with one process ``--accelerator`` changes nothing).
+    """
+    parser.add_argument(
+        "--devices", type=int, default=1, help="processes on this machine (Lightning Fabric DDP)"
+    )
+    parser.add_argument(
+        "--num-nodes", type=int, default=1, help="machines (Lightning Fabric; see docs/data.md)"
+    )
+    parser.add_argument(
+        "--accelerator",
+        default=accelerator,
+        choices=["cpu", "cuda", "gpu", "mps", "auto"],
+        help="Fabric's, with --devices / --num-nodes > 1: each process computes on its own GPU when it gets one "
+        f"(one process computes on {device_option}, e.g. device=cuda)",
+    )
+
+
 def add_ik_option(parser, note: str) -> None:
     """Declare the repeatable ``--ik KEY=VALUE`` option of a command that runs the patch IK solver.
 

@@ -9,7 +9,7 @@ __all__ = ["add_commands"]
 
 
 def add_commands(subparsers) -> None:
-    from intermash_core.cli import command_group
+    from intermash_core.cli import add_fabric_options, command_group
 
     g = command_group(subparsers, "data", "objects, grasp synthesis, dataset import/export")
     p = g.add_parser(
@@ -20,15 +20,7 @@ def add_commands(subparsers) -> None:
     p.add_argument("--per-object", type=int, default=None, help="candidates per object")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--config", action="append", help="YAML config file(s)")
-    p.add_argument("--devices", type=int, default=1, help="processes on this machine (Lightning Fabric DDP)")
-    p.add_argument("--num-nodes", type=int, default=1, help="machines (Lightning Fabric; see docs/data.md)")
-    p.add_argument(
-        "--accelerator",
-        default="cpu",
-        choices=["cpu", "cuda", "gpu", "mps", "auto"],
-        help="Fabric's, with --devices / --num-nodes > 1: each process computes on its own GPU when it gets one "
-        "(one process computes on the config's device=..., e.g. device=cuda)",
-    )
+    add_fabric_options(p, "cpu", "the config's device=...")
     p.add_argument(
         "overrides", nargs="*", help="key=value overrides (e.g. synthesis.iterations=3000 split=test)"
     )

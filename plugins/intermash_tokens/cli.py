@@ -9,6 +9,8 @@ __all__ = ["add_commands"]
 
 
 def add_commands(subparsers) -> None:
+    from intermash_core.cli import add_fabric_options
+
     p = subparsers.add_parser(
         "encode", help="fit tokens for every grasp of a dataset (sharded, resumable, parallel)"
     )
@@ -17,15 +19,7 @@ def add_commands(subparsers) -> None:
     p.add_argument("--out", type=Path, required=True, help="output folder (shards, index.json, stats.json)")
     p.add_argument("--shard-size", type=int, default=256)
     p.add_argument("--objects", default="", help="object set or mesh folder (default: from each grasp file)")
-    p.add_argument("--devices", type=int, default=1, help="processes on this machine (Lightning Fabric DDP)")
-    p.add_argument("--num-nodes", type=int, default=1, help="machines (Lightning Fabric; see docs/data.md)")
-    p.add_argument(
-        "--accelerator",
-        default="auto",
-        choices=["cpu", "cuda", "gpu", "mps", "auto"],
-        help="Fabric's, with --devices / --num-nodes > 1: each process computes on its own GPU when it gets one "
-        "(one process computes on the representation's device=..., e.g. device=cuda)",
-    )
+    add_fabric_options(p, "auto", "the representation's device=...")
     p.add_argument("options", nargs="*", help="representation options key=value (e.g. n_anchors=128)")
     p.set_defaults(func=_cmd_encode)
 
