@@ -140,6 +140,22 @@ def _run_encode(job: EncodeJob, data: Path, out: Path, rank: int, world_size: in
     return summary
 
 
+def _same_but_file_paths(old: dict, new: dict) -> bool:
+    """True when two representation configs differ only in options naming files (weights) whose bytes are the
+    same: the tokens depend on what a file holds, not on where it lies."""
+    from intermash_core.files import sha256_file
+
+    keys = [k for k in set(old) | set(new) if old.get(k) != new.get(k)]
+
+    def same_file(a, b) -> bool:
+        return (
+            isinstance(a, str) and isinstance(b, str) and Path(a).is_file() and Path(b).is_file()
+            and sha256_file(Path(a)) == sha256_file(Path(b))
+        )  # fmt: skip
+
+    return bool(keys) and all(same_file(old.get(k), new.get(k)) for k in keys)
+
+
 def _check_identity(job: EncodeJob, files: list[Path], rep_cfg: dict, out: Path, rank: int) -> None:
     """The folder's identity: everything that changes the shards (``job.json``); a rerun with other settings is
     refused, naming what differs. Rank 0 writes it (and the resolved config) into a new folder."""
@@ -161,6 +177,8 @@ def _check_identity(job: EncodeJob, files: list[Path], rep_cfg: dict, out: Path,
     if id_path.is_file():
         old = json.loads(id_path.read_text())
         diff = sorted(k for k in set(old) | set(ident) if old.get(k) != ident.get(k))
+        if diff == ["representation_config"] and _same_but_file_paths(old[diff[0]], ident[diff[0]]):
+            diff = []  # e.g. the same VAE weights, trained again into another experiment's folder
         if diff:
             raise UsageError(
                 f"{out} holds tokens made with other settings ({', '.join(diff)} differ); "

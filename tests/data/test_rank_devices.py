@@ -58,3 +58,22 @@ def test_synthesis_ranks_share_one_identity_across_gpus_but_not_with_the_cpu():
            ("cuda:0", "cuda:1", "cpu")]  # fmt: skip
     assert ids[0] == ids[1] and ids[0]["device"] == "cuda"
     assert ids[2] != ids[0] and ids[2]["device"] == "cpu"
+
+
+def test_a_token_folder_made_with_weights_elsewhere_is_reused_when_the_bytes_are_the_same(tmp_path):
+    """Before: two experiment folders sharing ``--tokens`` each train the VAE (deterministically: the same bytes)
+    into their own folder, and the second was refused: ``representation_config differ`` (the weights' path)."""
+    from intermash_tokens.encode_job import EncodeJob, _check_identity
+
+    a, b, c = (tmp_path / n / "vae.safetensors" for n in ("exp_a", "exp_b", "exp_c"))
+    for f, data in ((a, b"weights"), (b, b"weights"), (c, b"other weights")):
+        f.parent.mkdir()
+        f.write_bytes(data)
+    out = tmp_path / "tokens"
+    out.mkdir()
+    job = EncodeJob("vae", {})
+    _check_identity(job, [], {"weights": str(a), "latent": 22}, out, rank=0)
+    _check_identity(job, [], {"weights": str(b), "latent": 22}, out, rank=0)  # same bytes elsewhere: reused
+    for cfg in ({"weights": str(c), "latent": 22}, {"weights": str(b), "latent": 16}):
+        with pytest.raises(UsageError, match="representation_config"):  # other bytes, or another option too
+            _check_identity(job, [], cfg, out, rank=0)
