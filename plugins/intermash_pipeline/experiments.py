@@ -769,11 +769,7 @@ def run_experiment(
                 floor,
                 reuse,
             )
-    doc = {"experiment": name, "preset": preset_name, "what": what, "paper": PAPER[name],
-           "preset_sizes": dataclasses.asdict(preset), "seeds": seeds - first_seed, "first_seed": first_seed,
-           "rows": rows,
-           "summary": summarize_rows(rows),
-           "differences": differences(rows, CLAIMS[name], CONTROLS.get(name, ()))}  # fmt: skip
+    doc = experiment_table(name, preset_name, rows, seeds, first_seed)
     atomic_write_json(out / "table.json", doc)
     atomic_write_text(out / "table.md", table_markdown(doc))
     return rows
@@ -803,24 +799,7 @@ def _run_arm(
     for h in arm.eval_hands:
         progress(f"{tag}: evaluating {h}")
         r = _evaluate(arm, h, ck, preset, out, test_ids_arg, dict(ik or {}), seed, sources)
-        e = r["eval"]
-        rows.append(
-            {
-                "arm": arm.name,
-                "hand": h,
-                "seed": seed,
-                "zero_shot": r["zero_shot"],
-                "grasps": r["grasps"],
-                "success": e["success_rate"],
-                "suc6": e["suc6"],
-                "suc1": e["suc1"],
-                "penetration_mm": e["penetration_mm_mean"],
-                "diversity": e["diversity"],
-                "seconds_per_grasp": r["seconds"]["per_grasp"],
-                "train_steps": steps,
-                "ik": r.get("ik"),  # None: a report written before the options were recorded
-            }
-        )
+        rows.append(arm_row(arm.name, h, seed, r, steps))
         if name in DGA_COLUMNS:
             d = _evaluate_dga(arm, h, preset, out, seed)
             rows[-1].update({"dga_suc6": d["suc6"], "dga_suc1": d["suc1"]})
@@ -835,6 +814,38 @@ def _run_arm(
                 if f.get("init") == "bank":
                     rows[-1]["floor_success"] = f["eval"]["success_rate"]
     return rows
+
+
+def arm_row(arm: str, hand: str, seed: int, report: dict, steps: int) -> dict:
+    """One row of a design's table: arm ``arm``'s seed ``seed`` on ``hand``, from its evaluation report (the JSON
+    ``intermash sample --eval`` writes beside the grasp file) and its training steps."""
+    e = report["eval"]
+    return {
+        "arm": arm,
+        "hand": hand,
+        "seed": seed,
+        "zero_shot": report["zero_shot"],
+        "grasps": report["grasps"],
+        "success": e["success_rate"],
+        "suc6": e["suc6"],
+        "suc1": e["suc1"],
+        "penetration_mm": e["penetration_mm_mean"],
+        "diversity": e["diversity"],
+        "seconds_per_grasp": report["seconds"]["per_grasp"],
+        "train_steps": steps,
+        "ik": report.get("ik"),  # None: a report written before the options were recorded
+    }
+
+
+def experiment_table(name: str, preset_name: str, rows: list[dict], seeds: int, first_seed: int = 0) -> dict:
+    """The ``table.json`` document of design ``name`` from its rows: per-seed rows, the summary per arm and hand,
+    and the differences (every arm against the first on its hand, the paper's claims, the controls)."""
+    return {
+        "experiment": name, "preset": preset_name, "what": EXPERIMENTS[name][0], "paper": PAPER[name],
+        "preset_sizes": dataclasses.asdict(PRESETS[preset_name]), "seeds": seeds - first_seed,
+        "first_seed": first_seed, "rows": rows, "summary": summarize_rows(rows),
+        "differences": differences(rows, CLAIMS[name], CONTROLS.get(name, ())),
+    }  # fmt: skip
 
 
 def _groups(rows: list[dict]) -> dict[tuple[str, str], list[dict]]:
