@@ -230,10 +230,12 @@ def parser() -> argparse.ArgumentParser:
 
 def _try_parse(p: argparse.ArgumentParser, argv: list[str]):
     """``(namespace, None)`` or ``(None, message)``: argparse's error, without exiting."""
+    from intermash_core.cli import parse_arguments
+
     err, out = io.StringIO(), io.StringIO()
     try:
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
-            return p.parse_args(argv), None
+            return parse_arguments(p, argv), None  # as main() parses
     except SystemExit as exc:
         if exc.code == 0:  # --help
             return argparse.Namespace(), None

@@ -36,14 +36,23 @@ class ObjectSetContract:
             s.get_object("no-such-object-id")
         msg = str(e.value)
         assert "'no-such-object-id'" in msg, msg
-        # UnknownComponentError lists the known names, sorted and comma-separated, then maybe a hint:
-        # "object 'x' is not registered; known objects: a, b. Did you mean 'y'?"
+        # UnknownComponentError lists the known names, sorted and comma-separated (the first LISTED of them, then
+        # "and N more"), then maybe a hint: "object 'x' is not registered; known objects: a, b. Did you mean 'y'?"
+        from intermash_core.errors import LISTED
+
         head = f"; known {e.value.kind}s: "
         assert head in msg, msg
-        listed = msg.split(head, 1)[1].split(". Did you mean", 1)[0].removesuffix(".").split(", ")
-        # exactly the known ids, each once, sorted: none missing, none invented, none repeated
-        missing, extra = sorted(set(s.ids()) - set(listed)), sorted(set(listed) - set(s.ids()))
+        listed = msg.split(head, 1)[1].split(". Did you mean", 1)[0].removesuffix(".")
+        ids = sorted(s.ids())
+        more = len(ids) - LISTED
+        if more > 0:
+            assert listed.endswith(f" and {more} more"), f"{len(ids)} ids, no 'and {more} more': {msg[:300]}"
+            listed = listed.removesuffix(f" and {more} more")
+        listed = listed.split(", ")
+        # exactly the first known ids, each once, sorted: none missing, none invented, none repeated
+        shown = ids[:LISTED]
+        missing, extra = sorted(set(shown) - set(listed)), sorted(set(listed) - set(ids))
         assert not missing, f"known ids missing from the message: {missing[:10]} (message: {msg[:300]})"
         assert not extra, f"the message lists ids the set does not have: {extra[:10]} (message: {msg[:300]})"
-        assert listed == sorted(s.ids()), f"listed {len(listed)} ids, the set has {len(s.ids())}"
-        assert e.value.known == sorted(s.ids())
+        assert listed == shown, f"listed {len(listed)} ids, expected the first {len(shown)} of {len(ids)}"
+        assert e.value.known == ids  # the exception keeps every name
