@@ -31,6 +31,7 @@ __all__ = [
     "ConfigSources",
     "check_choices",
     "check_fields",
+    "typed_replace",
 ]
 
 T = TypeVar("T")
@@ -124,6 +125,21 @@ def check_choices(cfg: T, where: str = "config") -> T:
     """
     _check_choices(cfg, where, f"{type(cfg).__name__}.")
     return cfg
+
+
+def typed_replace(cfg: T, overrides: Mapping[str, Any], where: str) -> T:
+    """A copy of dataclass ``cfg`` with ``overrides`` merged by omegaconf, so values get the fields' types
+    (``"5"`` becomes 5 for an ``int``; ``"two"`` is refused). Raises :class:`ConfigError` ``"{where}.{key}: ..."``
+    naming the field, with omegaconf's first message line."""
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(cfg), dict(overrides)))
+    except OmegaConfBaseException as exc:
+        key = getattr(exc, "full_key", None) or getattr(exc, "key", None) or "?"
+        msg = (getattr(exc, "msg", None) or str(exc)).splitlines()[0]
+        raise ConfigError(f"{where}.{key}: {msg}") from None
 
 
 def check_fields(cfg: Any, where: str, checks: list[tuple[str, bool, str]]) -> None:

@@ -120,20 +120,14 @@ class SamplingConfig:
         bad = sorted(set(overrides) - set(known))
         if bad:
             raise ConfigError(f"{where}: unknown keys {bad}; known: {known}")
-        from omegaconf import OmegaConf
-        from omegaconf.errors import OmegaConfBaseException
+        from intermash_core.config import typed_replace
 
         weights = overrides.pop("guidance_weights", self.guidance_weights)
         if not isinstance(weights, dict):
             raise ConfigError(
                 f"{where}.guidance_weights must be a mapping of loss names to weights, got {weights!r}"
             )
-        try:  # typed: "5" becomes 5, "abc" for an int field is refused naming it
-            out = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(self), overrides))
-        except OmegaConfBaseException as exc:
-            key = getattr(exc, "full_key", None) or getattr(exc, "key", None) or "?"
-            msg = (getattr(exc, "msg", None) or str(exc)).splitlines()[0]
-            raise ConfigError(f"{where}.{key}: {msg}") from None
+        out = typed_replace(self, overrides, where)  # typed: "5" becomes 5, "abc" for an int is refused
         return dataclasses.replace(out, guidance_weights=dict(weights)).validate(where)
 
 
@@ -246,15 +240,12 @@ def model_config(cfg: dict) -> DiTConfig:
     bad = sorted(set(over) - known)
     if bad:
         raise DataFormatError(f"model: unknown keys {bad}; known: {sorted(known)}")
-    from omegaconf import OmegaConf
-    from omegaconf.errors import OmegaConfBaseException
+    from intermash_core.config import typed_replace
 
-    try:  # typed: omegaconf converts "4" to 4 and refuses "two" for an int field
-        out = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(PRESETS[preset]), over))
-    except OmegaConfBaseException as exc:
-        key = getattr(exc, "full_key", None) or getattr(exc, "key", None) or "?"
-        msg = (getattr(exc, "msg", None) or str(exc)).splitlines()[0]
-        raise DataFormatError(f"model.{key}: {msg}") from None
+    try:  # typed: "4" becomes 4, "two" for an int field is refused
+        out = typed_replace(PRESETS[preset], over, "model")
+    except ConfigError as exc:
+        raise DataFormatError(str(exc)) from None
     problems = model_problems(out)
     if problems:
         raise DataFormatError(f"model (preset {preset!r} with {over}): {'; '.join(problems)}")
